@@ -1,0 +1,679 @@
+//! The ten ACF channels, computed as Dollar's toolbox computes them with its defaults
+//! (`chnsCompute.m` and its MEX kernels `rgbConvertMex`, `convConst`, `gradientMex`,
+//! `imResampleMex`).
+//!
+//! Order of work for one image whose sides are multiples of `shrink`:
+//! 1. RGB (8-bit) to LUV with the toolbox's constants and L lookup table (L/270 scaling, U and V
+//!    offset by 88/270 and 134/270 so they are non-negative);
+//! 2. triangle smoothing of LUV, radius 1 (`[1 2 1]/4` in each direction, symmetric edges);
+//! 3. gradient magnitude on the LUV channel with the largest gradient (central differences,
+//!    one-sided at the border), orientation `acos` in `[0, pi)` from the toolbox's lookup table,
+//!    magnitude normalised by a triangle-smoothed copy of itself (radius 5) plus 0.005;
+//! 4. six orientation histograms over `shrink x shrink` cells, hard in space, linear between the
+//!    two nearest orientation bins, each pixel weighted by magnitude / shrink^2;
+//! 5. LUV and magnitude area-averaged down by `shrink`.
+//!
+//! Where the toolbox uses SSE approximations (`rcp`, `rsqrt`) we compute exactly; the golden
+//! tests allow for the difference (about 1e-3 in U, V and the gradient channels).
+//!
+//! Planes here are tight (`stride == width`), row-major.
+
+use crate::features::FeatureMap;
+use crate::image::RgbView;
+use crate::params::ChnsParams;
+use std::sync::OnceLock;
+
+/// Errors from channel computation.
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+pub enum ChnsError {
+    /// The image is too small for the computation (gradients need 2x2; channels need one cell).
+    #[error("image {width}x{height} is too small: {why}")]
+    TooSmall {
+        /// Width.
+        width: usize,
+        /// Height.
+        height: usize,
+        /// What needed more.
+        why: &'static str,
+    },
+    /// A parameter is out of range.
+    #[error("invalid channel parameters: {0}")]
+    BadParams(&'static str),
+}
+
+// ---------------------------------------------------------------- colour
+
+struct LuvTables {
+    l: [f32; 1064],
+    m: [[f32; 3]; 3], // m[out][in]: x,y,z from r,g,b (already scaled by 1/255)
+    un: f32,
+    vn: f32,
+    minu: f32,
+    minv: f32,
+}
+
+fn luv_tables() -> &'static LuvTables {
+    static T: OnceLock<LuvTables> = OnceLock::new();
+    T.get_or_init(|| {
+        let z = 1.0f32 / 255.0;
+        let y0 = ((6.0f64 / 29.0) * (6.0 / 29.0) * (6.0 / 29.0)) as f32;
+        let a = ((29.0f64 / 3.0) * (29.0 / 3.0) * (29.0 / 3.0)) as f32;
+        let maxi = 1.0f32 / 270.0;
+        let mut l = [0f32; 1064];
+        for (i, v) in l.iter_mut().enumerate().take(1025) {
+            let y = (i as f64 / 1024.0) as f32;
+            let lv = if y > y0 { 116.0 * ((y as f64).powf(1.0 / 3.0) as f32) - 16.0 } else { y * a };
+            *v = lv * maxi;
+        }
+        for i in 1025..1064 {
+            l[i] = l[i - 1];
+        }
+        LuvTables {
+            l,
+            m: [
+                [0.430574 * z, 0.341550 * z, 0.178325 * z],
+                [0.222015 * z, 0.706655 * z, 0.071330 * z],
+                [0.020183 * z, 0.129553 * z, 0.939180 * z],
+            ],
+            un: 0.197833,
+            vn: 0.468331,
+            minu: -88.0 * maxi,
+            minv: -134.0 * maxi,
+        }
+    })
+}
+
+/// RGB to LUV for the top-left `width x height` pixels of `img`, into three planes of `out`
+/// (reshaped to `width x height x 3`).
+pub fn rgb_to_luv(img: &RgbView, width: usize, height: usize, out: &mut FeatureMap) {
+    assert!(width <= img.width && height <= img.height, "crop larger than image");
+    out.reshape(width, height, 3);
+    let t = luv_tables();
+    let plane = width * height;
+    let data = out.as_mut_slice();
+    let (l_out, rest) = data.split_at_mut(plane);
+    let (u_out, v_out) = rest.split_at_mut(plane);
+    let (c13un, c13vn) = (13.0 * t.un, 13.0 * t.vn);
+    for y in 0..height {
+        let row = &img.row(y)[..3 * width];
+        let o = y * width;
+        let (lr, ur, vr) = (&mut l_out[o..o + width], &mut u_out[o..o + width], &mut v_out[o..o + width]);
+        for (x, px) in row.chunks_exact(3).enumerate() {
+            let (r, g, b) = (px[0] as f32, px[1] as f32, px[2] as f32);
+            let xx = t.m[0][0] * r + t.m[0][1] * g + t.m[0][2] * b;
+            let yy = t.m[1][0] * r + t.m[1][1] * g + t.m[1][2] * b;
+            let zz = t.m[2][0] * r + t.m[2][1] * g + t.m[2][2] * b;
+            let idx = ((yy * 1024.0) as usize).min(1063);
+            let l = t.l[idx];
+            let zi = 1.0 / (xx + 15.0 * yy + 3.0 * zz + 1e-35);
+            lr[x] = l;
+            ur[x] = l * (52.0 * xx * zi - c13un) - t.minu;
+            vr[x] = l * (117.0 * yy * zi - c13vn) - t.minv;
+        }
+    }
+}
+
+// ---------------------------------------------------------------- smoothing
+
+/// Index `i` reflected into `0..n` the way MATLAB's `padarray(..., 'symmetric')` does
+/// (the edge sample repeated, then mirrored, periodically).
+#[inline]
+pub fn reflect(i: isize, n: usize) -> usize {
+    let n2 = 2 * n as isize;
+    let m = i.rem_euclid(n2);
+    if m < n as isize { m as usize } else { (n2 - 1 - m) as usize }
+}
+
+/// Triangle filter of radius `r` (`convTri.m`) on one tight `w x h` plane, symmetric edges.
+/// `r <= 1` uses the `[1 p 1]` filter with `p = 12/r/(r+2) - 2`; larger radii use the triangle
+/// `[1 .. r+1 .. 1] / (r+1)^2` with `r` rounded down to an integer. `r == 0` copies.
+/// `scratch` grows as needed and is reused across calls.
+pub fn conv_tri(src: &[f32], w: usize, h: usize, r: f32, dst: &mut [f32], scratch: &mut Vec<f32>) {
+    let n = w * h;
+    assert!(src.len() >= n && dst.len() >= n);
+    if n == 0 {
+        return;
+    }
+    if r <= 0.0 {
+        dst[..n].copy_from_slice(&src[..n]);
+        return;
+    }
+    if r <= 1.0 {
+        let p = 12.0 / r / (r + 2.0) - 2.0;
+        let nrm = 1.0 / ((p + 2.0) * (p + 2.0));
+        let need = 2 * (w + 2);
+        if scratch.len() < need {
+            scratch.resize(need, 0.0);
+        }
+        let (tmp, _) = scratch.split_at_mut(w + 2);
+        for y in 0..h {
+            let ym = reflect(y as isize - 1, h);
+            let yp = reflect(y as isize + 1, h);
+            let (a, b, c) = (&src[ym * w..ym * w + w], &src[y * w..y * w + w], &src[yp * w..yp * w + w]);
+            // tmp[1..=w] = vertical filter; tmp[0] and tmp[w+1] the reflected edges.
+            for x in 0..w {
+                tmp[x + 1] = a[x] + p * b[x] + c[x];
+            }
+            tmp[0] = tmp[1];
+            tmp[w + 1] = tmp[w];
+            let out = &mut dst[y * w..y * w + w];
+            for x in 0..w {
+                out[x] = nrm * (tmp[x] + p * tmp[x + 1] + tmp[x + 2]);
+            }
+        }
+        return;
+    }
+    let r = r as usize;
+    let nrm = 1.0 / (((r + 1) * (r + 1) * (r + 1) * (r + 1)) as f32);
+    let need = w + 2 * r;
+    if scratch.len() < need + w {
+        scratch.resize(need + w, 0.0);
+    }
+    let (pad, tmp) = scratch.split_at_mut(need);
+    let tmp = &mut tmp[..w];
+    for y in 0..h {
+        tmp.fill(0.0);
+        for k in 0..=2 * r {
+            let wk = (r + 1 - (k as isize - r as isize).unsigned_abs()) as f32;
+            let yy = reflect(y as isize + k as isize - r as isize, h);
+            let row = &src[yy * w..yy * w + w];
+            for x in 0..w {
+                tmp[x] += wk * row[x];
+            }
+        }
+        for (i, p) in pad.iter_mut().enumerate() {
+            *p = tmp[reflect(i as isize - r as isize, w)];
+        }
+        let out = &mut dst[y * w..y * w + w];
+        out.fill(0.0);
+        for k in 0..=2 * r {
+            let wk = (r + 1 - (k as isize - r as isize).unsigned_abs()) as f32;
+            let seg = &pad[k..k + w];
+            for x in 0..w {
+                out[x] += wk * seg[x];
+            }
+        }
+        for v in out.iter_mut() {
+            *v *= nrm;
+        }
+    }
+}
+
+// ---------------------------------------------------------------- gradients
+
+const ACOS_N: i32 = 10000;
+const ACOS_B: i32 = 10;
+
+fn acos_table() -> &'static [f32] {
+    static T: OnceLock<Vec<f32>> = OnceLock::new();
+    T.get_or_init(|| {
+        let pi = std::f32::consts::PI; // the toolbox's 3.14159265f is the same f32
+        let (n, b) = (ACOS_N, ACOS_B);
+        let mut a = vec![0f32; (2 * n + 2 * b) as usize];
+        let off = (n + b) as usize;
+        for i in -n - b..-n {
+            a[(i + off as i32) as usize] = pi;
+        }
+        for i in -n..n {
+            a[(i + off as i32) as usize] = ((i as f32 / n as f32) as f64).acos() as f32;
+        }
+        for i in n..n + b {
+            a[(i + off as i32) as usize] = 0.0;
+        }
+        for i in -n - b..n / 10 {
+            let v = &mut a[(i + off as i32) as usize];
+            if *v > pi - 1e-6 {
+                *v = pi - 1e-6;
+            }
+        }
+        a
+    })
+}
+
+/// Gradient magnitude and orientation (`gradientMag` with `channel = 0`, `full = 0`, before
+/// normalisation) of a tight multi-channel image (`chans` planes of `w x h`, `w, h >= 2`): at
+/// each pixel the channel with the largest squared gradient wins. `scratch` holds 3 rows.
+pub fn gradient_mag(
+    img: &[f32],
+    w: usize,
+    h: usize,
+    chans: usize,
+    mag: &mut [f32],
+    ori: &mut [f32],
+    scratch: &mut Vec<f32>,
+) {
+    let n = w * h;
+    assert!(w >= 2 && h >= 2 && img.len() >= n * chans && mag.len() >= n && ori.len() >= n);
+    if scratch.len() < 3 * w {
+        scratch.resize(3 * w, 0.0);
+    }
+    let (bm2, rest) = scratch.split_at_mut(w);
+    let (bgx, bgy) = rest.split_at_mut(w);
+    let bgy = &mut bgy[..w];
+    let acos = acos_table();
+    let off = (ACOS_N + ACOS_B) as i32;
+    let (lo, hi) = (-(ACOS_N + ACOS_B), ACOS_N + ACOS_B - 1);
+    for y in 0..h {
+        let (ym, yp, ry) = if y == 0 {
+            (0, 1, 1.0f32)
+        } else if y == h - 1 {
+            (h - 2, h - 1, 1.0)
+        } else {
+            (y - 1, y + 1, 0.5)
+        };
+        for c in 0..chans {
+            let p = &img[c * n..c * n + n];
+            let row = &p[y * w..y * w + w];
+            let (ra, rb) = (&p[ym * w..ym * w + w], &p[yp * w..yp * w + w]);
+            for x in 0..w {
+                let gx = if x == 0 {
+                    row[1] - row[0]
+                } else if x == w - 1 {
+                    row[w - 1] - row[w - 2]
+                } else {
+                    (row[x + 1] - row[x - 1]) * 0.5
+                };
+                let gy = (rb[x] - ra[x]) * ry;
+                let m2 = gx * gx + gy * gy;
+                if c == 0 || m2 > bm2[x] {
+                    bm2[x] = m2;
+                    bgx[x] = gx;
+                    bgy[x] = gy;
+                }
+            }
+        }
+        let mrow = &mut mag[y * w..y * w + w];
+        let orow = &mut ori[y * w..y * w + w];
+        for x in 0..w {
+            let m = bm2[x].sqrt();
+            let minv = (1.0 / m).min(1e10);
+            mrow[x] = m.max(1e-10);
+            let mut g = bgx[x] * minv * 10000.0;
+            if bgy[x].is_sign_negative() {
+                g = -g;
+            }
+            let i = (g as i32).clamp(lo, hi);
+            orow[x] = acos[(i + off) as usize];
+        }
+    }
+}
+
+/// `gradientMagNorm`: `mag /= smooth + norm_const`, elementwise.
+pub fn grad_mag_norm(mag: &mut [f32], smooth: &[f32], norm_const: f32) {
+    for (m, s) in mag.iter_mut().zip(smooth) {
+        *m /= *s + norm_const;
+    }
+}
+
+/// Orientation histograms (`gradientHist` with `softBin = 0`): for each `bin x bin` cell of the
+/// tight `w x h` planes `mag`/`ori`, `n_orients` sums of `mag / bin^2`, split linearly between
+/// the two nearest orientation bins. `out` is reshaped to `w/bin x h/bin x n_orients`.
+pub fn grad_hist(mag: &[f32], ori: &[f32], w: usize, h: usize, bin: usize, n_orients: usize, out: &mut FeatureMap) {
+    let (wb, hb) = (w / bin, h / bin);
+    out.reshape(wb, hb, n_orients);
+    out.as_mut_slice().fill(0.0);
+    let (w0, h0) = (wb * bin, hb * bin);
+    let o_mult = n_orients as f32 / std::f32::consts::PI;
+    let norm = 1.0 / bin as f32 / bin as f32;
+    let plane = wb * hb;
+    let hist = out.as_mut_slice();
+    for y in 0..h0 {
+        let yb = y / bin;
+        let (mrow, orow) = (&mag[y * w..y * w + w0], &ori[y * w..y * w + w0]);
+        for x in 0..w0 {
+            let o = orow[x] * o_mult;
+            let mut o0 = o as usize;
+            let od = o - o0 as f32;
+            if o0 >= n_orients {
+                o0 = 0;
+            }
+            let mut o1 = o0 + 1;
+            if o1 == n_orients {
+                o1 = 0;
+            }
+            let m = mrow[x] * norm;
+            let m1 = od * m;
+            let m0 = m - m1;
+            let cell = yb * wb + x / bin;
+            hist[o0 * plane + cell] += m0;
+            hist[o1 * plane + cell] += m1;
+        }
+    }
+}
+
+// ---------------------------------------------------------------- resampling
+
+/// Interpolation coefficients along one axis, as `imResampleMex`'s `resampleCoef` builds them.
+#[derive(Clone, Debug, Default)]
+struct AxisCoef {
+    start: Vec<u32>, // per output: first tap index
+    src: Vec<u32>,
+    wt: Vec<f32>,
+}
+
+impl AxisCoef {
+    fn new(na: usize, nb: usize) -> AxisCoef {
+        let mut c = AxisCoef { start: Vec::with_capacity(nb + 1), ..Default::default() };
+        let s = nb as f32 / na as f32;
+        let s_inv = 1.0 / s;
+        if na > nb {
+            let wt0 = 1e-3f32 * s;
+            for yb in 0..nb {
+                c.start.push(c.src.len() as u32);
+                let ya0f = yb as f32 * s_inv;
+                let ya1f = ya0f + s_inv;
+                let ya0 = ya0f.ceil() as i64;
+                let ya1 = ya1f as i64;
+                let first = c.src.len();
+                let mut total = 0f32;
+                for ya in ya0 - 1..ya1 + 1 {
+                    let wt = if ya == ya0 - 1 {
+                        (ya0 as f32 - ya0f) * s
+                    } else if ya == ya1 {
+                        (ya1f - ya1 as f32) * s
+                    } else {
+                        s
+                    };
+                    if wt > wt0 && ya >= 0 && (ya as usize) < na {
+                        c.src.push(ya as u32);
+                        c.wt.push(wt);
+                        total += wt;
+                    }
+                }
+                if total > 1.0 {
+                    for v in &mut c.wt[first..] {
+                        *v /= total;
+                    }
+                }
+            }
+        } else {
+            for yb in 0..nb {
+                c.start.push(c.src.len() as u32);
+                let yaf = (0.5 + yb as f32) * s_inv - 0.5;
+                let ya = yaf.floor() as i64;
+                if ya >= 0 && ya < na as i64 - 1 {
+                    let wt = 1.0 - (yaf - ya as f32);
+                    c.src.push(ya as u32);
+                    c.wt.push(wt);
+                    c.src.push(ya as u32 + 1);
+                    c.wt.push(1.0 - wt);
+                } else {
+                    let ya = ya.clamp(0, na as i64 - 1);
+                    c.src.push(ya as u32);
+                    c.wt.push(1.0);
+                }
+            }
+        }
+        c.start.push(c.src.len() as u32);
+        c
+    }
+
+    #[inline]
+    fn taps(&self, i: usize) -> (&[u32], &[f32]) {
+        let (a, b) = (self.start[i] as usize, self.start[i + 1] as usize);
+        (&self.src[a..b], &self.wt[a..b])
+    }
+}
+
+/// Bilinear / area resampling of planes from `wa x ha` to `wb x hb` with a constant gain, as
+/// `imResampleMex(A, hb, wb, norm)`: box-averaging when shrinking, bilinear when growing.
+/// Built once per pair of sizes and reused, so resampling allocates nothing.
+#[derive(Clone, Debug, Default)]
+pub struct Resampler {
+    wa: usize,
+    ha: usize,
+    wb: usize,
+    hb: usize,
+    x: AxisCoef,
+    y: AxisCoef,
+}
+
+impl Resampler {
+    /// Coefficients for `wa x ha -> wb x hb` (all sides positive).
+    pub fn new(wa: usize, ha: usize, wb: usize, hb: usize) -> Resampler {
+        assert!(wa > 0 && ha > 0 && wb > 0 && hb > 0, "resample sizes must be positive");
+        Resampler { wa, ha, wb, hb, x: AxisCoef::new(wa, wb), y: AxisCoef::new(ha, hb) }
+    }
+
+    /// Whether the resampler is for these sizes.
+    pub fn is_for(&self, wa: usize, ha: usize, wb: usize, hb: usize) -> bool {
+        (self.wa, self.ha, self.wb, self.hb) == (wa, ha, wb, hb)
+    }
+
+    /// Output width and height.
+    pub fn out_size(&self) -> (usize, usize) {
+        (self.wb, self.hb)
+    }
+
+    /// Resamples one tight plane `src` (`wa x ha`) into `dst` (`wb x hb`), multiplying by `norm`.
+    /// `row` is scratch of at least `wa` floats.
+    pub fn plane(&self, src: &[f32], dst: &mut [f32], norm: f32, row: &mut [f32]) {
+        let (wa, wb) = (self.wa, self.wb);
+        assert!(src.len() >= wa * self.ha && dst.len() >= wb * self.hb && row.len() >= wa);
+        // The toolbox divides the gain by (1 + 1e-6) so that sums of exactly-1 weights stay
+        // strictly below the value they average; keep it for bit-level closeness.
+        let r = norm / 1.000001f32;
+        let row = &mut row[..wa];
+        for yb in 0..self.hb {
+            let (ys, yw) = self.y.taps(yb);
+            let first = ys[0] as usize;
+            let w0 = yw[0] * r;
+            let s0 = &src[first * wa..first * wa + wa];
+            for x in 0..wa {
+                row[x] = s0[x] * w0;
+            }
+            for (&ya, &wy) in ys[1..].iter().zip(&yw[1..]) {
+                let ya = ya as usize;
+                let wy = wy * r;
+                let s = &src[ya * wa..ya * wa + wa];
+                for x in 0..wa {
+                    row[x] += s[x] * wy;
+                }
+            }
+            let out = &mut dst[yb * wb..yb * wb + wb];
+            for (xb, o) in out.iter_mut().enumerate() {
+                let (xs, xw) = self.x.taps(xb);
+                let mut acc = 0f32;
+                for (&xa, &wx) in xs.iter().zip(xw) {
+                    acc += row[xa as usize] * wx;
+                }
+                *o = acc;
+            }
+        }
+    }
+
+    /// Resamples every channel of `src` into `dst` (reshaped), with one gain for all.
+    pub fn map(&self, src: &FeatureMap, dst: &mut FeatureMap, norm: f32, row: &mut Vec<f32>) {
+        assert!(src.width() == self.wa && src.height() == self.ha);
+        dst.reshape(self.wb, self.hb, src.channels());
+        self.map_channels(src, 0, src.channels(), dst, 0, norm, row);
+    }
+
+    /// Resamples channels `c0..c0+n` of `src` into channels `d0..d0+n` of `dst` (already shaped
+    /// `wb x hb`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn map_channels(
+        &self,
+        src: &FeatureMap,
+        c0: usize,
+        n: usize,
+        dst: &mut FeatureMap,
+        d0: usize,
+        norm: f32,
+        row: &mut Vec<f32>,
+    ) {
+        if row.len() < self.wa {
+            row.resize(self.wa, 0.0);
+        }
+        for c in 0..n {
+            self.plane(src.channel(c0 + c), dst.channel_mut(d0 + c), norm, row);
+        }
+    }
+}
+
+// ---------------------------------------------------------------- all channels
+
+/// Reusable buffers for [`compute_channels`]; sized by the first call at a resolution, then
+/// allocation-free for that resolution and every smaller one.
+#[derive(Clone, Debug, Default)]
+pub struct ChnsWorkspace {
+    luv: FeatureMap,
+    smooth: FeatureMap,
+    mag: Vec<f32>,
+    ori: Vec<f32>,
+    mag_s: Vec<f32>,
+    hist: FeatureMap,
+    scratch: Vec<f32>,
+    row: Vec<f32>,
+    shrink_rs: Resampler,
+}
+
+impl ChnsWorkspace {
+    /// An empty workspace.
+    pub fn new() -> ChnsWorkspace {
+        ChnsWorkspace::default()
+    }
+
+    /// Bytes held by the workspace's buffers.
+    pub fn capacity_bytes(&self) -> usize {
+        let f = std::mem::size_of::<f32>();
+        self.luv.capacity_bytes()
+            + self.smooth.capacity_bytes()
+            + self.hist.capacity_bytes()
+            + f * (self.mag.capacity() + self.ori.capacity() + self.mag_s.capacity())
+            + f * (self.scratch.capacity() + self.row.capacity())
+    }
+}
+
+/// Checks that `w x h` (already multiples of `shrink`) can produce at least one cell.
+fn check_size(w: usize, h: usize, p: &ChnsParams) -> Result<(), ChnsError> {
+    if p.shrink == 0 || p.n_orients == 0 {
+        return Err(ChnsError::BadParams("shrink and nOrients must be positive"));
+    }
+    if !(p.color_smooth >= 0.0 && p.color_smooth.is_finite() && p.norm_const.is_finite()) {
+        return Err(ChnsError::BadParams("smoothing radius and normConst must be finite and non-negative"));
+    }
+    if w < p.shrink.max(2) || h < p.shrink.max(2) {
+        return Err(ChnsError::TooSmall { width: w, height: h, why: "need at least one cell and 2x2 pixels" });
+    }
+    Ok(())
+}
+
+/// `chnsCompute` on an RGB image: crops to multiples of `shrink` (top-left), converts to LUV and
+/// computes the channels into `out` (`w/shrink x h/shrink x (4 + n_orients)`).
+pub fn chns_compute(img: &RgbView, p: &ChnsParams, ws: &mut ChnsWorkspace, out: &mut FeatureMap) -> Result<(), ChnsError> {
+    let s = p.shrink.max(1);
+    let (w, h) = (img.width - img.width % s, img.height - img.height % s);
+    check_size(w, h, p)?;
+    let mut luv = std::mem::take(&mut ws.luv);
+    rgb_to_luv(img, w, h, &mut luv);
+    let r = compute_channels(&luv, p, ws, out);
+    ws.luv = luv;
+    r
+}
+
+/// `chnsCompute` on an image already in LUV (three tight planes whose sides are multiples of
+/// `shrink`), as the pyramid calls it at each real scale.
+pub fn compute_channels(luv: &FeatureMap, p: &ChnsParams, ws: &mut ChnsWorkspace, out: &mut FeatureMap) -> Result<(), ChnsError> {
+    let (w, h) = (luv.width(), luv.height());
+    check_size(w, h, p)?;
+    if w % p.shrink != 0 || h % p.shrink != 0 || luv.channels() != 3 {
+        return Err(ChnsError::BadParams("LUV input must have 3 channels and sides that are multiples of shrink"));
+    }
+    let n = w * h;
+    let (wc, hc) = (w / p.shrink, h / p.shrink);
+    // 1. smooth LUV
+    ws.smooth.reshape(w, h, 3);
+    for c in 0..3 {
+        let (src, dst) = (luv.channel(c), ws.smooth.channel_mut(c));
+        conv_tri(src, w, h, p.color_smooth, dst, &mut ws.scratch);
+    }
+    // 2. gradient magnitude + orientation, normalised
+    if ws.mag.len() < n {
+        ws.mag.resize(n, 0.0);
+        ws.ori.resize(n, 0.0);
+        ws.mag_s.resize(n, 0.0);
+    }
+    gradient_mag(ws.smooth.as_slice(), w, h, 3, &mut ws.mag[..n], &mut ws.ori[..n], &mut ws.scratch);
+    if p.norm_rad > 0 {
+        conv_tri(&ws.mag[..n], w, h, p.norm_rad as f32, &mut ws.mag_s[..n], &mut ws.scratch);
+        grad_mag_norm(&mut ws.mag[..n], &ws.mag_s[..n], p.norm_const);
+    }
+    // 3. histograms at cell resolution
+    grad_hist(&ws.mag[..n], &ws.ori[..n], w, h, p.shrink, p.n_orients, &mut ws.hist);
+    // 4. shrink colour and magnitude, assemble
+    out.reshape(wc, hc, 4 + p.n_orients);
+    if !ws.shrink_rs.is_for(w, h, wc, hc) {
+        ws.shrink_rs = Resampler::new(w, h, wc, hc);
+    }
+    if ws.row.len() < w {
+        ws.row.resize(w, 0.0);
+    }
+    let rs = &ws.shrink_rs;
+    rs.map_channels(&ws.smooth, 0, 3, out, 0, 1.0, &mut ws.row);
+    rs.plane(&ws.mag[..n], out.channel_mut(3), 1.0, &mut ws.row);
+    for o in 0..p.n_orients {
+        out.channel_mut(4 + o).copy_from_slice(ws.hist.channel(o));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reflect_matches_symmetric_padding() {
+        // padarray([a b c], 'symmetric') extends as ... c c b a | a b c | c b a a ...
+        let n = 3;
+        let got: Vec<usize> = (-4..7).map(|i| reflect(i, n)).collect();
+        assert_eq!(got, vec![2, 2, 1, 0, 0, 1, 2, 2, 1, 0, 0]);
+    }
+
+    #[test]
+    fn conv_tri_preserves_constants_and_mass() {
+        let (w, h) = (13, 7);
+        let src = vec![2.5f32; w * h];
+        let mut dst = vec![0f32; w * h];
+        let mut s = Vec::new();
+        for r in [0.5f32, 1.0, 2.0, 5.0] {
+            conv_tri(&src, w, h, r, &mut dst, &mut s);
+            for v in &dst {
+                assert!((v - 2.5).abs() < 1e-5, "r={r}: {v}");
+            }
+        }
+    }
+
+    #[test]
+    fn resampler_identity_and_box_average() {
+        let (w, h) = (8, 4);
+        let src: Vec<f32> = (0..w * h).map(|i| i as f32).collect();
+        let mut dst = vec![0f32; 4 * 2];
+        let mut row = vec![0f32; w];
+        Resampler::new(w, h, 4, 2).plane(&src, &mut dst, 1.0, &mut row);
+        // each output is the mean of a 2x2 block
+        let want = |bx: usize, by: usize| {
+            let mut s = 0.0;
+            for y in 0..2 {
+                for x in 0..2 {
+                    s += src[(2 * by + y) * w + 2 * bx + x];
+                }
+            }
+            s / 4.0
+        };
+        for by in 0..2 {
+            for bx in 0..4 {
+                assert!((dst[by * 4 + bx] - want(bx, by)).abs() < 1e-4);
+            }
+        }
+    }
+
+    #[test]
+    fn too_small_images_are_errors() {
+        let data = vec![0u8; 3 * 3 * 3];
+        let img = RgbView::new(&data, 3, 3, 9).unwrap();
+        let mut ws = ChnsWorkspace::new();
+        let mut out = FeatureMap::new();
+        assert!(matches!(chns_compute(&img, &ChnsParams::default(), &mut ws, &mut out), Err(ChnsError::TooSmall { .. })));
+    }
+}

@@ -1,0 +1,188 @@
+//! A whole frame through the engine: pyramid, dense scoring of every window at every scale,
+//! boxes mapped back to image coordinates as `acfDetect.m` maps them, then NMS.
+//!
+//! [`Detector`] owns every buffer. The first frame of a resolution sizes them; later frames of
+//! that resolution (or smaller) allocate nothing, which the daemon's hot path relies on.
+
+use crate::cpu::CpuLevel;
+use crate::image::RgbView;
+use crate::nms::{Detection, nms_maxg};
+use crate::params::{ModelGeometry, PyramidParams};
+use crate::pyramid::{Pyramid, PyramidError};
+use crate::score::{PackedModel, ScoreError, output_size, score_map};
+use std::time::{Duration, Instant};
+
+/// A model as the engine uses it: its geometry, the pyramid's lambdas, and packed weights.
+#[derive(Clone, Debug)]
+pub struct Model {
+    /// Window and object geometry.
+    pub geometry: ModelGeometry,
+    /// Power-law exponents for colour, magnitude and histogram channels.
+    pub lambdas: [f32; 3],
+    /// The weights in the scorer's layout.
+    pub packed: PackedModel,
+}
+
+/// Errors from detecting in one frame.
+#[derive(Debug, thiserror::Error)]
+pub enum DetectError {
+    /// The pyramid could not be built.
+    #[error(transparent)]
+    Pyramid(#[from] PyramidError),
+    /// The scorer rejected its input.
+    #[error(transparent)]
+    Score(#[from] ScoreError),
+    /// The model does not fit the configuration.
+    #[error("model does not fit the detector: {0}")]
+    Model(String),
+}
+
+/// How a [`Detector`] runs.
+#[derive(Clone, Debug)]
+pub struct DetectorConfig {
+    /// Only windows scoring above this are kept (before NMS).
+    pub threshold: f32,
+    /// NMS overlap (intersection over the smaller area); 0.65 in the toolbox.
+    pub nms_overlap: f32,
+    /// People shorter than this (pixels) need not be found; sets how many octaves are upsampled.
+    pub min_height: f64,
+    /// Upper bound on windows kept per frame before NMS (the highest-scoring are kept).
+    pub max_candidates: usize,
+    /// Instruction set for the scorer.
+    pub cpu: CpuLevel,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        DetectorConfig { threshold: -1.0, nms_overlap: 0.65, min_height: 50.0, max_candidates: 20_000, cpu: CpuLevel::detect() }
+    }
+}
+
+impl DetectorConfig {
+    /// The pyramid this configuration needs for a model: `acfTrain`'s pyramid, with enough
+    /// upsampled octaves that an object of `min_height` pixels fills the model's object box.
+    pub fn pyramid_for(&self, model: &Model) -> PyramidParams {
+        let mut p = PyramidParams::for_model(&model.geometry);
+        p.lambdas = Some(model.lambdas);
+        let up = (model.geometry.object_h / self.min_height.max(1.0)).log2().ceil();
+        p.n_oct_up = if up.is_finite() && up > 0.0 { up as usize } else { 0 };
+        p
+    }
+}
+
+/// Wall time of each stage of the last frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimes {
+    /// Channels and pyramid.
+    pub pyramid: Duration,
+    /// Dense scoring and thresholding.
+    pub score: Duration,
+    /// Non-maximum suppression.
+    pub nms: Duration,
+    /// Windows above threshold before NMS.
+    pub candidates: usize,
+}
+
+/// The engine for one stream of frames.
+#[derive(Debug, Default)]
+pub struct Detector {
+    pyramid: Pyramid,
+    scores: Vec<f32>,
+    keep: Vec<bool>,
+}
+
+impl Detector {
+    /// A detector with no buffers yet.
+    pub fn new() -> Detector {
+        Detector::default()
+    }
+
+    /// The pyramid of the last frame.
+    pub fn pyramid(&self) -> &Pyramid {
+        &self.pyramid
+    }
+
+    /// Bytes held by all buffers.
+    pub fn capacity_bytes(&self) -> usize {
+        self.pyramid.capacity_bytes() + self.scores.capacity() * 4 + self.keep.capacity()
+    }
+
+    /// Detects objects in `img` with `model`, writing boxes (after NMS, by decreasing score)
+    /// into `out` (cleared first; keep it between frames so it does not reallocate).
+    pub fn detect(&mut self, img: &RgbView, model: &Model, cfg: &DetectorConfig, out: &mut Vec<Detection>) -> Result<StageTimes, DetectError> {
+        let p = cfg.pyramid_for(model);
+        self.detect_with(img, model, &p, cfg, out)
+    }
+
+    /// As [`Detector::detect`] with an explicit pyramid (for tests and benches).
+    pub fn detect_with(&mut self, img: &RgbView, model: &Model, p: &PyramidParams, cfg: &DetectorConfig, out: &mut Vec<Detection>) -> Result<StageTimes, DetectError> {
+        let g = &model.geometry;
+        g.validate().map_err(DetectError::Model)?;
+        if g.cells_w() != model.packed.cells_w() || g.cells_h() != model.packed.cells_h() || model.packed.channels() != p.chns.n_channels() {
+            return Err(DetectError::Model(format!(
+                "geometry {}x{} cells x {} channels does not match packed weights {}x{}x{}",
+                g.cells_w(),
+                g.cells_h(),
+                p.chns.n_channels(),
+                model.packed.cells_w(),
+                model.packed.cells_h(),
+                model.packed.channels()
+            )));
+        }
+        let mut t = StageTimes::default();
+        out.clear();
+        let t0 = Instant::now();
+        self.pyramid.compute(img, p)?;
+        t.pyramid = t0.elapsed();
+        let t1 = Instant::now();
+        let step = g.stride / g.shrink;
+        let shift_x = (g.window_w - g.object_w) / 2.0 - p.pad[1] as f64;
+        let shift_y = (g.window_h - g.object_h) / 2.0 - p.pad[0] as f64;
+        for lvl in self.pyramid.levels() {
+            let view = lvl.data.view();
+            let Some((ow, oh)) = output_size(&view, &model.packed) else { continue };
+            if self.scores.len() < ow * oh {
+                self.scores.resize(ow * oh, 0.0);
+            }
+            score_map(cfg.cpu, &view, &model.packed, &mut self.scores[..ow * oh])?;
+            let (sh, sw) = (lvl.scale_hw[0], lvl.scale_hw[1]);
+            let (bw, bh) = ((g.object_w / lvl.scale) as f32, (g.object_h / lvl.scale) as f32);
+            for r in (0..oh).step_by(step) {
+                let row = &self.scores[r * ow..r * ow + ow];
+                for c in (0..ow).step_by(step) {
+                    let s = row[c];
+                    if s > cfg.threshold {
+                        if out.len() == cfg.max_candidates {
+                            // keep the best: replace the weakest so far (rare; bounded work)
+                            let (k, weakest) = out.iter().enumerate().fold((0, f32::INFINITY), |a, (k, d)| if d.score < a.1 { (k, d.score) } else { a });
+                            if s <= weakest {
+                                continue;
+                            }
+                            out.swap_remove(k);
+                        }
+                        let x = ((c * g.shrink) as f64 + shift_x) / sw;
+                        let y = ((r * g.shrink) as f64 + shift_y) / sh;
+                        out.push(Detection { x: x as f32, y: y as f32, w: bw, h: bh, score: s });
+                    }
+                }
+            }
+        }
+        t.candidates = out.len();
+        t.score = t1.elapsed();
+        let t2 = Instant::now();
+        nms_maxg(out, cfg.nms_overlap, &mut self.keep);
+        t.nms = t2.elapsed();
+        Ok(t)
+    }
+
+    /// Reserves every buffer for frames of `width x height` with `model`, so that the first
+    /// real frame does not allocate either (runs one detection on a grey frame).
+    pub fn warm_up(&mut self, width: usize, height: usize, model: &Model, cfg: &DetectorConfig, out: &mut Vec<Detection>) -> Result<(), DetectError> {
+        let grey = vec![128u8; width * height * 3];
+        let view = RgbView::new(&grey, width, height, width * 3).map_err(|e| DetectError::Model(e.to_string()))?;
+        out.reserve(cfg.max_candidates.saturating_sub(out.capacity()));
+        self.keep.reserve(cfg.max_candidates);
+        self.detect(&view, model, cfg, out)?;
+        Ok(())
+    }
+}

@@ -1,0 +1,158 @@
+//! Planar multi-channel feature maps: the one layout every stage after colour conversion uses.
+//!
+//! Channel `c`, row `y`, column `x` lives at `data[c * plane + y * stride + x]`. Rows may be
+//! padded (`stride >= width`) and planes may be padded (`plane >= stride * height`), so that a
+//! buffer sized once for the largest frame can hold every smaller one without reallocating.
+
+/// An owned planar feature map whose buffer only ever grows.
+#[derive(Clone, Debug, Default)]
+pub struct FeatureMap {
+    data: Vec<f32>,
+    width: usize,
+    height: usize,
+    channels: usize,
+    stride: usize,
+    plane: usize,
+}
+
+impl FeatureMap {
+    /// An empty map with no storage.
+    pub fn new() -> FeatureMap {
+        FeatureMap::default()
+    }
+
+    /// A zero-filled map of the given shape, tightly packed.
+    pub fn zeros(width: usize, height: usize, channels: usize) -> FeatureMap {
+        let mut m = FeatureMap::new();
+        m.reshape(width, height, channels);
+        m
+    }
+
+    /// Sets the shape (tightly packed rows and planes), growing the buffer only if it is too small.
+    /// Contents are unspecified afterwards (stale values from the previous shape may remain).
+    pub fn reshape(&mut self, width: usize, height: usize, channels: usize) {
+        let n = width * height * channels;
+        if self.data.len() < n {
+            self.data.resize(n, 0.0);
+        }
+        self.width = width;
+        self.height = height;
+        self.channels = channels;
+        self.stride = width;
+        self.plane = width * height;
+    }
+
+    /// Ensures room for a map of `width x height x channels` without changing the shape.
+    pub fn reserve_for(&mut self, width: usize, height: usize, channels: usize) {
+        let n = width * height * channels;
+        if self.data.len() < n {
+            self.data.resize(n, 0.0);
+        }
+    }
+
+    /// Columns.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+    /// Rows.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+    /// Channels.
+    pub fn channels(&self) -> usize {
+        self.channels
+    }
+    /// Elements between the starts of two rows.
+    pub fn stride(&self) -> usize {
+        self.stride
+    }
+    /// Elements between the starts of two channel planes.
+    pub fn plane_len(&self) -> usize {
+        self.plane
+    }
+    /// Bytes of storage held (capacity, not the current shape).
+    pub fn capacity_bytes(&self) -> usize {
+        self.data.capacity() * std::mem::size_of::<f32>()
+    }
+
+    /// One channel plane (rows of `stride`, of which the first `width` are meaningful).
+    pub fn channel(&self, c: usize) -> &[f32] {
+        let s = c * self.plane;
+        &self.data[s..s + self.plane]
+    }
+
+    /// One channel plane, mutably.
+    pub fn channel_mut(&mut self, c: usize) -> &mut [f32] {
+        let s = c * self.plane;
+        &mut self.data[s..s + self.plane]
+    }
+
+    /// Element `(c, y, x)`.
+    #[inline]
+    pub fn get(&self, c: usize, y: usize, x: usize) -> f32 {
+        self.data[c * self.plane + y * self.stride + x]
+    }
+
+    /// A borrowed view of the whole map.
+    pub fn view(&self) -> FeatureView<'_> {
+        FeatureView {
+            data: &self.data[..self.plane * self.channels],
+            width: self.width,
+            height: self.height,
+            channels: self.channels,
+            stride: self.stride,
+            plane: self.plane,
+        }
+    }
+
+    /// The used part of the buffer, mutably (all planes).
+    pub fn as_mut_slice(&mut self) -> &mut [f32] {
+        let n = self.plane * self.channels;
+        &mut self.data[..n]
+    }
+
+    /// The used part of the buffer (all planes).
+    pub fn as_slice(&self) -> &[f32] {
+        &self.data[..self.plane * self.channels]
+    }
+}
+
+/// A borrowed planar feature map (see the module doc for the layout).
+#[derive(Clone, Copy, Debug)]
+pub struct FeatureView<'a> {
+    /// The elements; at least `(channels - 1) * plane + (height - 1) * stride + width` long.
+    pub data: &'a [f32],
+    /// Columns.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+    /// Channels.
+    pub channels: usize,
+    /// Elements between row starts.
+    pub stride: usize,
+    /// Elements between channel-plane starts.
+    pub plane: usize,
+}
+
+impl FeatureView<'_> {
+    /// Whether the view's fields are consistent with its slice (every element in bounds).
+    pub fn is_valid(&self) -> bool {
+        if self.width == 0 || self.height == 0 || self.channels == 0 {
+            return true;
+        }
+        if self.stride < self.width || self.plane < self.stride * (self.height - 1) + self.width {
+            return false;
+        }
+        let need = (self.channels - 1)
+            .checked_mul(self.plane)
+            .and_then(|a| a.checked_add((self.height - 1).checked_mul(self.stride)?))
+            .and_then(|a| a.checked_add(self.width));
+        matches!(need, Some(n) if n <= self.data.len())
+    }
+
+    /// Element `(c, y, x)`.
+    #[inline]
+    pub fn get(&self, c: usize, y: usize, x: usize) -> f32 {
+        self.data[c * self.plane + y * self.stride + x]
+    }
+}

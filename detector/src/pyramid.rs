@@ -1,0 +1,383 @@
+//! The fast feature pyramid (`chnsPyramid.m`, Dollar et al. PAMI 2014).
+//!
+//! Channels are computed for real once per octave (scales 1, 1/2, 1/4, ... and, with
+//! `n_oct_up`, 2, 4, ...). The `n_approx` scales between are resampled from the nearest real
+//! scale and multiplied by `(s / s_real)^-lambda`, with one `lambda` per channel type (colour,
+//! magnitude, histograms). Every scale is then smoothed (triangle, radius `smooth`) and padded
+//! by `pad / shrink` cells, colour by replication, gradients by zeros. Scales are chosen as the
+//! toolbox chooses them, so that both sides of each scaled image are close to multiples of
+//! `shrink`.
+//!
+//! A [`Pyramid`] keeps every buffer between frames: once it has seen a resolution it computes
+//! further frames of that resolution without allocating.
+
+use crate::chns::{ChnsError, ChnsWorkspace, Resampler, compute_channels, conv_tri, rgb_to_luv};
+use crate::features::FeatureMap;
+use crate::image::RgbView;
+use crate::params::PyramidParams;
+
+/// Errors from building a pyramid.
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+pub enum PyramidError {
+    /// The image is smaller than the pyramid's minimum size at every scale.
+    #[error("image {width}x{height} is smaller than the model ({min_w}x{min_h} px) at every scale")]
+    TooSmall {
+        /// Image width.
+        width: usize,
+        /// Image height.
+        height: usize,
+        /// Minimum width.
+        min_w: usize,
+        /// Minimum height.
+        min_h: usize,
+    },
+    /// A channel computation failed.
+    #[error(transparent)]
+    Chns(#[from] ChnsError),
+    /// A parameter is out of range.
+    #[error("invalid pyramid parameters: {0}")]
+    BadParams(&'static str),
+}
+
+/// The scales of a pyramid for an image of `height x width` (`getScales` in `chnsPyramid.m`):
+/// returns `(scales, scaleshw)` where `scaleshw[i] = [sh, sw]` are the exact per-axis scales of
+/// the resized image.
+pub fn get_scales(n_per_oct: usize, n_oct_up: usize, min_ds: [usize; 2], shrink: usize, height: usize, width: usize) -> (Vec<f64>, Vec<[f64; 2]>) {
+    if height == 0 || width == 0 || n_per_oct == 0 {
+        return (Vec::new(), Vec::new());
+    }
+    let min_ds = [min_ds[0].max(shrink * 4), min_ds[1].max(shrink * 4)];
+    let sz = [height as f64, width as f64];
+    let ratio = (sz[0] / min_ds[0] as f64).min(sz[1] / min_ds[1] as f64);
+    let n = (n_per_oct as f64 * (n_oct_up as f64 + ratio.log2()) + 1.0).floor();
+    if n < 1.0 {
+        return (Vec::new(), Vec::new());
+    }
+    let n = n as usize;
+    let shrink_f = shrink as f64;
+    let (d0, d1) = if sz[0] < sz[1] { (sz[0], sz[1]) } else { (sz[1], sz[0]) };
+    let mut scales: Vec<f64> = Vec::with_capacity(n);
+    for i in 0..n {
+        let s = 2f64.powf(-(i as f64) / n_per_oct as f64 + n_oct_up as f64);
+        let base = (d0 * s / shrink_f).round() * shrink_f;
+        let s0 = (base - 0.25 * shrink_f) / d0;
+        let s1 = (base + 0.25 * shrink_f) / d0;
+        let mut best = (f64::INFINITY, s0);
+        for k in 0..100 {
+            let ss = (k as f64 * 0.01) * (s1 - s0) + s0;
+            let e0 = d0 * ss;
+            let e0 = (e0 - (e0 / shrink_f).round() * shrink_f).abs();
+            let e1 = d1 * ss;
+            let e1 = (e1 - (e1 / shrink_f).round() * shrink_f).abs();
+            let e = e0.max(e1);
+            if e < best.0 {
+                best = (e, ss);
+            }
+        }
+        scales.push(best.1);
+    }
+    let mut kept = Vec::with_capacity(n);
+    for i in 0..n {
+        if i + 1 == n || scales[i] != scales[i + 1] {
+            kept.push(scales[i]);
+        }
+    }
+    let hw = kept
+        .iter()
+        .map(|&s| [(sz[0] * s / shrink_f).round() * shrink_f / sz[0], (sz[1] * s / shrink_f).round() * shrink_f / sz[1]])
+        .collect();
+    (kept, hw)
+}
+
+/// One scale of a pyramid.
+#[derive(Clone, Debug, Default)]
+pub struct Level {
+    /// The nominal scale `s` (image resized by `s`).
+    pub scale: f64,
+    /// The exact per-axis scales `[sh, sw]` after rounding to whole cells.
+    pub scale_hw: [f64; 2],
+    /// Whether the channels were computed at this scale (true) or approximated (false).
+    pub real: bool,
+    /// For an approximated scale, the index of the real scale it came from.
+    pub source: usize,
+    /// The channels, smoothed and padded, ready for the scorer.
+    pub data: FeatureMap,
+    raw: FeatureMap,
+}
+
+/// The scale plan for one image size, cached between frames.
+#[derive(Clone, Debug, Default)]
+struct Plan {
+    key: Option<(usize, usize, usize, usize, [usize; 2], usize, usize)>,
+    scales: Vec<f64>,
+    hw: Vec<[f64; 2]>,
+    real: Vec<usize>,
+    source: Vec<usize>,
+    /// Per real scale: the LUV resampler from its source image.
+    luv_rs: Vec<Option<Resampler>>,
+    /// Whether each real scale's resized image becomes the source of later ones (`s == 0.5`).
+    becomes_base: Vec<bool>,
+    /// Per approximated scale: resampler from its real scale's channels.
+    approx_rs: Vec<Option<Resampler>>,
+}
+
+/// A feature pyramid whose buffers are reused from frame to frame.
+#[derive(Clone, Debug, Default)]
+pub struct Pyramid {
+    levels: Vec<Level>,
+    n_levels: usize,
+    lambdas: [f32; 3],
+    plan: Plan,
+    luv_full: FeatureMap,
+    luv_base: FeatureMap,
+    luv_scaled: FeatureMap,
+    ws: ChnsWorkspace,
+    tmp: Vec<f32>,
+    scratch: Vec<f32>,
+    row: Vec<f32>,
+}
+
+impl Pyramid {
+    /// An empty pyramid.
+    pub fn new() -> Pyramid {
+        Pyramid::default()
+    }
+
+    /// The scales of the last computed frame, largest first.
+    pub fn levels(&self) -> &[Level] {
+        &self.levels[..self.n_levels]
+    }
+
+    /// The lambdas used for the last frame (given, or estimated from it).
+    pub fn lambdas(&self) -> [f32; 3] {
+        self.lambdas
+    }
+
+    /// Bytes held by all buffers (for memory accounting).
+    pub fn capacity_bytes(&self) -> usize {
+        let f = std::mem::size_of::<f32>();
+        self.levels.iter().map(|l| l.data.capacity_bytes() + l.raw.capacity_bytes()).sum::<usize>()
+            + self.luv_full.capacity_bytes()
+            + self.luv_base.capacity_bytes()
+            + self.luv_scaled.capacity_bytes()
+            + self.ws.capacity_bytes()
+            + f * (self.tmp.capacity() + self.scratch.capacity() + self.row.capacity())
+    }
+
+    fn make_plan(&mut self, height: usize, width: usize, p: &PyramidParams) -> Result<(), PyramidError> {
+        let shrink = p.chns.shrink;
+        let key = (height, width, p.n_per_oct, p.n_oct_up, p.min_ds, p.n_approx, shrink);
+        if self.plan.key == Some(key) {
+            return Ok(());
+        }
+        let (scales, hw) = get_scales(p.n_per_oct, p.n_oct_up, p.min_ds, shrink, height, width);
+        if scales.is_empty() {
+            return Err(PyramidError::TooSmall { width, height, min_w: p.min_ds[1], min_h: p.min_ds[0] });
+        }
+        let n = scales.len();
+        let real: Vec<usize> = (0..n).step_by(p.n_approx + 1).collect();
+        // nearest real scale for each approximated one (`isN` in chnsPyramid.m)
+        let mut source = vec![0usize; n];
+        let mut bounds = vec![0usize];
+        for k in 0..real.len().saturating_sub(1) {
+            bounds.push((real[k] + 1 + real[k + 1] + 1) / 2); // 1-based midpoint, floor
+        }
+        bounds.push(n);
+        for (k, &r) in real.iter().enumerate() {
+            for s in source.iter_mut().take(bounds[k + 1]).skip(bounds[k]) {
+                *s = r;
+            }
+        }
+        let mut luv_rs = vec![None; n];
+        let mut becomes_base = vec![false; n];
+        let sz = [height as f64, width as f64];
+        let (mut base_h, mut base_w) = (height, width);
+        for &i in &real {
+            let s = scales[i];
+            let h1 = ((sz[0] * s / shrink as f64).round() * shrink as f64) as usize;
+            let w1 = ((sz[1] * s / shrink as f64).round() * shrink as f64) as usize;
+            if h1 == 0 || w1 == 0 {
+                return Err(PyramidError::TooSmall { width, height, min_w: p.min_ds[1], min_h: p.min_ds[0] });
+            }
+            if !(h1 == height && w1 == width) {
+                luv_rs[i] = Some(Resampler::new(base_w, base_h, w1, h1));
+            }
+            // chnsPyramid resamples later octaves from the half-size image (`if s == .5`).
+            if (s - 0.5).abs() < 1e-12 && (p.n_approx > 0 || p.n_per_oct == 1) {
+                becomes_base[i] = true;
+                base_h = h1;
+                base_w = w1;
+            }
+        }
+        let mut approx_rs = vec![None; n];
+        for i in 0..n {
+            if real.contains(&i) {
+                continue;
+            }
+            let r = source[i];
+            let (hr, wr) = (((sz[0] * scales[r] / shrink as f64).round()) as usize, ((sz[1] * scales[r] / shrink as f64).round()) as usize);
+            let (hi, wi) = (((sz[0] * scales[i] / shrink as f64).round()) as usize, ((sz[1] * scales[i] / shrink as f64).round()) as usize);
+            if hi == 0 || wi == 0 {
+                return Err(PyramidError::TooSmall { width, height, min_w: p.min_ds[1], min_h: p.min_ds[0] });
+            }
+            approx_rs[i] = Some(Resampler::new(wr, hr, wi, hi));
+        }
+        self.plan = Plan { key: Some(key), scales, hw, real, source, luv_rs, becomes_base, approx_rs };
+        Ok(())
+    }
+
+    /// Computes the pyramid of an RGB image.
+    pub fn compute(&mut self, img: &RgbView, p: &PyramidParams) -> Result<(), PyramidError> {
+        let shrink = p.chns.shrink;
+        if shrink == 0 || p.n_per_oct == 0 {
+            return Err(PyramidError::BadParams("shrink and nPerOct must be positive"));
+        }
+        if p.pad[0] % shrink != 0 || p.pad[1] % shrink != 0 {
+            return Err(PyramidError::BadParams("pad must be a multiple of shrink"));
+        }
+        if let Some(l) = p.lambdas
+            && !l.iter().all(|v| v.is_finite())
+        {
+            return Err(PyramidError::BadParams("lambdas must be finite"));
+        }
+        let (width, height) = (img.width, img.height);
+        self.make_plan(height, width, p)?;
+        let n = self.plan.scales.len();
+        if self.levels.len() < n {
+            self.levels.resize_with(n, Level::default);
+        }
+        self.n_levels = n;
+
+        rgb_to_luv(img, width, height, &mut self.luv_full);
+        // Real scales.
+        let mut base_is_full = true;
+        for k in 0..self.plan.real.len() {
+            let i = self.plan.real[k];
+            let lvl_raw = &mut self.levels[i].raw;
+            match &self.plan.luv_rs[i] {
+                None => {
+                    let src = if base_is_full { &self.luv_full } else { &self.luv_base };
+                    compute_channels(src, &p.chns, &mut self.ws, lvl_raw)?;
+                }
+                Some(rs) => {
+                    let src = if base_is_full { &self.luv_full } else { &self.luv_base };
+                    rs.map(src, &mut self.luv_scaled, 1.0, &mut self.row);
+                    compute_channels(&self.luv_scaled, &p.chns, &mut self.ws, lvl_raw)?;
+                }
+            }
+            if self.plan.becomes_base[i] {
+                if self.plan.luv_rs[i].is_some() {
+                    std::mem::swap(&mut self.luv_base, &mut self.luv_scaled);
+                } else {
+                    let (w, h) = (self.luv_full.width(), self.luv_full.height());
+                    self.luv_base.reshape(w, h, 3);
+                    self.luv_base.as_mut_slice().copy_from_slice(self.luv_full.as_slice());
+                }
+                base_is_full = false;
+            }
+        }
+        // Lambdas: given by the model, or estimated from two real scales as the toolbox does.
+        let types = channel_types(p.chns.n_orients);
+        self.lambdas = match p.lambdas {
+            Some(l) => l,
+            None => {
+                let real = &self.plan.real;
+                if p.n_approx > 0 && real.len() >= 2 {
+                    let (a, b) = if real.len() > 2 { (real[1], real[2]) } else { (real[0], real[1]) };
+                    let mean = |m: &FeatureMap, c0: usize, k: usize| {
+                        let mut s = 0f64;
+                        for c in c0..c0 + k {
+                            s += m.channel(c).iter().map(|&v| v as f64).sum::<f64>();
+                        }
+                        s / (k * m.width() * m.height()) as f64
+                    };
+                    let (sa, sb) = (self.plan.scales[a], self.plan.scales[b]);
+                    let mut l = [0f32; 3];
+                    for (t, &(c0, k)) in types.iter().enumerate() {
+                        let (f0, f1) = (mean(&self.levels[a].raw, c0, k), mean(&self.levels[b].raw, c0, k));
+                        l[t] = (-(f0 / f1).log2() / (sa / sb).log2()) as f32;
+                        if !l[t].is_finite() {
+                            l[t] = 0.0;
+                        }
+                    }
+                    l
+                } else {
+                    [0.0; 3]
+                }
+            }
+        };
+        // Approximated scales.
+        for i in 0..n {
+            let Some(rs) = &self.plan.approx_rs[i] else { continue };
+            let r = self.plan.source[i];
+            let (lo, hi) = if r < i { self.levels.split_at_mut(i) } else { self.levels.split_at_mut(r) };
+            let (src, dst) = if r < i { (&lo[r].raw, &mut hi[0].raw) } else { (&hi[0].raw, &mut lo[i].raw) };
+            approximate(rs, src, self.plan.scales[r], self.plan.scales[i], self.lambdas, p.chns.n_orients, dst, &mut self.row);
+        }
+        // Smooth and pad every scale.
+        let (pt, pl) = (p.pad[0] / shrink, p.pad[1] / shrink);
+        for i in 0..n {
+            let lvl = &mut self.levels[i];
+            lvl.scale = self.plan.scales[i];
+            lvl.scale_hw = self.plan.hw[i];
+            lvl.real = self.plan.real.contains(&i);
+            lvl.source = self.plan.source[i];
+            smooth_and_pad(&lvl.raw, p.smooth, pt, pl, 3, &mut lvl.data, &mut self.tmp, &mut self.scratch);
+        }
+        Ok(())
+    }
+}
+
+/// The channel ranges `(first, count)` of the three types that share a lambda: colour,
+/// gradient magnitude, orientation histograms.
+pub fn channel_types(n_orients: usize) -> [(usize, usize); 3] {
+    [(0, 3), (3, 1), (4, n_orients)]
+}
+
+/// Approximates the channels at scale `s_to` from real channels at `s_from` (one level of
+/// `chnsPyramid`'s second loop): resample each type with gain `(s_to / s_from)^-lambda`.
+#[allow(clippy::too_many_arguments)]
+pub fn approximate(rs: &Resampler, src: &FeatureMap, s_from: f64, s_to: f64, lambdas: [f32; 3], n_orients: usize, dst: &mut FeatureMap, row: &mut Vec<f32>) {
+    let (wo, ho) = rs.out_size();
+    dst.reshape(wo, ho, src.channels());
+    for (t, &(c0, k)) in channel_types(n_orients).iter().enumerate() {
+        let ratio = ((s_to / s_from).powf(-(lambdas[t] as f64))) as f32;
+        rs.map_channels(src, c0, k, dst, c0, ratio, row);
+    }
+}
+
+/// Smooths every channel of `raw` (triangle of radius `smooth`) and pads it by `pt` cells
+/// top and bottom and `pl` left and right (`imPad`): the first `n_replicate` channels
+/// replicate their edge, the others are padded with zeros. `tmp` and `scratch` are reused.
+#[allow(clippy::too_many_arguments)]
+pub fn smooth_and_pad(raw: &FeatureMap, smooth: f32, pt: usize, pl: usize, n_replicate: usize, out: &mut FeatureMap, tmp: &mut Vec<f32>, scratch: &mut Vec<f32>) {
+    let (w, h, nc) = (raw.width(), raw.height(), raw.channels());
+    let (wp, hp) = (w + 2 * pl, h + 2 * pt);
+    out.reshape(wp, hp, nc);
+    if tmp.len() < w * h {
+        tmp.resize(w * h, 0.0);
+    }
+    for c in 0..nc {
+        conv_tri(raw.channel(c), w, h, smooth, &mut tmp[..w * h], scratch);
+        let dst = out.channel_mut(c);
+        let replicate = c < n_replicate;
+        for yp in 0..hp {
+            let drow = &mut dst[yp * wp..yp * wp + wp];
+            let inside_y = yp >= pt && yp < pt + h;
+            if !inside_y && !replicate {
+                drow.fill(0.0);
+                continue;
+            }
+            let y = (yp as isize - pt as isize).clamp(0, h as isize - 1) as usize;
+            let srow = &tmp[y * w..y * w + w];
+            drow[pl..pl + w].copy_from_slice(srow);
+            if replicate {
+                drow[..pl].fill(srow[0]);
+                drow[pl + w..].fill(srow[w - 1]);
+            } else {
+                drow[..pl].fill(0.0);
+                drow[pl + w..].fill(0.0);
+            }
+        }
+    }
+}

@@ -1,0 +1,358 @@
+//! Figures in the style of Dollar's toolbox: precision-recall, and miss rate against false positives per
+//! image on log-log axes, several named curves per figure, written as PNG or SVG.
+//!
+//! Text is drawn with DejaVu Sans embedded in the binary (registered once with plotters' `ab_glyph`
+//! backend), so no system font is needed for either format.
+//!
+//! ```no_run
+//! # fn demo(a: &placed_eval::EvalResult, b: &placed_eval::EvalResult) -> Result<(), placed_eval::EvalError> {
+//! use placed_eval::plot::{Figure, PlotCurve};
+//! let mut fig = Figure::roc("PETS09-S2L1");
+//! fig.push(PlotCurve::roc("generic", a));
+//! fig.push(PlotCurve::roc("place capacity", b).dotted());
+//! fig.save("roc.png")?;
+//! fig.save("roc.svg")?;
+//! # Ok(()) }
+//! ```
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use plotters::coord::Shift;
+use plotters::coord::combinators::BindKeyPoints;
+use plotters::element::DashedPathElement;
+use plotters::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::error::EvalError;
+use crate::metrics::EvalResult;
+
+/// Line style of a curve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LineKind {
+    /// A continuous line.
+    #[default]
+    Solid,
+    /// A dotted line (e.g. an upper bound such as a place model's capacity).
+    Dotted,
+}
+
+/// One named curve of a figure.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlotCurve {
+    /// Legend text (the constructors put the metric in it).
+    pub label: String,
+    /// `(x, y)` points in drawing order: `(fppi, miss rate)` for an ROC figure, `(recall, precision)`
+    /// for a PR figure.
+    pub points: Vec<(f64, f64)>,
+    /// Solid or dotted.
+    pub line: LineKind,
+    /// RGB colour; `None` takes the next colour of the figure's palette.
+    pub color: Option<[u8; 3]>,
+}
+
+impl PlotCurve {
+    /// A curve with the given label and points, solid, palette colour.
+    pub fn new(label: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
+        PlotCurve {
+            label: label.into(),
+            points,
+            line: LineKind::Solid,
+            color: None,
+        }
+    }
+
+    /// The miss-rate/FPPI curve of `result`, labelled `"{name} (LAMR xx.xx%)"`.
+    pub fn roc(name: &str, result: &EvalResult) -> Self {
+        PlotCurve::new(
+            format!("{name} (LAMR {:.2}%)", result.lamr * 100.0),
+            result.roc.iter().map(|p| (p.fppi, p.miss_rate)).collect(),
+        )
+    }
+
+    /// The precision-recall curve of `result`, labelled `"{name} (AP 0.xxx, F1 0.xxx)"`.
+    pub fn pr(name: &str, result: &EvalResult) -> Self {
+        PlotCurve::new(
+            format!("{name} (AP {:.3}, F1 {:.3})", result.ap, result.max_f1),
+            result.pr.iter().map(|p| (p.recall, p.precision)).collect(),
+        )
+    }
+
+    /// The same curve, dotted.
+    pub fn dotted(mut self) -> Self {
+        self.line = LineKind::Dotted;
+        self
+    }
+
+    /// The same curve, in colour `rgb`.
+    pub fn with_color(mut self, rgb: [u8; 3]) -> Self {
+        self.color = Some(rgb);
+        self
+    }
+}
+
+/// Which axes a figure has.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FigureKind {
+    /// Miss rate (log, 0.05..1) against FPPI (log, 10^-2.5..10), as `acfTest.m` draws it.
+    Roc,
+    /// Precision (0..1) against recall (0..1).
+    Pr,
+}
+
+/// A figure: axes, title and curves. Draw it with [`Figure::save`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Figure {
+    /// The axes.
+    pub kind: FigureKind,
+    /// Title drawn above the plot (empty for none).
+    pub title: String,
+    /// Size in pixels (PNG) or user units (SVG).
+    pub size: (u32, u32),
+    /// The curves, drawn and listed in the legend in this order.
+    pub curves: Vec<PlotCurve>,
+}
+
+/// Colours given to curves without one (Matlab's default line colours, then black).
+const PALETTE: [[u8; 3]; 8] = [
+    [0, 114, 189],
+    [217, 83, 25],
+    [237, 177, 32],
+    [126, 47, 142],
+    [119, 172, 48],
+    [77, 190, 238],
+    [162, 20, 47],
+    [0, 0, 0],
+];
+
+const ROC_X: (f64, f64) = (3.1e-3, 10.0);
+const ROC_Y: (f64, f64) = (0.05, 1.0);
+/// The miss-rate ticks of Dollar's figures.
+const ROC_Y_TICKS: [f64; 9] = [0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.64, 0.8, 1.0];
+
+impl Figure {
+    /// An empty miss-rate/FPPI figure.
+    pub fn roc(title: impl Into<String>) -> Self {
+        Figure {
+            kind: FigureKind::Roc,
+            title: title.into(),
+            size: (800, 600),
+            curves: Vec::new(),
+        }
+    }
+
+    /// An empty precision-recall figure.
+    pub fn pr(title: impl Into<String>) -> Self {
+        Figure {
+            kind: FigureKind::Pr,
+            title: title.into(),
+            size: (800, 600),
+            curves: Vec::new(),
+        }
+    }
+
+    /// Adds a curve.
+    pub fn push(&mut self, curve: PlotCurve) -> &mut Self {
+        self.curves.push(curve);
+        self
+    }
+
+    /// Writes the figure to `path`: PNG if it ends in `.png`, SVG if it ends in `.svg`.
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), EvalError> {
+        let path = path.as_ref();
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase);
+        match ext.as_deref() {
+            Some("png") => self.save_png(path),
+            Some("svg") => self.save_svg(path),
+            _ => Err(EvalError::Plot {
+                path: path.to_path_buf(),
+                message: "unknown format: the file name must end in .png or .svg".into(),
+            }),
+        }
+    }
+
+    /// Writes the figure as a PNG file.
+    pub fn save_png(&self, path: impl AsRef<Path>) -> Result<(), EvalError> {
+        let path = path.as_ref();
+        let err = |message: String| EvalError::Plot {
+            path: path.to_path_buf(),
+            message,
+        };
+        let (w, h) = self.size;
+        let mut buf = vec![0u8; w as usize * h as usize * 3];
+        {
+            let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+            self.draw(&root).map_err(err)?;
+            root.present().map_err(|e| err(e.to_string()))?;
+        }
+        let img = image::RgbImage::from_raw(w, h, buf)
+            .ok_or_else(|| err("bitmap buffer has the wrong size".into()))?;
+        img.save_with_format(path, image::ImageFormat::Png)
+            .map_err(|e| err(format!("cannot write PNG: {e}")))
+    }
+
+    /// The figure as an SVG document.
+    pub fn to_svg(&self) -> Result<String, String> {
+        let mut s = String::new();
+        {
+            let root = SVGBackend::with_string(&mut s, self.size).into_drawing_area();
+            self.draw(&root)?;
+            root.present().map_err(|e| e.to_string())?;
+        }
+        Ok(s)
+    }
+
+    /// Writes the figure as an SVG file.
+    pub fn save_svg(&self, path: impl AsRef<Path>) -> Result<(), EvalError> {
+        let path = path.as_ref();
+        let svg = self.to_svg().map_err(|message| EvalError::Plot {
+            path: path.to_path_buf(),
+            message,
+        })?;
+        std::fs::write(path, svg).map_err(|e| EvalError::io(path, e))
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        register_font()?;
+        let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+        root.fill(&WHITE).map_err(e)?;
+        let mut builder = ChartBuilder::on(root);
+        builder
+            .margin(16)
+            .x_label_area_size(48)
+            .y_label_area_size(64);
+        if !self.title.is_empty() {
+            builder.caption(&self.title, (FONT, 22));
+        }
+        match self.kind {
+            FigureKind::Roc => {
+                let mut chart = builder
+                    .build_cartesian_2d(
+                        (ROC_X.0..ROC_X.1).log_scale(),
+                        (ROC_Y.0..ROC_Y.1)
+                            .log_scale()
+                            .with_key_points(ROC_Y_TICKS.to_vec()),
+                    )
+                    .map_err(e)?;
+                chart
+                    .configure_mesh()
+                    .x_desc("false positives per image")
+                    .y_desc("miss rate")
+                    .x_label_formatter(&|v| tick(*v))
+                    .y_label_formatter(&|v| tick(*v))
+                    .label_style((FONT, 14))
+                    .axis_desc_style((FONT, 16))
+                    .draw()
+                    .map_err(e)?;
+                let clamp =
+                    |(x, y): (f64, f64)| (x.clamp(ROC_X.0, ROC_X.1), y.clamp(ROC_Y.0, ROC_Y.1));
+                self.draw_curves(&mut chart, clamp).map_err(e)?;
+                draw_legend(&mut chart).map_err(e)
+            }
+            FigureKind::Pr => {
+                let mut chart = builder.build_cartesian_2d(0.0..1.0, 0.0..1.0).map_err(e)?;
+                chart
+                    .configure_mesh()
+                    .x_desc("recall")
+                    .y_desc("precision")
+                    .x_label_formatter(&|v| tick(*v))
+                    .y_label_formatter(&|v| tick(*v))
+                    .label_style((FONT, 14))
+                    .axis_desc_style((FONT, 16))
+                    .draw()
+                    .map_err(e)?;
+                let clamp = |(x, y): (f64, f64)| (x.clamp(0.0, 1.0), y.clamp(0.0, 1.0));
+                self.draw_curves(&mut chart, clamp).map_err(e)?;
+                draw_legend(&mut chart).map_err(e)
+            }
+        }
+    }
+
+    fn draw_curves<'a, DB, CT>(
+        &self,
+        chart: &mut ChartContext<'a, DB, CT>,
+        clamp: impl Fn((f64, f64)) -> (f64, f64),
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>
+    where
+        DB: DrawingBackend + 'a,
+        CT: CoordTranslate<From = (f64, f64)>,
+    {
+        let mut next = 0;
+        for c in &self.curves {
+            let rgb = c.color.unwrap_or_else(|| {
+                let k = PALETTE[next % PALETTE.len()];
+                next += 1;
+                k
+            });
+            let color = RGBColor(rgb[0], rgb[1], rgb[2]);
+            let style = color.stroke_width(2);
+            let pts: Vec<(f64, f64)> = c.points.iter().copied().map(&clamp).collect();
+            match c.line {
+                LineKind::Solid => {
+                    chart
+                        .draw_series(LineSeries::new(pts, style))?
+                        .label(c.label.clone())
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+                }
+                LineKind::Dotted => {
+                    chart
+                        .draw_series(DashedLineSeries::new(pts, 2, 4, style))?
+                        .label(c.label.clone())
+                        .legend(move |(x, y)| {
+                            DashedPathElement::new(vec![(x, y), (x + 24, y)], 2, 4, style)
+                        });
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+fn draw_legend<'a, DB, CT>(
+    chart: &mut ChartContext<'a, DB, CT>,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>
+where
+    DB: DrawingBackend + 'a,
+    CT: CoordTranslate,
+{
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 15))
+        .draw()
+}
+
+/// The font family name plot text uses (registered by [`register_font`]).
+const FONT: &str = "sans-serif";
+
+/// Registers the embedded DejaVu Sans with plotters, once per process.
+fn register_font() -> Result<(), String> {
+    static DONE: OnceLock<Result<(), String>> = OnceLock::new();
+    DONE.get_or_init(|| {
+        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular())
+            .map_err(|_| "the embedded DejaVu Sans font could not be parsed".to_string())
+    })
+    .clone()
+}
+
+/// Tick label: up to 3 significant decimals, trailing zeros dropped (`0.01`, `0.5`, `1`).
+fn tick(v: f64) -> String {
+    let s = if v.abs() >= 1.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.4}")
+    };
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s.is_empty() || s == "-" {
+        "0".into()
+    } else {
+        s.to_string()
+    }
+}

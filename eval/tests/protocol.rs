@@ -1,0 +1,339 @@
+//! Small hand-checked cases: empty inputs, frames without boxes, frame ranges, malformed files, the
+//! metric formulas, and the CLI entry point.
+
+use std::path::{Path, PathBuf};
+
+use clap::Parser;
+use placed_eval::cli::{EvalArgs, run_cli};
+use placed_eval::{
+    Detection, EvalError, EvalOptions, Flag, FrameRange, FrameSelection, GtBox, evaluate,
+    read_dets, read_gt,
+};
+
+fn gt(frame: u64, x: f64, ignore: bool) -> GtBox {
+    GtBox {
+        frame,
+        x,
+        y: 0.0,
+        w: 10.0,
+        h: 20.0,
+        ignore,
+    }
+}
+
+fn dt(frame: u64, x: f64, score: f64) -> Detection {
+    Detection {
+        frame,
+        x,
+        y: 0.0,
+        w: 10.0,
+        h: 20.0,
+        score,
+    }
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn opts(frames: FrameSelection) -> EvalOptions {
+    EvalOptions { iou: 0.5, frames }
+}
+
+#[test]
+fn hand_computed_metrics() {
+    // Frame 1: two people; detections TP (.9), FP (.8), TP (.7). One frame.
+    let g = [gt(1, 0.0, false), gt(1, 100.0, false)];
+    let d = [dt(1, 101.0, 0.7), dt(1, 1.0, 0.9), dt(1, 50.0, 0.8)];
+    let r = evaluate(&g, &d, &EvalOptions::default()).unwrap();
+    assert_eq!(r.n_frames, 1);
+    let pr: Vec<(f64, f64)> = r.pr.iter().map(|p| (p.recall, p.precision)).collect();
+    assert_eq!(pr, [(0.5, 1.0), (0.5, 0.5), (1.0, 2.0 / 3.0)]);
+    let roc: Vec<(f64, f64)> = r.roc.iter().map(|p| (p.fppi, p.miss_rate)).collect();
+    assert_eq!(roc, [(0.0, 0.5), (1.0, 0.5), (1.0, 0.0)]);
+    // 11-point AP: precision of the first point with recall >= ref; no running maximum.
+    let ap = (6.0 * 1.0 + 5.0 * (2.0 / 3.0)) / 11.0;
+    assert!((r.ap - ap).abs() < 1e-15, "{} vs {ap}", r.ap);
+    assert!((r.max_f1 - 0.8).abs() < 1e-15);
+    assert_eq!(r.max_f1_score, Some(0.7));
+    // Recall 0.5 at the 8 references below 1 FPPI, recall 1 (miss 0, clamped to 1e-10) at 1 FPPI.
+    let lamr = ((8.0 * 0.5f64.ln() + 1e-10f64.ln()) / 9.0).exp();
+    assert!((r.lamr - lamr).abs() < 1e-15, "{} vs {lamr}", r.lamr);
+    assert_eq!(r.counts.dt_tp, 2);
+    assert_eq!(r.counts.dt_fp, 1);
+    assert_eq!(r.counts.gt_missed_fn, 0);
+}
+
+#[test]
+fn ignore_boxes_absorb_detections() {
+    // An ignore region covering two detections; both are dropped, not counted as false positives.
+    let big = GtBox {
+        frame: 1,
+        x: 0.0,
+        y: 0.0,
+        w: 100.0,
+        h: 100.0,
+        ignore: true,
+    };
+    let g = [big, gt(1, 200.0, false)];
+    let d = [
+        dt(1, 10.0, 0.9),
+        dt(1, 50.0, 0.8),
+        dt(1, 200.0, 0.5),
+        dt(1, 400.0, 0.4),
+    ];
+    let r = evaluate(&g, &d, &EvalOptions::default()).unwrap();
+    let flags: Vec<i8> = r.dets.iter().map(|x| x.flag.as_i8()).collect();
+    assert_eq!(flags, [-1, -1, 1, 0]);
+    assert_eq!(r.counts.dt_ignored, 2);
+    assert_eq!(r.counts.gt_ignore, 1);
+    assert_eq!(r.pr.len(), 2);
+    assert_eq!(r.gt[0].flag, Flag::Matched);
+    assert_eq!(r.gt[1].flag, Flag::Ignored);
+}
+
+#[test]
+fn empty_detections() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = read_dets(write(dir.path(), "d.csv", "frame,x,y,w,h,score\n")).unwrap();
+    assert!(d.is_empty());
+    let g = [gt(1, 0.0, false), gt(2, 0.0, false)];
+    let r = evaluate(&g, &d, &EvalOptions::default()).unwrap();
+    assert_eq!(r.n_frames, 2);
+    assert!(r.pr.is_empty() && r.roc.is_empty());
+    // compRoc's empty case: every sample 0, so LAMR 1 and AP 0.
+    assert_eq!(r.lamr, 1.0);
+    assert_eq!(r.ap, 0.0);
+    assert_eq!(r.max_f1, 0.0);
+    assert_eq!(r.max_f1_score, None);
+    assert_eq!(r.counts.gt_missed_fn, 2);
+    assert!(r.gt.iter().all(|x| x.flag == Flag::Unmatched));
+    // Both files empty.
+    let r = evaluate(&[], &[], &EvalOptions::default()).unwrap();
+    assert_eq!(r.n_frames, 0);
+    assert_eq!(r.lamr, 1.0);
+}
+
+#[test]
+fn no_positive_ground_truth() {
+    // Only an ignore box: recall is defined as 0 (the reference would divide by zero).
+    let g = [gt(1, 0.0, true)];
+    let d = [dt(1, 0.0, 0.9), dt(1, 300.0, 0.8)];
+    let r = evaluate(&g, &d, &EvalOptions::default()).unwrap();
+    assert_eq!(r.pr.len(), 1);
+    assert_eq!(r.pr[0].recall, 0.0);
+    assert_eq!(r.roc[0].miss_rate, 1.0);
+    assert_eq!(r.lamr, 1.0);
+    assert_eq!(r.ap, 0.0);
+}
+
+#[test]
+fn frames_without_boxes_and_ranges() {
+    // Boxes in frames 2, 5 and 20; frame 3 has only a false positive.
+    let g = [gt(2, 0.0, false), gt(5, 0.0, false), gt(20, 0.0, false)];
+    let d = [
+        dt(2, 0.0, 0.9),
+        dt(3, 0.0, 0.8),
+        dt(5, 0.0, 0.7),
+        dt(20, 0.0, 0.6),
+    ];
+    let present = evaluate(&g, &d, &opts(FrameSelection::Present)).unwrap();
+    assert_eq!(present.n_frames, 4);
+    let span = evaluate(&g, &d, &opts(FrameSelection::Span)).unwrap();
+    assert_eq!(span.n_frames, 19);
+
+    let range = FrameRange::new(1, 10).unwrap();
+    let r = evaluate(&g, &d, &opts(FrameSelection::Range(range))).unwrap();
+    // Every frame of the range counts; frame 20 is left out of both files.
+    assert_eq!(r.n_frames, 10);
+    assert_eq!(r.counts.gt_total, 2);
+    assert_eq!(r.counts.dt_total, 3);
+    assert!(r.gt.iter().chain(r.gt.iter()).all(|x| x.gt.frame <= 10));
+    assert!(r.dets.iter().all(|x| x.det.frame <= 10));
+    assert_eq!(r.roc.last().unwrap().fppi, 1.0 / 10.0);
+    assert_eq!(r.roc.last().unwrap().recall, 1.0);
+    // A range with no box at all.
+    let empty = FrameRange::new(100, 104).unwrap();
+    let r = evaluate(&g, &d, &opts(FrameSelection::Range(empty))).unwrap();
+    assert_eq!(
+        (r.n_frames, r.counts.gt_total, r.counts.dt_total),
+        (5, 0, 0)
+    );
+    // Rows keep pointing at the caller's slices.
+    let r = evaluate(&g, &d, &opts(FrameSelection::Present)).unwrap();
+    for x in &r.dets {
+        assert_eq!(d[x.row], x.det);
+    }
+    for x in &r.gt {
+        assert_eq!(g[x.row], x.gt);
+    }
+}
+
+#[test]
+fn frame_range_syntax() {
+    assert_eq!(
+        "398-795".parse::<FrameRange>().unwrap(),
+        FrameRange::new(398, 795).unwrap()
+    );
+    assert_eq!(" 7 - 7 ".parse::<FrameRange>().unwrap().len(), 1);
+    for bad in ["", "5", "5-", "-5", "5-3", "a-b", "1-2-3", "-1-4", "1.5-4"] {
+        assert!(
+            bad.parse::<FrameRange>().is_err(),
+            "{bad:?} should not parse"
+        );
+    }
+    assert_eq!(FrameRange::new(3, 9).unwrap().to_string(), "3-9");
+}
+
+#[test]
+fn malformed_files_name_file_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases_gt = [
+        (
+            "frame,x,y,w,h,ignore\n1,0,0,10,10,0\n2,0,0,10\n",
+            3,
+            "fields",
+        ),
+        ("frame,x,y,w,h,ignore\n\n1,0,0,10,-1,0\n", 3, "height"),
+        ("frame,x,y,w,h,ignore\n1,0,0,10,10,yes\n", 2, "number"),
+        ("frame,x,y,w,h,ignore\n1,0,0,nan,10,0\n", 2, "finite"),
+        ("frame,x,y,w,h,ignore\n1,0,0,10,10,0.5\n", 2, "0 or 1"),
+        ("frame,x,y,w,h,score\n1,0,0,10,10,0\n", 1, "header"),
+        ("", 1, "empty file"),
+    ];
+    for (i, (text, line, what)) in cases_gt.iter().enumerate() {
+        let p = write(dir.path(), &format!("gt{i}.csv"), text);
+        let e = read_gt(&p).unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            matches!(e, EvalError::Parse { line: l, .. } if l == *line),
+            "{msg}"
+        );
+        assert!(msg.contains(&format!("gt{i}.csv")), "{msg}");
+        assert!(msg.contains(&format!("line {line}")), "{msg}");
+        assert!(msg.contains(what), "{msg} (wanted {what:?})");
+    }
+    let cases_dt = [
+        ("image_id,x,y,w,h,score\n1,0,0,10,10,0.5,7\n", 2, "fields"),
+        (
+            "frame,x,y,w,h,score\n1,0,0,10,10,0.5\nx,0,0,10,10,0.5\n",
+            3,
+            "frame",
+        ),
+        ("frame,x,y,w,h,score\n1,0,0,-10,10,0.5\n", 2, "width"),
+        ("frame,x,y,w,h,score\n1,0,0,10,10,-inf\n", 2, "finite"),
+        ("frame,x,y,w,h\n", 1, "header"),
+    ];
+    for (i, (text, line, what)) in cases_dt.iter().enumerate() {
+        let p = write(dir.path(), &format!("dt{i}.csv"), text);
+        let msg = read_dets(&p).unwrap_err().to_string();
+        assert!(msg.contains(&format!("dt{i}.csv")), "{msg}");
+        assert!(msg.contains(&format!("line {line}")), "{msg}");
+        assert!(msg.contains(what), "{msg} (wanted {what:?})");
+    }
+    let missing = read_gt(dir.path().join("nope.csv"))
+        .unwrap_err()
+        .to_string();
+    assert!(missing.contains("nope.csv"), "{missing}");
+}
+
+#[test]
+fn invalid_threshold() {
+    for iou in [0.0, -0.5, 1.5, f64::NAN] {
+        let e = evaluate(
+            &[],
+            &[],
+            &EvalOptions {
+                iou,
+                frames: FrameSelection::Present,
+            },
+        );
+        assert!(matches!(e, Err(EvalError::Threshold(_))), "{iou}");
+    }
+}
+
+#[test]
+fn result_serialises_with_reference_flags() {
+    let g = [gt(1, 0.0, false)];
+    let d = [dt(1, 0.0, 0.9)];
+    let r = evaluate(&g, &d, &EvalOptions::default()).unwrap();
+    let v = serde_json::to_value(&r).unwrap();
+    assert_eq!(v["dets"][0]["match"], 1);
+    assert_eq!(v["gt"][0]["match"], 1);
+    assert_eq!(v["frames"], "present");
+    let back: placed_eval::EvalResult = serde_json::from_value(v).unwrap();
+    assert_eq!(back, r);
+}
+
+#[derive(Parser)]
+struct Cmd {
+    #[command(flatten)]
+    eval: EvalArgs,
+}
+
+#[test]
+fn cli_entry_point() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = write(
+        dir.path(),
+        "gt.csv",
+        "frame,x,y,w,h,ignore,track\n1,0,0,10,20,0,4\n3,0,0,10,20,0,4\n",
+    );
+    let d = write(
+        dir.path(),
+        "run.csv",
+        "frame,x,y,w,h,score\n1,0,0,10,20,2.5\n2,50,0,10,20,1\n",
+    );
+    let out = dir.path().join("report");
+    let args = [g.as_os_str(), d.as_os_str(), out.as_os_str()];
+    let cmd = Cmd::try_parse_from([
+        "eval".as_ref(),
+        "--gt".as_ref(),
+        args[0],
+        "--dets".as_ref(),
+        args[1],
+        "--frames".as_ref(),
+        "1-4".as_ref(),
+        "--plot".as_ref(),
+        args[2],
+        "--iou".as_ref(),
+        "0.6".as_ref(),
+    ])
+    .unwrap();
+    assert_eq!(cmd.eval.frames, FrameRange::new(1, 4));
+    let v = run_cli(&cmd.eval).unwrap();
+    assert_eq!(v["n_frames"], 4);
+    assert_eq!(v["iou"], 0.6);
+    assert_eq!(v["counts"]["dt_tp"], 1);
+    assert_eq!(v["counts"]["dt_fp"], 1);
+    assert_eq!(v["counts"]["gt_missed_fn"], 1);
+    assert_eq!(
+        v["files"].as_array().unwrap().len(),
+        placed_eval::report::REPORT_FILES.len()
+    );
+    let roc = std::fs::read_to_string(out.join("roc.csv")).unwrap();
+    assert_eq!(
+        roc,
+        "fppi,miss_rate,recall,score\n0,0.5,0.5,2.5\n0.25,0.5,0.5,1\n"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["lamr"], v["lamr"]);
+
+    // Defaults, and bad arguments.
+    let cmd = Cmd::try_parse_from(["eval", "--gt", "a.csv", "--dets", "b.csv"]).unwrap();
+    assert_eq!(
+        (cmd.eval.iou, cmd.eval.frames, &cmd.eval.plot),
+        (0.5, None, &None)
+    );
+    assert!(Cmd::try_parse_from(["eval", "--gt", "a", "--dets", "b", "--frames", "9-2"]).is_err());
+    assert!(Cmd::try_parse_from(["eval", "--gt", "a"]).is_err());
+    let bad = write(dir.path(), "bad.csv", "frame,x,y,w,h,score\n1,0,0,10,20\n");
+    let mut args = cmd.eval.clone();
+    args.gt = g;
+    args.dets = bad;
+    let e = format!("{:#}", run_cli(&args).unwrap_err());
+    assert!(e.contains("bad.csv: line 2"), "{e}");
+}

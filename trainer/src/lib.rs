@@ -1,0 +1,31 @@
+//! Training for `placed`: the models the detector scores with.
+//!
+//! # What this crate owns
+//! - [`svm`]: the linear SVM solver, LIBLINEAR's dual coordinate descent for the L2-regularised
+//!   hinge and squared-hinge losses (`-s 3`, `-s 1`) over dense `f32` features, with per-class
+//!   costs, a regularised bias feature, shrinking, LIBLINEAR's stopping rule, and warm starts
+//!   from dual variables or from a neighbouring model's weights. Checked against LIBLINEAR's
+//!   own solutions (`shared/golden/liblinear/`).
+//! - [`kernels`]: the solver's inner loops (portable and AVX2 + FMA, chosen at run time).
+//! - [`synth`]: synthetic ACF-like training sets for tests and benchmarks.
+//! - [`rng`]: the small seeded generator the solver shuffles with.
+//!
+//! Later: hard negative mining, the generic model, place definitions and the place models, bank
+//! building.
+//!
+//! # What it does not own
+//! Features (ACF channels, the pyramid, window layout: `placed-detector`), evaluation (AP, miss
+//! rate: `placed-eval`), model files (`placed-model-bank`). The solver takes a plain row-major
+//! `f32` matrix and returns plain `f32` weights; it does not know what a feature means.
+#![deny(missing_docs)]
+
+pub mod kernels;
+pub mod rng;
+pub mod svm;
+pub mod synth;
+
+pub use kernels::Kernels;
+pub use svm::{
+    Loss, Problem, SvmError, SvmModel, SvmParams, WarmStart, accuracy, balanced_class_weights,
+    primal_objective, train,
+};

@@ -1,0 +1,111 @@
+//! Helpers shared by the integration tests: finding `shared/` and reading the goldens.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+/// The project's shared directory: `$PLACED_SHARED` if set, else the first of
+/// `<crate>/../../shared` (the workspace's sibling, as laid out here) and `<crate>/../shared`
+/// that exists.
+pub fn shared_dir() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("PLACED_SHARED") {
+        let p = PathBuf::from(p);
+        return p.is_dir().then_some(p);
+    }
+    let crate_dir = Path::new(env!("CARGO_MANIFEST_DIR"));
+    [crate_dir.join("../../shared"), crate_dir.join("../shared")]
+        .into_iter()
+        .find(|p| p.is_dir())
+}
+
+/// `shared/golden/liblinear`, or `None` after printing why the caller skips.
+pub fn liblinear_golden_dir(test: &str) -> Option<PathBuf> {
+    let dir = shared_dir().map(|s| s.join("golden/liblinear"));
+    match dir {
+        Some(d) if d.join("cases.json").is_file() => Some(d),
+        _ => {
+            eprintln!(
+                "SKIP {test}: shared/golden/liblinear not found (set PLACED_SHARED to the shared dir)"
+            );
+            None
+        }
+    }
+}
+
+pub fn read_f32(path: &Path) -> Vec<f32> {
+    let b = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(b.len() % 4, 0, "{}", path.display());
+    b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+}
+
+pub fn read_f64(path: &Path) -> Vec<f64> {
+    let b = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(b.len() % 8, 0, "{}", path.display());
+    b.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect()
+}
+
+pub fn read_i8(path: &Path) -> Vec<i8> {
+    std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).into_iter().map(|v| v as i8).collect()
+}
+
+/// One golden case: the data and, per solver, LIBLINEAR's answer.
+pub struct Case {
+    pub name: String,
+    pub x: Vec<f32>,
+    pub y: Vec<i8>,
+    pub n: usize,
+    pub d: usize,
+    pub c: f64,
+    pub weight_pos: f64,
+    pub weight_neg: f64,
+    pub bias_feature: f32,
+    pub meta: serde_json::Value,
+    pub dir: PathBuf,
+}
+
+pub struct Reference {
+    pub w: Vec<f64>,
+    pub bias: f64,
+    pub eps: f64,
+    pub primal_objective: f64,
+    pub train_accuracy: f64,
+}
+
+impl Case {
+    pub fn load(dir: &Path, name: &str) -> Case {
+        let cases: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("cases.json")).unwrap()).unwrap();
+        let meta = cases[name].clone();
+        let n = meta["n"].as_u64().unwrap() as usize;
+        let d = meta["d"].as_u64().unwrap() as usize;
+        let x = read_f32(&dir.join(format!("{name}_X.f32")));
+        let y = read_i8(&dir.join(format!("{name}_y.i8")));
+        assert_eq!(x.len(), n * d);
+        assert_eq!(y.len(), n);
+        Case {
+            name: name.to_string(),
+            x,
+            y,
+            n,
+            d,
+            c: meta["C"].as_f64().unwrap(),
+            weight_pos: meta["weight_pos"].as_f64().unwrap(),
+            weight_neg: meta["weight_neg"].as_f64().unwrap(),
+            bias_feature: meta["bias_feature"].as_f64().unwrap() as f32,
+            meta,
+            dir: dir.to_path_buf(),
+        }
+    }
+
+    pub fn reference(&self, solver: &str) -> Reference {
+        let s = &self.meta["solvers"][solver];
+        let w = read_f64(&self.dir.join(format!("{}_{solver}_w.f64", self.name)));
+        assert_eq!(w.len(), self.d);
+        Reference {
+            w,
+            bias: s["bias"].as_f64().unwrap(),
+            eps: s["eps"].as_f64().unwrap(),
+            primal_objective: s["primal_objective"].as_f64().unwrap(),
+            train_accuracy: s["train_accuracy"].as_f64().unwrap(),
+        }
+    }
+}

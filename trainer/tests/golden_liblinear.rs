@@ -1,0 +1,74 @@
+//! Our solver against LIBLINEAR 2.50's own solutions (`shared/golden/liblinear/`): for both
+//! losses and both cases, a primal objective no worse than LIBLINEAR's by more than 1e-3
+//! relative, and a training accuracy at least as good.
+
+mod common;
+
+use placed_trainer::{Loss, Problem, SvmParams, WarmStart, primal_objective, train};
+
+fn solver_name(loss: Loss) -> &'static str {
+    match loss {
+        Loss::Hinge => "l1loss_dual",
+        Loss::SquaredHinge => "l2loss_dual",
+    }
+}
+
+fn check(case_name: &str, loss: Loss) {
+    let test = format!("golden {case_name} {loss:?}");
+    let Some(dir) = common::liblinear_golden_dir(&test) else { return };
+    let case = common::Case::load(&dir, case_name);
+    let reference = case.reference(solver_name(loss));
+    let problem = Problem::new(&case.x, case.n, case.d, &case.y).with_bias(case.bias_feature);
+    let (n_pos, n_neg) = problem.validate().unwrap();
+    let params = SvmParams::new(loss, case.c).balanced(n_pos, n_neg).unwrap().with_eps(reference.eps);
+    assert!((params.weight_pos - case.weight_pos).abs() < 1e-12);
+    assert!((params.weight_neg - case.weight_neg).abs() < 1e-12);
+
+    // Our objective function reproduces LIBLINEAR's reported objective from its own weights.
+    let w_ref: Vec<f32> = reference.w.iter().map(|&v| v as f32).collect();
+    let ref_obj = primal_objective(&problem, &params, &w_ref, reference.bias as f32).unwrap();
+    let rel = (ref_obj - reference.primal_objective).abs() / reference.primal_objective;
+    assert!(rel < 1e-5, "{test}: objective of LIBLINEAR's w: ours {ref_obj}, cases.json {}", reference.primal_objective);
+
+    let t = std::time::Instant::now();
+    let model = train(&problem, &params, WarmStart::Cold).unwrap();
+    let secs = t.elapsed().as_secs_f64();
+    let rel = (model.primal_objective - reference.primal_objective) / reference.primal_objective;
+    println!(
+        "{test}: primal {:.6} vs LIBLINEAR {:.6} (rel {rel:+.2e}), dual {:.6}, gap {:.2e}, acc {:.4} vs {:.4}, passes {} converged {}, bias {:.4} vs {:.4}, {:.3}s",
+        model.primal_objective,
+        reference.primal_objective,
+        model.dual_objective,
+        model.duality_gap(),
+        model.train_accuracy,
+        reference.train_accuracy,
+        model.passes,
+        model.converged,
+        model.bias,
+        reference.bias,
+        secs
+    );
+    assert!(rel <= 1e-3, "{test}: primal objective {} worse than LIBLINEAR's {} by {rel:.2e} relative", model.primal_objective, reference.primal_objective);
+    assert!(model.train_accuracy >= reference.train_accuracy, "{test}: accuracy {} < LIBLINEAR's {}", model.train_accuracy, reference.train_accuracy);
+    assert!(model.dual_objective <= model.primal_objective * (1.0 + 1e-9));
+}
+
+#[test]
+fn separable_squared_hinge() {
+    check("separable", Loss::SquaredHinge);
+}
+
+#[test]
+fn separable_hinge() {
+    check("separable", Loss::Hinge);
+}
+
+#[test]
+fn overlap_squared_hinge() {
+    check("overlap", Loss::SquaredHinge);
+}
+
+#[test]
+fn overlap_hinge() {
+    check("overlap", Loss::Hinge);
+}
