@@ -83,6 +83,15 @@ pub struct StageTimes {
     pub candidates: usize,
 }
 
+/// Keeps the higher-scoring half of `v` (unordered) and returns the lowest score kept.
+fn halve(v: &mut Vec<Detection>) -> f32 {
+    let keep = v.len() / 2;
+    let k = v.len() - keep;
+    v.select_nth_unstable_by(k, |a, b| a.score.total_cmp(&b.score));
+    v.drain(..k);
+    v.iter().map(|d| d.score).fold(f32::INFINITY, f32::min)
+}
+
 /// The engine for one stream of frames.
 #[derive(Debug, Default)]
 pub struct Detector {
@@ -138,6 +147,8 @@ impl Detector {
         let step = g.stride / g.shrink;
         let shift_x = (g.window_w - g.object_w) / 2.0 - p.pad[1] as f64;
         let shift_y = (g.window_h - g.object_h) / 2.0 - p.pad[0] as f64;
+        let cap = cfg.max_candidates.max(2);
+        let mut threshold = cfg.threshold;
         for lvl in self.pyramid.levels() {
             let view = lvl.data.view();
             let Some((ow, oh)) = output_size(&view, &model.packed) else { continue };
@@ -151,14 +162,14 @@ impl Detector {
                 let row = &self.scores[r * ow..r * ow + ow];
                 for c in (0..ow).step_by(step) {
                     let s = row[c];
-                    if s > cfg.threshold {
-                        if out.len() == cfg.max_candidates {
-                            // keep the best: replace the weakest so far (rare; bounded work)
-                            let (k, weakest) = out.iter().enumerate().fold((0, f32::INFINITY), |a, (k, d)| if d.score < a.1 { (k, d.score) } else { a });
-                            if s <= weakest {
+                    if s > threshold {
+                        if out.len() >= cap {
+                            // Full: keep the better half and raise the bar to its weakest score
+                            // (amortised O(1) per window, no allocation).
+                            threshold = halve(out);
+                            if s <= threshold {
                                 continue;
                             }
-                            out.swap_remove(k);
                         }
                         let x = ((c * g.shrink) as f64 + shift_x) / sw;
                         let y = ((r * g.shrink) as f64 + shift_y) / sh;

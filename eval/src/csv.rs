@@ -68,10 +68,13 @@ pub fn read_dets(path: impl AsRef<Path>) -> Result<Vec<Detection>, EvalError> {
 pub fn parse_gt(text: &str, path: &Path) -> Result<Vec<GtBox>, EvalError> {
     let mut out = Vec::new();
     parse_table(text, path, &GT_COLUMNS, true, |row| {
-        let ignore = match row.number(5)? {
-            v if v == 0.0 => false,
-            v if v == 1.0 => true,
-            _ => return Err(row.bad(5, "expected 0 or 1")),
+        let v = row.number(5)?;
+        let ignore = if v == 0.0 {
+            false
+        } else if v == 1.0 {
+            true
+        } else {
+            return Err(row.bad(5, "expected 0 or 1"));
         };
         let (x, y, w, h) = row.bbox()?;
         out.push(GtBox {

@@ -18,8 +18,8 @@ pub(super) struct Avx2(__m256);
 
 impl Lanes for Avx2 {
     const N: usize = 8;
-    const ROWS: usize = 4;
-    const COLS: usize = 3;
+    const ROWS: usize = 6;
+    const COLS: usize = 2;
 
     #[inline(always)]
     unsafe fn splat(x: f32) -> Self {
@@ -61,7 +61,7 @@ impl Lanes for Avx2 {
                 }
             };
         }
-        table!(1 1, 1 2, 1 3, 2 1, 2 2, 2 3, 3 1, 3 2, 3 3, 4 1, 4 2, 4 3);
+        table!(1 1, 1 2, 2 1, 2 2, 3 1, 3 2, 4 1, 4 2, 5 1, 5 2, 6 1, 6 2);
     }
 }
 

@@ -183,13 +183,14 @@ struct Block([f32; BLOCK]);
 /// A linear window model prepared once for the scoring kernels.
 ///
 /// # Packed layout
-/// The weights are stored in canonical `[c][dy][dx]` order (each `(c, dy)` row of `cells_w`
-/// weights contiguous, channel blocks of `cells_h * cells_w` back to back), starting on a 64-byte
-/// boundary and zero-padded to a whole number of 64-byte lines. That is exactly the order the
-/// tiled kernels walk: for one input row they read the rows `dy = j - r` of the band's output
-/// rows at fixed offsets of `cells_w`, one broadcast per weight. With the standard 16-cell-wide
-/// window every `(c, dy)` row is one cache line. Every weight is finite (checked by
-/// [`PackedModel::pack`]).
+/// Column-major over the window: `packed[dx * (channels * cells_h) + c * cells_h + dy] =
+/// w[c][dy][dx]`, i.e. for each window column `dx` the `channels * cells_h` terms
+/// `t = c * cells_h + dy` are contiguous, in the order the tiled kernels walk them. At one step
+/// a register tile's output rows `r = 0..R` need the terms `t - r` of one column `dx`: `R`
+/// adjacent floats, reached as compile-time offsets from a single pointer that moves by one
+/// column (`channels * cells_h` floats) per `dx`. Storage starts on a 64-byte boundary and is
+/// zero-padded to a whole number of 64-byte lines. Every weight is finite (checked by
+/// [`PackedModel::pack`]). [`PackedModel::weights`] converts back to canonical order.
 #[derive(Clone, PartialEq)]
 pub struct PackedModel {
     cells_w: usize,
@@ -228,10 +229,18 @@ impl PackedModel {
             return Err(ScoreError::NonFiniteBias(bias));
         }
         let mut storage = vec![Block([0.0; BLOCK]); len.div_ceil(BLOCK)];
-        for (block, chunk) in storage.iter_mut().zip(weights.chunks(BLOCK)) {
-            block.0[..chunk.len()].copy_from_slice(chunk);
+        let mut m = PackedModel { cells_w, cells_h, channels, bias, len, storage: Vec::new() };
+        {
+            // SAFETY: as in `as_slice`: `storage` is `16 * storage.len() >= len` contiguous,
+            // initialised `f32`s, borrowed mutably and exclusively for this block.
+            let packed = unsafe { std::slice::from_raw_parts_mut(storage.as_mut_ptr().cast::<f32>(), len) };
+            for (i, &w) in weights.iter().enumerate() {
+                let (cdy, dx) = (i / cells_w, i % cells_w);
+                packed[m.index_of(cdy, dx)] = w;
+            }
         }
-        Ok(PackedModel { cells_w, cells_h, channels, bias, len, storage })
+        m.storage = storage;
+        Ok(m)
     }
 
     /// Window width in cells.
@@ -264,18 +273,25 @@ impl PackedModel {
         std::mem::size_of::<Self>() + self.storage.len() * std::mem::size_of::<Block>()
     }
 
-    /// The weights in canonical `[c][dy][dx]` order (a copy: the packed storage is private).
+    /// The weights in canonical `[c][dy][dx]` order (a copy; the packed order differs).
     pub fn weights(&self) -> Vec<f32> {
-        self.as_slice().to_vec()
+        let packed = self.as_slice();
+        (0..self.len).map(|i| packed[self.index_of(i / self.cells_w, i % self.cells_w)]).collect()
     }
 
     /// Weight `w[c][dy][dx]`. Panics if an index is out of range.
     pub fn weight(&self, c: usize, dy: usize, dx: usize) -> f32 {
         assert!(c < self.channels && dy < self.cells_h && dx < self.cells_w, "weight index out of range");
-        self.as_slice()[(c * self.cells_h + dy) * self.cells_w + dx]
+        self.as_slice()[self.index_of(c * self.cells_h + dy, dx)]
     }
 
-    /// The packed weights, `n_weights()` of them (without the zero padding).
+    /// Index in the packed storage of term `t = c * cells_h + dy`, column `dx`.
+    #[inline]
+    fn index_of(&self, t: usize, dx: usize) -> usize {
+        dx * (self.channels * self.cells_h) + t
+    }
+
+    /// The packed weights, `n_weights()` of them (without the zero padding), `[dx][c][dy]`.
     fn as_slice(&self) -> &[f32] {
         // SAFETY: `Block` is `repr(C)` around `[f32; 16]` with size 64 and no padding, so the
         // `storage.len()` blocks are `16 * storage.len()` initialised, contiguous `f32`s, and
@@ -340,10 +356,11 @@ pub fn score_map(
 /// `(out_w, out_h)`. `candidates` is not cleared, so one vector can collect several scales.
 ///
 /// Same kernels, validation and fallback as [`score_map`], but no dense output buffer: the map
-/// is scored in bands into a 16 KiB stack buffer and filtered there, so the only memory written
-/// is the candidates (`candidates` grows, allocating, only when it runs out of capacity). It does
-/// the same arithmetic as the dense map (there is no early rejection), so it is cheaper only by
-/// the map's memory traffic and the caller's buffer.
+/// is scored in bands of rows into a 16 KiB stack buffer and filtered there, so the only memory
+/// written is the candidates (`candidates` grows, allocating, only when it runs out of
+/// capacity). It does the same arithmetic as the dense map (there is no early rejection), so it
+/// is cheaper only by the map's memory traffic and the caller's buffer. The scores are
+/// bit-identical to [`score_map`]'s at the same level.
 pub fn score_map_above(
     level: CpuLevel,
     view: &FeatureView<'_>,
@@ -352,12 +369,13 @@ pub fn score_map_above(
     candidates: &mut Vec<(u32, u32, f32)>,
 ) -> Result<(usize, usize), ScoreError> {
     const SCRATCH: usize = 4096;
-    const MAX_CHUNK_W: usize = 1024;
     // Validate the whole map first, with an output length that always passes.
     let job = Job::new(view, model, usize::MAX)?;
     let (out_w, out_h) = (job.out_w, job.out_h);
+    let first = candidates.len();
     let mut scratch = [0.0f32; SCRATCH];
-    let chunk_w = out_w.min(MAX_CHUNK_W);
+    // Bands of whole rows; only maps over 4096 positions wide are also cut into column chunks.
+    let chunk_w = out_w.min(SCRATCH);
     let band_h = (SCRATCH / chunk_w).min(out_h);
     let mut r0 = 0;
     while r0 < out_h {
@@ -366,10 +384,9 @@ pub fn score_map_above(
         while x0 < out_w {
             let cw = chunk_w.min(out_w - x0);
             // The sub-map whose window positions are rows r0..r0+bh, columns x0..x0+cw of the
-            // full score map: same strides, data starting at (r0, x0).
-            let start = r0 * view.stride + x0;
+            // full score map: same strides, data starting at feature (0, r0, x0).
             let sub = FeatureView {
-                data: &view.data[start..],
+                data: &view.data[r0 * view.stride + x0..],
                 width: cw + model.cells_w - 1,
                 height: bh + model.cells_h - 1,
                 channels: view.channels,
@@ -388,6 +405,10 @@ pub fn score_map_above(
             x0 += cw;
         }
         r0 += bh;
+    }
+    if chunk_w < out_w {
+        // Column chunks came out chunk by chunk within each band: restore row-major order.
+        candidates[first..].sort_unstable_by_key(|&(x, r, _)| (r, x));
     }
     Ok((out_w, out_h))
 }
@@ -469,6 +490,9 @@ fn run(level: CpuLevel, job: &Job<'_>, out: &mut [f32]) {
 mod tiled {
     use super::Job;
 
+    /// The tallest register tile any back end may ask for.
+    pub(crate) const MAX_ROWS: usize = 6;
+
     /// A vector of `f32` lanes: all the tiled kernel needs from an instruction set.
     ///
     /// Implementations are `Copy` wrappers around one register type. Their methods are
@@ -477,9 +501,9 @@ mod tiled {
     pub(crate) trait Lanes: Copy {
         /// Lanes per vector.
         const N: usize;
-        /// Output rows of the largest register tile (at most 4).
+        /// Output rows of the tallest register tile (at most [`MAX_ROWS`]).
         const ROWS: usize;
-        /// Vectors of output columns of the largest register tile (at most 4).
+        /// Vectors of output columns of the widest register tile.
         const COLS: usize;
 
         /// All lanes `x`.
@@ -561,22 +585,31 @@ mod tiled {
 
     /// Scores the whole map with tiles of at most `V::ROWS x V::COLS` vectors.
     ///
+    /// Rows are cut into bands of equal height (within one) of at most `min(V::ROWS, cells_h)`
+    /// rows, so that no band is much shorter than the others; columns into blocks of `V::COLS`
+    /// vectors with a narrower last block shifted left to end at `out_w`.
+    ///
     /// # Safety
     /// The CPU must support `V`'s instruction set; `g` must come from [`Geometry::new`] on a
     /// validated job whose borrows are still live; `g.out_w >= V::N`.
     #[inline(always)]
     pub(crate) unsafe fn drive<V: Lanes>(g: &Geometry) {
         let l = V::N;
-        debug_assert!(g.out_w >= l && V::ROWS <= 4 && V::COLS <= 4);
+        debug_assert!(g.out_w >= l && V::ROWS <= MAX_ROWS);
+        let max_rows = V::ROWS.min(g.ch);
+        let bands = g.out_h.div_ceil(max_rows);
+        let (base, taller) = (g.out_h / bands, g.out_h % bands);
         let mut r0 = 0;
-        while r0 < g.out_h {
-            let rows = V::ROWS.min(g.out_h - r0);
+        for band in 0..bands {
+            // `taller` bands of base + 1 rows, then base rows: 1 <= rows <= max_rows.
+            let rows = base + usize::from(band < taller);
             let mut x0 = 0;
             while x0 < g.out_w {
                 let rem = g.out_w - x0;
-                // SAFETY (all three calls): `rows` and the vector counts are in `1..=ROWS` and
-                // `1..=COLS`, rows `r0..r0 + rows` are within `out_h`, and each tile's columns
-                // `xs..xs + k * l` lie within `0..out_w` (shown at each call), as `tile` needs.
+                // SAFETY (all three calls): `rows` is in `1..=min(ROWS, cells_h)` and the vector
+                // counts in `1..=COLS`, rows `r0..r0 + rows` are within `out_h`, and each tile's
+                // columns `xs..xs + k * l` lie within `0..out_w` (shown at each call), as
+                // `tile` needs.
                 if rem >= V::COLS * l {
                     // x0 + COLS * l <= out_w.
                     unsafe { V::tile(rows, V::COLS, g, r0, x0) };
@@ -598,82 +631,145 @@ mod tiled {
             }
             r0 += rows;
         }
+        debug_assert_eq!(r0, g.out_h);
     }
 
     /// One register tile: output rows `r0..r0 + R`, columns `x0..x0 + K * N`.
     ///
+    /// The window's terms are walked as one flat sequence `t = c * cells_h + dy`, output row
+    /// `r` of the tile taking term `t - r` at step `t`. At a step, rows whose term lies in the
+    /// same channel read the same input row, so a step touches at most two input rows (this
+    /// needs `R <= cells_h`): with `t = c * cells_h + m`, rows `0..=m` read channel `c` at row
+    /// `r0 + m`, the others channel `c - 1` at row `r0 + m + cells_h`. Only the first and the
+    /// last `R - 1` steps of the whole tile have fewer than `R` rows busy, not those of every
+    /// channel, and a tile is one phase loop:
+    ///
+    /// ```text
+    /// for c in channels:
+    ///   m in 0..R-1:       c == 0: rows 0..=m on (c, m)            (the tile's start)
+    ///                      c > 0:  rows 0..=m on (c, m), rows m+1..R on (c-1, m+ch)
+    ///   m in R-1..cells_h: all rows on (c, m)                       (the steady state)
+    /// m in 0..R-1:         rows m+1..R on (channels-1, m+ch)        (the tile's end)
+    /// ```
+    ///
     /// # Safety
     /// The CPU must support `V`'s instruction set; `g` as for [`drive`];
-    /// `1 <= R <= 4`, `K >= 1`, `r0 + R <= out_h`, `x0 + K * V::N <= out_w`.
+    /// `1 <= R <= min(MAX_ROWS, cells_h)`, `K >= 1`, `r0 + R <= out_h`,
+    /// `x0 + K * V::N <= out_w`.
     #[inline(always)]
     pub(crate) unsafe fn tile<V: Lanes, const R: usize, const K: usize>(g: &Geometry, r0: usize, x0: usize) {
-        const { assert!(R >= 1 && R <= 4 && K >= 1) };
-        debug_assert!(r0 + R <= g.out_h && x0 + K * V::N <= g.out_w);
+        const { assert!(R >= 1 && R <= MAX_ROWS && K >= 1) };
+        debug_assert!(R <= g.ch && r0 + R <= g.out_h && x0 + K * V::N <= g.out_w);
+        let (ch, plane, stride) = (g.ch, g.plane, g.stride);
+        let k = Kernel { w: g.w, terms: g.channels * ch, cw: g.cw };
         // SAFETY: the caller guarantees the back end is available.
         let mut acc = [[unsafe { V::splat(g.bias) }; K]; R];
-        for c in 0..g.channels {
-            // SAFETY: c < channels, r0 < height and x0 < width, so this is an element of the
-            // (valid) view; `c * ch * cw` is the start of channel c's weights.
-            let (fc, wc) = unsafe { (g.f.add(c * g.plane + r0 * g.stride + x0), g.w.add(c * g.ch * g.cw)) };
-            for j in 0..R + g.ch - 1 {
-                // Output rows r of the band fed by input row r0 + j: 0 <= j - r < ch.
-                let lo = (j + 1).saturating_sub(g.ch);
-                let hi = (j + 1).min(R);
-                // SAFETY: r0 + j <= r0 + R - 1 + ch - 1 <= out_h - 1 + ch - 1 = height - 1.
-                let frow = unsafe { fc.add(j * g.stride) };
-                macro_rules! rows {
-                    ($($lo:literal $hi:literal),*) => {
-                        match (lo, hi) {
-                            // SAFETY: `frow` is row r0 + j of channel c at column x0, `wc` is
-                            // channel c's weights and `lo..hi` are exactly the rows with
-                            // 0 <= j - r < ch, as `step` needs; the back end is available.
-                            $(($lo, $hi) => unsafe {
-                                step::<V, R, K, $lo, $hi>(&mut acc, frow, wc, j, g.cw)
-                            },)*
-                            _ => unreachable!("row range {lo}..{hi} of a band of at most 4 rows"),
-                        }
-                    };
+        // SAFETY (every pointer below): rows r0..r0 + R - 1 + ch - 1 and columns x0..x0 + K * N
+        // - 1 + cw - 1 are inside the (valid) view for every channel, since r0 + R <= out_h =
+        // height - ch + 1 and x0 + K * N <= out_w = width - cw + 1. Row r0 + m + ch with
+        // m < R - 1 is at most r0 + R - 2 + ch.
+        let f0 = unsafe { g.f.add(r0 * stride + x0) };
+        // SAFETY (every `step` call): the input rows passed are those of the rows named (see
+        // the doc above), readable for cw - 1 + K * N elements from x0 by the bound above; each
+        // row's term t - r is in 0..terms exactly for those rows; the back end is available.
+        macro_rules! by_m {
+            ($m:expr, $fa:expr, $fb:expr, $t:expr; $($mm:literal => $a:expr, $b:expr;)*) => {
+                match $m {
+                    $($mm if $mm + 1 < R => unsafe {
+                        step::<V, R, K, { $a }, { $b }>(&mut acc, $fa, $fb, &k, $t)
+                    },)*
+                    _ => unreachable!("start or end step {} of a {R}-row tile", $m),
                 }
-                rows!(0 1, 0 2, 0 3, 0 4, 1 2, 1 3, 1 4, 2 3, 2 4, 3 4);
+            };
+        }
+        for c in 0..g.channels {
+            // SAFETY: channel c's plane at (r0, x0), see above.
+            let fc = unsafe { f0.add(c * plane) };
+            for m in 0..R - 1 {
+                // SAFETY: see above.
+                let fa = unsafe { fc.add(m * stride) };
+                let t = c * ch + m;
+                if c == 0 {
+                    by_m!(m, fa, fa, t; 0 => 1, R; 1 => 2, R; 2 => 3, R; 3 => 4, R; 4 => 5, R;);
+                } else {
+                    // SAFETY: channel c - 1 exists; its row r0 + m + ch, see above.
+                    let fb = unsafe { fc.sub(plane).add((m + ch) * stride) };
+                    by_m!(m, fa, fb, t; 0 => 1, 1; 1 => 2, 3; 2 => 3, 3; 3 => 4, 4; 4 => 5, 5;);
+                }
+            }
+            for m in R - 1..ch {
+                // SAFETY: see above (m < ch).
+                let fa = unsafe { fc.add(m * stride) };
+                unsafe { step::<V, R, K, R, R>(&mut acc, fa, fa, &k, c * ch + m) };
             }
         }
+        // SAFETY: the last channel's plane, see above.
+        let fl = unsafe { f0.add((g.channels - 1) * plane) };
+        for m in 0..R - 1 {
+            // SAFETY: row r0 + m + ch with m < R - 1, see above.
+            let fb = unsafe { fl.add((m + ch) * stride) };
+            by_m!(m, fb, fb, k.terms + m; 0 => 0, 1; 1 => 0, 2; 2 => 0, 3; 3 => 0, 4; 4 => 0, 5;);
+        }
         for (r, row) in acc.iter().enumerate() {
-            for (k, v) in row.iter().enumerate() {
-                // SAFETY: (r0 + r, x0 + k * N .. + N) is inside the out_w x out_h output.
-                unsafe { v.store(g.out.add((r0 + r) * g.out_w + x0 + k * V::N)) };
+            for (kk, v) in row.iter().enumerate() {
+                // SAFETY: (r0 + r, x0 + kk * N .. + N) is inside the out_w x out_h output.
+                unsafe { v.store(g.out.add((r0 + r) * g.out_w + x0 + kk * V::N)) };
             }
         }
     }
 
-    /// One input row's contribution to output rows `LO..HI` of a tile (all `dx`).
+    /// The packed weights (`[dx][t]`, see [`super::PackedModel`]) as the steps see them.
+    struct Kernel {
+        w: *const f32,
+        /// `channels * cells_h`: the packed stride between window columns.
+        terms: usize,
+        cw: usize,
+    }
+
+    /// One step `t` of a tile: rows `0..A` take their term `t - r` from input row `fa`, rows
+    /// `B..R` from input row `fb`, for every window column `dx`.
     ///
     /// # Safety
-    /// The CPU must support `V`'s instruction set; `frow + dx + k * N .. + N` must be readable
-    /// for `dx < cw`, `k < K`; `wc + (j - r) * cw + dx` must be readable for `r` in `LO..HI`
-    /// (`HI <= R`, `r <= j`), `dx < cw`.
+    /// The CPU must support `V`'s instruction set; `A <= B <= R`; for rows `0..A` (resp.
+    /// `B..R`) `fa` (resp. `fb`) `+ dx + k * N .. + N` must be readable for `dx < cw`, `k < K`,
+    /// and `t - r` must be in `0..terms` for `r` in those rows.
     #[inline(always)]
-    unsafe fn step<V: Lanes, const R: usize, const K: usize, const LO: usize, const HI: usize>(
+    // Index loops with compile-time bounds, not iterators: fully unrolled, they let LLVM keep
+    // every accumulator in a register (iterator adaptors here left `acc` in memory).
+    #[allow(clippy::needless_range_loop)]
+    unsafe fn step<V: Lanes, const R: usize, const K: usize, const A: usize, const B: usize>(
         acc: &mut [[V; K]; R],
-        frow: *const f32,
-        wc: *const f32,
-        j: usize,
-        cw: usize,
+        fa: *const f32,
+        fb: *const f32,
+        k: &Kernel,
+        t: usize,
     ) {
-        // Weight row dy = j - r of each output row r fed here.
-        let mut wp = [wc; R];
-        for (r, p) in wp.iter_mut().enumerate().take(HI.min(R)).skip(LO) {
-            // SAFETY: r <= j and j - r < ch for r in LO..HI (the caller's contract).
-            *p = unsafe { wc.add((j - r) * cw) };
-        }
-        for dx in 0..cw {
-            // SAFETY: frow + dx + k * N .. + N is readable (the caller's contract).
-            let v: [V; K] = std::array::from_fn(|k| unsafe { V::load(frow.add(dx + k * V::N)) });
-            for r in LO..HI.min(R) {
-                // SAFETY: wp[r] + dx is weight (c, j - r, dx); the back end is available.
-                unsafe {
-                    let b = V::broadcast(wp[r].add(dx));
-                    for k in 0..K {
-                        acc[r][k] = acc[r][k].mul_add(b, v[k]);
+        for dx in 0..k.cw {
+            // Row r's weight (term t - r, column dx) is at w + dx * terms + t - r.
+            let col = dx * k.terms + t;
+            if A > 0 {
+                // SAFETY: fa + dx + j * N .. + N is readable (the caller's contract).
+                let v: [V; K] = std::array::from_fn(|j| unsafe { V::load(fa.add(dx + j * V::N)) });
+                for r in 0..A.min(R) {
+                    // SAFETY: term t - r of column dx is a packed weight; the back end is there.
+                    unsafe {
+                        let b = V::broadcast(k.w.add(col - r));
+                        for j in 0..K {
+                            acc[r][j] = acc[r][j].mul_add(b, v[j]);
+                        }
+                    }
+                }
+            }
+            if B < R {
+                // SAFETY: fb + dx + j * N .. + N is readable (the caller's contract).
+                let v: [V; K] = std::array::from_fn(|j| unsafe { V::load(fb.add(dx + j * V::N)) });
+                for r in B..R {
+                    // SAFETY: term t - r of column dx is a packed weight; the back end is there.
+                    unsafe {
+                        let b = V::broadcast(k.w.add(col - r));
+                        for j in 0..K {
+                            acc[r][j] = acc[r][j].mul_add(b, v[j]);
+                        }
                     }
                 }
             }
@@ -683,16 +779,16 @@ mod tiled {
     #[cfg(test)]
     pub(crate) mod emulated {
         //! Portable `Lanes` implementations, so the tiled driver's tiling and tails are tested
-        //! with NEON's shape (4 lanes, 4 x 4 tiles) and AVX2's (8 lanes, 4 x 3) on any machine.
+        //! with NEON's shape and AVX2's on any machine.
         use super::{Geometry, Lanes, tile};
 
-        /// `N` lanes of plain `f32` with `f32::mul_add`, tiles of up to `4 x C` vectors.
+        /// `N` lanes of plain `f32` with `f32::mul_add`, tiles of up to `R x C` vectors.
         #[derive(Clone, Copy)]
-        pub(crate) struct Emu<const N: usize, const C: usize>([f32; N]);
+        pub(crate) struct Emu<const N: usize, const R: usize, const C: usize>([f32; N]);
 
-        impl<const N: usize, const C: usize> Lanes for Emu<N, C> {
+        impl<const N: usize, const R: usize, const C: usize> Lanes for Emu<N, R, C> {
             const N: usize = N;
-            const ROWS: usize = 4;
+            const ROWS: usize = R;
             const COLS: usize = C;
             unsafe fn splat(x: f32) -> Self {
                 Emu([x; N])
@@ -719,17 +815,19 @@ mod tiled {
                     ($($r:literal $k:literal),*) => {
                         match (rows, cols) {
                             // SAFETY: forwarded from the caller.
-                            $(($r, $k) if $k <= C => unsafe { tile::<Self, $r, $k>(g, r0, x0) },)*
+                            $(($r, $k) if $r <= R && $k <= C => unsafe { tile::<Self, $r, $k>(g, r0, x0) },)*
                             _ => unreachable!("tile {rows} x {cols}"),
                         }
                     };
                 }
-                table!(1 1, 1 2, 1 3, 1 4, 2 1, 2 2, 2 3, 2 4, 3 1, 3 2, 3 3, 3 4, 4 1, 4 2, 4 3, 4 4);
+                table!(
+                    1 1, 1 2, 1 3, 1 4, 2 1, 2 2, 2 3, 2 4, 3 1, 3 2, 3 3, 3 4,
+                    4 1, 4 2, 4 3, 4 4, 5 1, 5 2, 5 3, 5 4, 6 1, 6 2, 6 3, 6 4
+                );
             }
         }
     }
 }
-
 
 #[cfg(test)]
 mod tests {
@@ -895,8 +993,9 @@ mod tests {
         for level in CpuLevel::all() {
             assert_close(&format!("{level} vs scalar"), &dense(level, view, m), &reference, &mag, ow);
         }
-        assert_close("emulated 4 lanes, 4x4 tiles", &emulated::<Emu<4, 4>>(view, m), &reference, &mag, ow);
-        assert_close("emulated 8 lanes, 4x3 tiles", &emulated::<Emu<8, 3>>(view, m), &reference, &mag, ow);
+        assert_close("emulated NEON shape", &emulated::<Emu<4, 4, 4>>(view, m), &reference, &mag, ow);
+        assert_close("emulated AVX2 shape", &emulated::<Emu<8, 6, 2>>(view, m), &reference, &mag, ow);
+        assert_close("emulated 8 lanes, 3 x 3", &emulated::<Emu<8, 3, 3>>(view, m), &reference, &mag, ow);
     }
 
     fn standard_model(seed: u64) -> PackedModel {
@@ -1081,10 +1180,10 @@ mod tests {
     #[test]
     fn score_map_above_matches_dense() {
         // Out widths across the scratch banding (151 wide: 27-row bands) and the column
-        // chunking (> 1024 wide).
+        // chunking (> 4096 wide).
         let cases = [
             (standard_model(4), Map::random(166, 128, 10, 2, 0, 0, true, 4)),
-            (random_model(1, 1, 1, 5), Map::random(2100, 5, 1, 3, 1, 0, false, 5)),
+            (random_model(2, 1, 1, 5), Map::random(5000, 3, 1, 3, 1, 0, false, 5)),
             (random_model(3, 2, 2, 6), Map::random(7, 3, 2, 0, 0, 0, false, 6)),
         ];
         for (m, map) in &cases {

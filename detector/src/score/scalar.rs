@@ -12,7 +12,7 @@ use super::Job;
 pub(super) fn score(job: &Job<'_>, out: &mut [f32]) {
     let (view, model) = (&job.view, job.model);
     let (cw, ch) = (model.cells_w, model.cells_h);
-    let weights = model.as_slice();
+    let packed = model.as_slice();
     let out_w = job.out_w;
     for (r, orow) in out[..out_w * job.out_h].chunks_exact_mut(out_w).enumerate() {
         orow.fill(model.bias);
@@ -20,8 +20,8 @@ pub(super) fn score(job: &Job<'_>, out: &mut [f32]) {
             for dy in 0..ch {
                 let start = c * view.plane + (r + dy) * view.stride;
                 let frow = &view.data[start..start + view.width];
-                let wrow = &weights[(c * ch + dy) * cw..][..cw];
-                for (dx, &w) in wrow.iter().enumerate() {
+                for dx in 0..cw {
+                    let w = packed[model.index_of(c * ch + dy, dx)];
                     for (o, &f) in orow.iter_mut().zip(&frow[dx..dx + out_w]) {
                         *o += w * f;
                     }

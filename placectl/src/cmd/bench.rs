@@ -1,0 +1,334 @@
+//! `placectl bench …`: benchmarks that print ratios against a baseline measured in the same run.
+//!
+//! `bench detect` times the engine stage by stage on one thread (channels, pyramid, dense
+//! scoring at every scale, NMS, the whole frame), the scoring kernel's throughput against the
+//! core's FMA peak (a plain FMA loop, measured in the same run), the SIMD scorer against the
+//! scalar one, and, as a peer, OpenCV's HOG people detector on the same frames.
+
+use crate::cmd::detect::{cpu_level, load_model};
+use crate::frames::{FrameRanges, list_frames};
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+use placed_detector::CpuLevel;
+use placed_detector::chns::{ChnsWorkspace, chns_compute};
+use placed_detector::detect::{Detector, DetectorConfig, Model};
+use placed_detector::features::FeatureMap;
+use placed_detector::image::RgbImage;
+use placed_detector::nms::{Detection, nms_maxg};
+use placed_detector::params::{ChnsParams, ModelGeometry};
+use placed_detector::pyramid::Pyramid;
+use placed_detector::score::{PackedModel, output_size, peak::measure_fma_peak, score_map, scorer_flops};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+/// Arguments of `placectl bench`.
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    #[command(subcommand)]
+    what: BenchWhat,
+}
+
+#[derive(Subcommand, Debug)]
+enum BenchWhat {
+    /// The detector engine, stage by stage, against the FMA peak, the scalar scorer and OpenCV HOG.
+    Detect(DetectBench),
+}
+
+/// Arguments of `placectl bench detect`.
+#[derive(Args, Debug)]
+pub struct DetectBench {
+    /// Frame sizes of the built-in synthetic frames (ignored with --images).
+    #[arg(long, default_value = "640x480,768x576", value_delimiter = ',')]
+    sizes: Vec<String>,
+    /// Real images to time instead (a file or directory); e.g. PETS frames.
+    #[arg(long)]
+    images: Option<PathBuf>,
+    /// Frames of --images to use, e.g. `398-405`.
+    #[arg(long)]
+    frames: Option<FrameRanges>,
+    /// Model file; default a fixed pseudo-random 64x128 model (timing does not depend on the
+    /// weights except through the number of windows above threshold).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Timed repetitions per frame (after one warm-up).
+    #[arg(long, default_value_t = 10)]
+    iters: usize,
+    /// Smallest person height for the pyramid (pixels); 100 = no upsampling for a 64x128 model.
+    #[arg(long, default_value_t = 100.0)]
+    min_height: f64,
+    /// Detection threshold (default -1 with --model, as `placectl detect`; 3.0 for the built-in
+    /// timing model, which keeps about as many windows as a trained model does).
+    #[arg(long, allow_hyphen_values = true)]
+    threshold: Option<f32>,
+    /// Scorer instruction set for the fast path (default: best).
+    #[arg(long)]
+    cpu: Option<String>,
+    /// OpenCV HOG peer: `auto` (install opencv-python-headless<5 with pip if missing), `skip`,
+    /// or `require`.
+    #[arg(long, default_value = "auto")]
+    hog: String,
+    /// Upscale factor for the HOG peer (PETS people need 1.6 to be seen by a 64x128 HOG window).
+    #[arg(long, default_value_t = 1.0)]
+    hog_upscale: f64,
+    /// Also write the results as JSON here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+/// Runs a benchmark.
+pub fn run(a: &BenchArgs) -> Result<()> {
+    match &a.what {
+        BenchWhat::Detect(d) => bench_detect(d),
+    }
+}
+
+/// Median and minimum of repeated timings.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+struct Stat {
+    median_ms: f64,
+    min_ms: f64,
+}
+
+fn stat(mut v: Vec<Duration>) -> Stat {
+    v.sort();
+    let ms = |d: Duration| d.as_secs_f64() * 1e3;
+    Stat { median_ms: ms(v[v.len() / 2]), min_ms: ms(v[0]) }
+}
+
+fn time<F: FnMut()>(iters: usize, mut f: F) -> Stat {
+    f();
+    stat((0..iters.max(1)).map(|_| {
+        let t = Instant::now();
+        f();
+        t.elapsed()
+    }).collect())
+}
+
+/// A fixed pseudo-random model of the toolbox's INRIA geometry (for timing only).
+pub fn timing_model() -> Model {
+    let g = ModelGeometry::inria();
+    let n = g.cells_w() * g.cells_h() * 10;
+    let mut rng = crate::synth::Rng::new(42);
+    let w: Vec<f32> = (0..n).map(|_| rng.range(-0.05, 0.05)).collect();
+    Model { geometry: g.clone(), lambdas: [0.0, 0.1105, 0.1083], packed: PackedModel::pack(g.cells_w(), g.cells_h(), 10, &w, -0.2).unwrap() }
+}
+
+#[derive(Debug, serde::Serialize)]
+struct FrameResult {
+    name: String,
+    width: usize,
+    height: usize,
+    scales: usize,
+    channels_ms: Stat,
+    pyramid_ms: Stat,
+    score_ms: Stat,
+    score_scalar_ms: Stat,
+    nms_ms: Stat,
+    candidates: usize,
+    whole_ms: Stat,
+    detections: usize,
+    kernel_gflops: f64,
+    hog_ms: Option<f64>,
+    hog_detections: Option<usize>,
+}
+
+fn bench_frame(name: &str, img: &RgbImage, model: &Model, cfg: &DetectorConfig, iters: usize) -> Result<FrameResult> {
+    let view = img.view();
+    let p = cfg.pyramid_for(model);
+    let mut ws = ChnsWorkspace::new();
+    let mut chns = FeatureMap::new();
+    let channels_ms = time(iters, || chns_compute(&view, &ChnsParams::default(), &mut ws, &mut chns).unwrap());
+    let mut pyr = Pyramid::new();
+    let pyramid_ms = time(iters, || pyr.compute(&view, &p).unwrap());
+    let mut scores = Vec::new();
+    let mut flops = 0.0;
+    let score_all = |level: CpuLevel, scores: &mut Vec<f32>| {
+        let mut f = 0.0;
+        for lvl in pyr.levels() {
+            let v = lvl.data.view();
+            if let Some((w, h)) = output_size(&v, &model.packed) {
+                if scores.len() < w * h {
+                    scores.resize(w * h, 0.0);
+                }
+                score_map(level, &v, &model.packed, &mut scores[..w * h]).unwrap();
+                f += scorer_flops(w, h, &model.packed);
+            }
+        }
+        f
+    };
+    let score_ms = time(iters, || flops = score_all(cfg.cpu, &mut scores));
+    let score_scalar_ms = time(iters.div_ceil(3), || {
+        score_all(CpuLevel::Scalar, &mut scores);
+    });
+    let mut det = Detector::new();
+    let mut out: Vec<Detection> = Vec::new();
+    let whole_ms = time(iters, || {
+        det.detect(&view, model, cfg, &mut out).unwrap();
+    });
+    // NMS alone on the frame's candidates (re-run on a copy each time).
+    let mut cands = Vec::new();
+    let t = det.detect(&view, model, &DetectorConfig { nms_overlap: f32::INFINITY, ..cfg.clone() }, &mut cands)?;
+    let mut work = Vec::with_capacity(cands.len());
+    let mut keep = Vec::new();
+    let nms_ms = time(iters, || {
+        work.clear();
+        work.extend_from_slice(&cands);
+        nms_maxg(&mut work, cfg.nms_overlap, &mut keep);
+    });
+    Ok(FrameResult {
+        name: name.to_string(),
+        width: img.width,
+        height: img.height,
+        scales: pyr.levels().len(),
+        channels_ms,
+        pyramid_ms,
+        score_ms,
+        score_scalar_ms,
+        nms_ms,
+        candidates: t.candidates,
+        whole_ms,
+        detections: out.len(),
+        kernel_gflops: flops / (score_ms.median_ms * 1e-3) / 1e9,
+        hog_ms: None,
+        hog_detections: None,
+    })
+}
+
+fn python_has_cv2() -> bool {
+    Command::new("python3").args(["-c", "import cv2; assert cv2.__version__.split('.')[0] == '4'"]).output().map(|o| o.status.success()).unwrap_or(false)
+}
+
+fn ensure_hog(mode: &str) -> Result<bool> {
+    match mode {
+        "skip" => return Ok(false),
+        "auto" | "require" => {}
+        m => anyhow::bail!("--hog must be auto, skip or require, not {m:?}"),
+    }
+    if python_has_cv2() {
+        return Ok(true);
+    }
+    eprintln!("bench: OpenCV 4 not importable; installing opencv-python-headless<5 with pip (the HOG peer)...");
+    let ok = Command::new("python3")
+        .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "opencv-python-headless>=4,<5"])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    if ok && python_has_cv2() {
+        return Ok(true);
+    }
+    anyhow::ensure!(mode != "require", "the OpenCV HOG peer is required but opencv-python-headless 4.x could not be installed");
+    eprintln!("bench: SKIPPED the OpenCV HOG peer: opencv-python-headless 4.x could not be installed");
+    Ok(false)
+}
+
+fn run_hog(paths: &[PathBuf], upscale: f64) -> Result<Vec<(f64, usize)>> {
+    let script = std::env::temp_dir().join(format!("placed-hog-peer-{}.py", std::process::id()));
+    std::fs::write(&script, include_str!("../../assets/hog_peer.py"))?;
+    let mut cmd = Command::new("python3");
+    cmd.arg(&script).arg(upscale.to_string()).args(paths).env("OMP_NUM_THREADS", "1");
+    let out = cmd.output().context("running the HOG peer")?;
+    let _ = std::fs::remove_file(&script);
+    anyhow::ensure!(out.status.success(), "HOG peer failed: {}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).context("HOG peer output")?;
+    let frames = v["frames"].as_array().context("HOG peer output has no frames")?;
+    Ok(frames.iter().map(|f| (f["ms"].as_f64().unwrap_or(f64::NAN), f["boxes"].as_array().map_or(0, |b| b.len()))).collect())
+}
+
+fn parse_size(s: &str) -> Result<(usize, usize)> {
+    let (w, h) = s.split_once('x').with_context(|| format!("size {s:?} is not WxH"))?;
+    let (w, h): (usize, usize) = (w.trim().parse()?, h.trim().parse()?);
+    anyhow::ensure!(w >= 64 && h >= 128 && w <= 8192 && h <= 8192, "size {s} out of range");
+    Ok((w, h))
+}
+
+fn bench_detect(a: &DetectBench) -> Result<()> {
+    let model = match &a.model {
+        Some(p) => load_model(p)?,
+        None => timing_model(),
+    };
+    let threshold = a.threshold.unwrap_or(if a.model.is_some() { -1.0 } else { 3.0 });
+    let cfg = DetectorConfig { threshold, min_height: a.min_height, cpu: cpu_level(a.cpu.as_deref())?, ..DetectorConfig::default() };
+    let tmp = std::env::temp_dir().join(format!("placed-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp)?;
+    let mut inputs: Vec<(String, RgbImage, PathBuf)> = Vec::new();
+    if let Some(dir) = &a.images {
+        for f in list_frames(dir, a.frames.as_ref())? {
+            let img = RgbImage::open(&f.path)?;
+            inputs.push((f.path.file_name().unwrap().to_string_lossy().into_owned(), img, f.path.clone()));
+        }
+    } else {
+        for (k, s) in a.sizes.iter().enumerate() {
+            let (w, h) = parse_size(s)?;
+            let (img, _) = crate::synth::frame(w, h, 1000 + k as u64, 4);
+            let path = tmp.join(format!("synthetic-{w}x{h}.png"));
+            write_png(&path, &img)?;
+            inputs.push((format!("synthetic {w}x{h}"), img, path));
+        }
+    }
+    let peak = measure_fma_peak(cfg.cpu, 0.3);
+    let hog = ensure_hog(&a.hog)?;
+    let mut results = Vec::new();
+    for (name, img, path) in &inputs {
+        let mut r = bench_frame(name, img, &model, &cfg, a.iters)?;
+        if hog {
+            let h = run_hog(std::slice::from_ref(path), a.hog_upscale)?;
+            r.hog_ms = h.first().map(|x| x.0);
+            r.hog_detections = h.first().map(|x| x.1);
+        }
+        results.push(r);
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    print_report(&results, &peak, &cfg, a);
+    if let Some(p) = &a.json {
+        let v = serde_json::json!({
+            "cpu_level": cfg.cpu.to_string(),
+            "fma_peak_gflops": peak.gflops(),
+            "threads": 1,
+            "frames": results,
+        });
+        std::fs::write(p, serde_json::to_string_pretty(&v)?)?;
+    }
+    Ok(())
+}
+
+fn write_png(path: &Path, img: &RgbImage) -> Result<()> {
+    let buf = image::RgbImage::from_raw(img.width as u32, img.height as u32, img.data.clone()).context("image buffer")?;
+    buf.save(path).with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+fn print_report(rs: &[FrameResult], peak: &placed_detector::score::peak::PeakResult, cfg: &DetectorConfig, a: &DetectBench) {
+    println!("placectl bench detect: one thread, scorer {} , {} timed runs per frame (median, min in brackets)", cfg.cpu, a.iters);
+    println!("FMA peak measured in this run: {:.1} GFLOP/s ({} lanes)", peak.gflops(), peak.lanes);
+    println!();
+    println!("| frame | scales | channels ms | pyramid ms | scoring ms | scalar scoring ms | SIMD/scalar | kernel GFLOP/s (of peak) | NMS ms (cands) | whole frame ms | OpenCV HOG ms | HOG / ours |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for r in rs {
+        let hog = r.hog_ms.map_or("skipped".into(), |h| format!("{h:.1}"));
+        let ratio = r.hog_ms.map_or("-".into(), |h| format!("{:.1}x", h / r.whole_ms.median_ms));
+        println!(
+            "| {} {}x{} | {} | {:.2} ({:.2}) | {:.2} ({:.2}) | {:.2} ({:.2}) | {:.1} | {:.1}x | {:.1} ({:.0}%) | {:.2} ({}) | {:.2} ({:.2}) | {} | {} |",
+            r.name,
+            r.width,
+            r.height,
+            r.scales,
+            r.channels_ms.median_ms,
+            r.channels_ms.min_ms,
+            r.pyramid_ms.median_ms,
+            r.pyramid_ms.min_ms,
+            r.score_ms.median_ms,
+            r.score_ms.min_ms,
+            r.score_scalar_ms.median_ms,
+            r.score_scalar_ms.median_ms / r.score_ms.median_ms,
+            r.kernel_gflops,
+            100.0 * r.kernel_gflops / peak.gflops(),
+            r.nms_ms.median_ms,
+            r.candidates,
+            r.whole_ms.median_ms,
+            r.whole_ms.min_ms,
+            hog,
+            ratio
+        );
+    }
+}

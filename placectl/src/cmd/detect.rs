@@ -1,0 +1,104 @@
+//! `placectl detect`: run a model over image files, write `frame,x,y,w,h,score`.
+
+use crate::frames::{FrameRanges, list_frames};
+use anyhow::{Context, Result};
+use clap::Args;
+use placed_detector::CpuLevel;
+use placed_detector::detect::{Detector, DetectorConfig, Model};
+use placed_detector::image::RgbImage;
+use placed_detector::nms::Detection;
+use placed_model_bank::ModelFile;
+use rayon::prelude::*;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Arguments of `placectl detect`.
+#[derive(Args, Debug)]
+pub struct DetectArgs {
+    /// Model file (`.model`).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// An image file or a directory of PNG/JPEG images.
+    #[arg(long)]
+    pub images: PathBuf,
+    /// Output CSV (`frame,x,y,w,h,score` with a header line).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Only these frames (numbers from the file names), e.g. `398-795`.
+    #[arg(long)]
+    pub frames: Option<FrameRanges>,
+    /// Smallest person height to find, pixels (upsamples the pyramid as needed).
+    #[arg(long, default_value_t = 50.0)]
+    pub min_height: f64,
+    /// Keep windows scoring above this before NMS.
+    #[arg(long, default_value_t = -1.0, allow_hyphen_values = true)]
+    pub threshold: f32,
+    /// NMS overlap threshold (intersection over the smaller box).
+    #[arg(long, default_value_t = 0.65)]
+    pub nms: f32,
+    /// Scorer instruction set: scalar, avx2 or neon (default: the best this CPU has).
+    #[arg(long)]
+    pub cpu: Option<String>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// Parses `--cpu`, refusing levels this CPU lacks.
+pub fn cpu_level(s: Option<&str>) -> Result<CpuLevel> {
+    match s {
+        None => Ok(CpuLevel::detect()),
+        Some(s) => {
+            let l = CpuLevel::parse(s).with_context(|| format!("unknown --cpu {s:?} (scalar, avx2, neon)"))?;
+            anyhow::ensure!(l.is_supported(), "this CPU cannot run {l}");
+            Ok(l)
+        }
+    }
+}
+
+/// Loads a model file into the engine's form.
+pub fn load_model(path: &Path) -> Result<Model> {
+    let m = ModelFile::read(path).with_context(|| format!("reading model {}", path.display()))?;
+    Ok(m.to_model()?)
+}
+
+/// Writes detections as CSV.
+pub fn write_dets(path: &Path, rows: &[(u64, Vec<Detection>)]) -> Result<()> {
+    let mut s = String::from("frame,x,y,w,h,score\n");
+    for (f, dets) in rows {
+        for d in dets {
+            s.push_str(&format!("{f},{:.2},{:.2},{:.2},{:.2},{:.5}\n", d.x, d.y, d.w, d.h, d.score));
+        }
+    }
+    placed_model_bank::atomic::write_atomic(path, s.as_bytes()).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Runs the command.
+pub fn run(a: &DetectArgs) -> Result<()> {
+    let model = load_model(&a.model)?;
+    let cfg = DetectorConfig { threshold: a.threshold, nms_overlap: a.nms, min_height: a.min_height, cpu: cpu_level(a.cpu.as_deref())?, ..DetectorConfig::default() };
+    anyhow::ensure!(a.min_height.is_finite() && a.min_height > 0.0, "--min-height must be positive");
+    let frames = list_frames(&a.images, a.frames.as_ref())?;
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(a.threads.unwrap_or(0)).build()?;
+    let bar = indicatif::ProgressBar::new(frames.len() as u64);
+    bar.set_style(indicatif::ProgressStyle::with_template("{prefix} {bar:40} {pos}/{len} frames, {per_sec}, eta {eta}").unwrap());
+    bar.set_prefix("detect");
+    let results: Vec<Result<(u64, Vec<Detection>)>> = pool.install(|| {
+        frames
+            .par_iter()
+            .map_init(Detector::new, |det, f| {
+                let img = RgbImage::open(&f.path)?;
+                let mut out = Vec::new();
+                det.detect(&img.view(), &model, &cfg, &mut out).with_context(|| format!("detecting in {}", f.path.display()))?;
+                bar.inc(1);
+                Ok((f.frame, out))
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    let rows: Vec<(u64, Vec<Detection>)> = results.into_iter().collect::<Result<_>>()?;
+    write_dets(&a.out, &rows)?;
+    let n: usize = rows.iter().map(|r| r.1.len()).sum();
+    let _ = writeln!(std::io::stderr(), "{} frames, {n} detections -> {}", rows.len(), a.out.display());
+    Ok(())
+}

@@ -1,0 +1,52 @@
+//! `placectl`: the command-line tool of `placed`. Parsing, dispatch and reporting only; the work
+//! lives in the library crates.
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+mod cmd;
+mod frames;
+mod synth;
+
+/// placed: place-dependent pedestrian detection for robots on fixed routes.
+#[derive(Parser, Debug)]
+#[command(name = "placectl", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Detect people in images with a model; writes frame,x,y,w,h,score CSV.
+    Detect(cmd::detect::DetectArgs),
+    /// Evaluate detections against ground truth (Dollar's protocol): JSON on stdout.
+    Eval(placed_eval::cli::EvalArgs),
+    /// Inspect a model file.
+    Model(cmd::model::ModelArgs),
+    /// Benchmarks that print ratios against a baseline run in the same process.
+    Bench(cmd::bench::BenchArgs),
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Detect(a) => cmd::detect::run(&a),
+        Command::Eval(a) => placed_eval::cli::run_and_print(&a),
+        Command::Model(a) => cmd::model::run(&a),
+        Command::Bench(a) => cmd::bench::run(&a),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            if e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)) {
+                return ExitCode::SUCCESS;
+            }
+            eprintln!("placectl: error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
