@@ -18,6 +18,7 @@
 //!
 //! Planes here are tight (`stride == width`), row-major.
 
+use crate::cpu::CpuLevel;
 use crate::features::FeatureMap;
 use crate::image::RgbView;
 use crate::params::ChnsParams;
@@ -86,11 +87,39 @@ fn luv_tables() -> &'static LuvTables {
 /// RGB to LUV for the top-left `width x height` pixels of `img`, into three planes of `out`
 /// (reshaped to `width x height x 3`).
 pub fn rgb_to_luv(img: &RgbView, width: usize, height: usize, out: &mut FeatureMap) {
+    rgb_to_luv_at(CpuLevel::detect(), img, width, height, out)
+}
+
+/// [`rgb_to_luv`] compiled for a given instruction set (the same code, vectorised by the
+/// compiler for that level; results are bit-identical across levels).
+pub fn rgb_to_luv_at(level: CpuLevel, img: &RgbView, width: usize, height: usize, out: &mut FeatureMap) {
     assert!(width <= img.width && height <= img.height, "crop larger than image");
     out.reshape(width, height, 3);
+    rgb_to_luv_dispatch(level, img, width, height, out.as_mut_slice())
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn rgb_to_luv_avx2(img: &RgbView, width: usize, height: usize, data: &mut [f32]) {
+    rgb_to_luv_impl(img, width, height, data)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn rgb_to_luv_dispatch(level: CpuLevel, img: &RgbView, width: usize, height: usize, data: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if level == CpuLevel::Avx2Fma && level.is_supported() {
+        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+        return unsafe { rgb_to_luv_avx2(img, width, height, data) };
+    }
+    let _ = level;
+    rgb_to_luv_impl(img, width, height, data)
+}
+
+#[inline(always)]
+fn rgb_to_luv_impl(img: &RgbView, width: usize, height: usize, data: &mut [f32]) {
     let t = luv_tables();
     let plane = width * height;
-    let data = out.as_mut_slice();
     let (l_out, rest) = data.split_at_mut(plane);
     let (u_out, v_out) = rest.split_at_mut(plane);
     let (c13un, c13vn) = (13.0 * t.un, 13.0 * t.vn);
@@ -129,6 +158,34 @@ pub fn reflect(i: isize, n: usize) -> usize {
 /// `[1 .. r+1 .. 1] / (r+1)^2` with `r` rounded down to an integer. `r == 0` copies.
 /// `scratch` grows as needed and is reused across calls.
 pub fn conv_tri(src: &[f32], w: usize, h: usize, r: f32, dst: &mut [f32], scratch: &mut Vec<f32>) {
+    conv_tri_dispatch(CpuLevel::detect(), src, w, h, r, dst, scratch)
+}
+
+/// [`conv_tri`] compiled for a given instruction set (bit-identical results).
+pub fn conv_tri_at(level: CpuLevel, src: &[f32], w: usize, h: usize, r: f32, dst: &mut [f32], scratch: &mut Vec<f32>) {
+    conv_tri_dispatch(level, src, w, h, r, dst, scratch)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn conv_tri_avx2(src: &[f32], w: usize, h: usize, r: f32, dst: &mut [f32], scratch: &mut Vec<f32>) {
+    conv_tri_impl(src, w, h, r, dst, scratch)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn conv_tri_dispatch(level: CpuLevel, src: &[f32], w: usize, h: usize, r: f32, dst: &mut [f32], scratch: &mut Vec<f32>) {
+    #[cfg(target_arch = "x86_64")]
+    if level == CpuLevel::Avx2Fma && level.is_supported() {
+        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+        return unsafe { conv_tri_avx2(src, w, h, r, dst, scratch) };
+    }
+    let _ = level;
+    conv_tri_impl(src, w, h, r, dst, scratch)
+}
+
+#[inline(always)]
+fn conv_tri_impl(src: &[f32], w: usize, h: usize, r: f32, dst: &mut [f32], scratch: &mut Vec<f32>) {
     let n = w * h;
     assert!(src.len() >= n && dst.len() >= n);
     if n == 0 {
@@ -181,8 +238,10 @@ pub fn conv_tri(src: &[f32], w: usize, h: usize, r: f32, dst: &mut [f32], scratc
                 tmp[x] += wk * row[x];
             }
         }
-        for (i, p) in pad.iter_mut().enumerate() {
-            *p = tmp[reflect(i as isize - r as isize, w)];
+        pad[r..r + w].copy_from_slice(tmp);
+        for i in 0..r {
+            pad[i] = tmp[reflect(i as isize - r as isize, w)];
+            pad[r + w + i] = tmp[reflect((w + i) as isize, w)];
         }
         let out = &mut dst[y * w..y * w + w];
         out.fill(0.0);
@@ -232,26 +291,52 @@ fn acos_table() -> &'static [f32] {
 
 /// Gradient magnitude and orientation (`gradientMag` with `channel = 0`, `full = 0`, before
 /// normalisation) of a tight multi-channel image (`chans` planes of `w x h`, `w, h >= 2`): at
-/// each pixel the channel with the largest squared gradient wins. `scratch` holds 3 rows.
-pub fn gradient_mag(
-    img: &[f32],
-    w: usize,
-    h: usize,
-    chans: usize,
-    mag: &mut [f32],
-    ori: &mut [f32],
-    scratch: &mut Vec<f32>,
-) {
+/// each pixel the channel with the largest squared gradient wins. `scratch` holds 5 rows.
+///
+/// The loops are branch-free over the interior so that the compiler vectorises them; only the
+/// table lookup of the orientation is scalar.
+pub fn gradient_mag(img: &[f32], w: usize, h: usize, chans: usize, mag: &mut [f32], ori: &mut [f32], scratch: &mut Vec<f32>) {
+    gradient_mag_dispatch(CpuLevel::detect(), img, w, h, chans, mag, ori, scratch)
+}
+
+/// [`gradient_mag`] compiled for a given instruction set (bit-identical results).
+#[allow(clippy::too_many_arguments)]
+pub fn gradient_mag_at(level: CpuLevel, img: &[f32], w: usize, h: usize, chans: usize, mag: &mut [f32], ori: &mut [f32], scratch: &mut Vec<f32>) {
+    gradient_mag_dispatch(level, img, w, h, chans, mag, ori, scratch)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn gradient_mag_avx2(img: &[f32], w: usize, h: usize, chans: usize, mag: &mut [f32], ori: &mut [f32], scratch: &mut Vec<f32>) {
+    gradient_mag_impl(img, w, h, chans, mag, ori, scratch)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn gradient_mag_dispatch(level: CpuLevel, img: &[f32], w: usize, h: usize, chans: usize, mag: &mut [f32], ori: &mut [f32], scratch: &mut Vec<f32>) {
+    #[cfg(target_arch = "x86_64")]
+    if level == CpuLevel::Avx2Fma && level.is_supported() {
+        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+        return unsafe { gradient_mag_avx2(img, w, h, chans, mag, ori, scratch) };
+    }
+    let _ = level;
+    gradient_mag_impl(img, w, h, chans, mag, ori, scratch)
+}
+
+#[inline(always)]
+fn gradient_mag_impl(img: &[f32], w: usize, h: usize, chans: usize, mag: &mut [f32], ori: &mut [f32], scratch: &mut Vec<f32>) {
     let n = w * h;
     assert!(w >= 2 && h >= 2 && img.len() >= n * chans && mag.len() >= n && ori.len() >= n);
-    if scratch.len() < 3 * w {
-        scratch.resize(3 * w, 0.0);
+    if scratch.len() < 5 * w {
+        scratch.resize(5 * w, 0.0);
     }
     let (bm2, rest) = scratch.split_at_mut(w);
-    let (bgx, bgy) = rest.split_at_mut(w);
-    let bgy = &mut bgy[..w];
+    let (bgx, rest) = rest.split_at_mut(w);
+    let (bgy, rest) = rest.split_at_mut(w);
+    let (gx, rest) = rest.split_at_mut(w);
+    let gy = &mut rest[..w];
     let acos = acos_table();
-    let off = (ACOS_N + ACOS_B) as i32;
+    let off = ACOS_N + ACOS_B;
     let (lo, hi) = (-(ACOS_N + ACOS_B), ACOS_N + ACOS_B - 1);
     for y in 0..h {
         let (ym, yp, ry) = if y == 0 {
@@ -265,35 +350,47 @@ pub fn gradient_mag(
             let p = &img[c * n..c * n + n];
             let row = &p[y * w..y * w + w];
             let (ra, rb) = (&p[ym * w..ym * w + w], &p[yp * w..yp * w + w]);
-            for x in 0..w {
-                let gx = if x == 0 {
-                    row[1] - row[0]
-                } else if x == w - 1 {
-                    row[w - 1] - row[w - 2]
-                } else {
-                    (row[x + 1] - row[x - 1]) * 0.5
-                };
-                let gy = (rb[x] - ra[x]) * ry;
-                let m2 = gx * gx + gy * gy;
-                if c == 0 || m2 > bm2[x] {
-                    bm2[x] = m2;
-                    bgx[x] = gx;
-                    bgy[x] = gy;
+            gx[0] = row[1] - row[0];
+            gx[w - 1] = row[w - 1] - row[w - 2];
+            for ((g, a), b) in gx[1..w - 1].iter_mut().zip(&row[..w - 2]).zip(&row[2..]) {
+                *g = (b - a) * 0.5;
+            }
+            for ((g, a), b) in gy.iter_mut().zip(ra).zip(rb) {
+                *g = (b - a) * ry;
+            }
+            if c == 0 {
+                for ((m, &a), &b) in bm2.iter_mut().zip(gx.iter()).zip(gy.iter()) {
+                    *m = a * a + b * b;
+                }
+                bgx.copy_from_slice(gx);
+                bgy.copy_from_slice(gy);
+            } else {
+                for ((((m, bx), by), &a), &b) in bm2.iter_mut().zip(bgx.iter_mut()).zip(bgy.iter_mut()).zip(gx.iter()).zip(gy.iter()) {
+                    let m2 = a * a + b * b;
+                    let take = m2 > *m;
+                    *m = if take { m2 } else { *m };
+                    *bx = if take { a } else { *bx };
+                    *by = if take { b } else { *by };
                 }
             }
         }
         let mrow = &mut mag[y * w..y * w + w];
         let orow = &mut ori[y * w..y * w + w];
-        for x in 0..w {
-            let m = bm2[x].sqrt();
+        // Table indices into `gx` (as bit patterns of i32), vectorised.
+        for ((((mo, &m2), &bx), &by), gi) in mrow.iter_mut().zip(bm2.iter()).zip(bgx.iter()).zip(bgy.iter()).zip(gx.iter_mut()) {
+            let m = m2.sqrt();
             let minv = (1.0 / m).min(1e10);
-            mrow[x] = m.max(1e-10);
-            let mut g = bgx[x] * minv * 10000.0;
-            if bgy[x].is_sign_negative() {
-                g = -g;
-            }
-            let i = (g as i32).clamp(lo, hi);
-            orow[x] = acos[(i + off) as usize];
+            *mo = m.max(1e-10);
+            // Flip the sign of gx/|g| when gy is negative (the toolbox XORs gy's sign bit in).
+            let g = f32::from_bits((bx * minv * 10000.0).to_bits() ^ (by.to_bits() & 0x8000_0000));
+            // max/min return the non-NaN operand, so `g` is finite and within i32 range.
+            let g = g.max(lo as f32).min(hi as f32);
+            // SAFETY: `g` is finite and in [lo, hi], representable as i32.
+            let i = unsafe { g.to_int_unchecked::<i32>() };
+            *gi = f32::from_bits((i + off) as u32);
+        }
+        for (o, i) in orow.iter_mut().zip(gx.iter()) {
+            *o = acos[i.to_bits() as usize];
         }
     }
 }
@@ -308,35 +405,91 @@ pub fn grad_mag_norm(mag: &mut [f32], smooth: &[f32], norm_const: f32) {
 /// Orientation histograms (`gradientHist` with `softBin = 0`): for each `bin x bin` cell of the
 /// tight `w x h` planes `mag`/`ori`, `n_orients` sums of `mag / bin^2`, split linearly between
 /// the two nearest orientation bins. `out` is reshaped to `w/bin x h/bin x n_orients`.
-pub fn grad_hist(mag: &[f32], ori: &[f32], w: usize, h: usize, bin: usize, n_orients: usize, out: &mut FeatureMap) {
+/// `scratch` holds 3 rows.
+#[allow(clippy::too_many_arguments)]
+pub fn grad_hist(mag: &[f32], ori: &[f32], w: usize, h: usize, bin: usize, n_orients: usize, out: &mut FeatureMap, scratch: &mut Vec<f32>) {
+    grad_hist_at(CpuLevel::detect(), mag, ori, w, h, bin, n_orients, out, scratch)
+}
+
+/// [`grad_hist`] compiled for a given instruction set (bit-identical results).
+#[allow(clippy::too_many_arguments)]
+pub fn grad_hist_at(level: CpuLevel, mag: &[f32], ori: &[f32], w: usize, h: usize, bin: usize, n_orients: usize, out: &mut FeatureMap, scratch: &mut Vec<f32>) {
     let (wb, hb) = (w / bin, h / bin);
     out.reshape(wb, hb, n_orients);
     out.as_mut_slice().fill(0.0);
+    grad_hist_dispatch(level, mag, ori, w, h, bin, n_orients, out.as_mut_slice(), scratch)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn grad_hist_avx2(mag: &[f32], ori: &[f32], w: usize, h: usize, bin: usize, n_orients: usize, hist: &mut [f32], scratch: &mut Vec<f32>) {
+    grad_hist_impl(mag, ori, w, h, bin, n_orients, hist, scratch)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn grad_hist_dispatch(level: CpuLevel, mag: &[f32], ori: &[f32], w: usize, h: usize, bin: usize, n_orients: usize, hist: &mut [f32], scratch: &mut Vec<f32>) {
+    #[cfg(target_arch = "x86_64")]
+    if level == CpuLevel::Avx2Fma && level.is_supported() {
+        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+        return unsafe { grad_hist_avx2(mag, ori, w, h, bin, n_orients, hist, scratch) };
+    }
+    let _ = level;
+    grad_hist_impl(mag, ori, w, h, bin, n_orients, hist, scratch)
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn grad_hist_impl(mag: &[f32], ori: &[f32], w: usize, h: usize, bin: usize, n_orients: usize, hist: &mut [f32], scratch: &mut Vec<f32>) {
+    let (wb, hb) = (w / bin, h / bin);
     let (w0, h0) = (wb * bin, hb * bin);
     let o_mult = n_orients as f32 / std::f32::consts::PI;
     let norm = 1.0 / bin as f32 / bin as f32;
     let plane = wb * hb;
-    let hist = out.as_mut_slice();
+    let no = n_orients;
+    if scratch.len() < (3 + no) * w0 {
+        scratch.resize((3 + no) * w0, 0.0);
+    }
+    let (bins, rest) = scratch.split_at_mut(w0);
+    let (m0s, rest) = rest.split_at_mut(w0);
+    let (m1s, acc) = rest.split_at_mut(w0);
+    let acc = &mut acc[..no * w0];
+    acc.fill(0.0);
+    let nf = no as f32;
     for y in 0..h0 {
-        let yb = y / bin;
         let (mrow, orow) = (&mag[y * w..y * w + w0], &ori[y * w..y * w + w0]);
-        for x in 0..w0 {
-            let o = orow[x] * o_mult;
-            let mut o0 = o as usize;
-            let od = o - o0 as f32;
-            if o0 >= n_orients {
-                o0 = 0;
-            }
-            let mut o1 = o0 + 1;
-            if o1 == n_orients {
-                o1 = 0;
-            }
-            let m = mrow[x] * norm;
+        // Quantise the row (vectorised): lower bin as a float, and the two weights.
+        for ((((b, m0), m1o), &or), &mr) in bins.iter_mut().zip(m0s.iter_mut()).zip(m1s.iter_mut()).zip(orow).zip(mrow) {
+            // max/min return the non-NaN operand: `o` is finite, in [0, n_orients].
+            let o = (or * o_mult).max(0.0).min(nf);
+            // SAFETY: `o` is in [0, n_orients], representable as i32.
+            let o0 = unsafe { o.to_int_unchecked::<i32>() } as f32;
+            let od = o - o0;
+            let m = mr * norm;
             let m1 = od * m;
-            let m0 = m - m1;
-            let cell = yb * wb + x / bin;
-            hist[o0 * plane + cell] += m0;
-            hist[o1 * plane + cell] += m1;
+            *b = if o0 >= nf { 0.0 } else { o0 };
+            *m0 = m - m1;
+            *m1o = m1;
+        }
+        // Each orientation's share of every pixel, summed down the cell's rows (dense and
+        // vectorised instead of a scatter): bin k takes m0 where o0 == k, m1 where o0 == k-1.
+        for k in 0..no {
+            let (kf, kp) = (k as f32, ((k + no - 1) % no) as f32);
+            let a = &mut acc[k * w0..(k + 1) * w0];
+            for (((a, &b), &m0), &m1) in a.iter_mut().zip(bins.iter()).zip(m0s.iter()).zip(m1s.iter()) {
+                *a += if b == kf { m0 } else { 0.0 } + if b == kp { m1 } else { 0.0 };
+            }
+        }
+        if y % bin == bin - 1 {
+            let yb = y / bin;
+            for k in 0..no {
+                let a = &mut acc[k * w0..(k + 1) * w0];
+                let hrow = &mut hist[k * plane + yb * wb..k * plane + yb * wb + wb];
+                for (hv, cell) in hrow.iter_mut().zip(a.chunks_exact(bin)) {
+                    *hv = cell.iter().sum();
+                }
+                a.fill(0.0);
+            }
         }
     }
 }
@@ -448,6 +601,16 @@ impl Resampler {
     /// Resamples one tight plane `src` (`wa x ha`) into `dst` (`wb x hb`), multiplying by `norm`.
     /// `row` is scratch of at least `wa` floats.
     pub fn plane(&self, src: &[f32], dst: &mut [f32], norm: f32, row: &mut [f32]) {
+        self.plane_at(CpuLevel::detect(), src, dst, norm, row)
+    }
+
+    /// [`Resampler::plane`] compiled for a given instruction set (bit-identical results).
+    pub fn plane_at(&self, level: CpuLevel, src: &[f32], dst: &mut [f32], norm: f32, row: &mut [f32]) {
+        resample_dispatch(level, self, src, dst, norm, row)
+    }
+
+    #[inline(always)]
+    fn plane_impl(&self, src: &[f32], dst: &mut [f32], norm: f32, row: &mut [f32]) {
         let (wa, wb) = (self.wa, self.wb);
         assert!(src.len() >= wa * self.ha && dst.len() >= wb * self.hb && row.len() >= wa);
         // The toolbox divides the gain by (1 + 1e-6) so that sums of exactly-1 weights stay
@@ -509,6 +672,30 @@ impl Resampler {
             self.plane(src.channel(c0 + c), dst.channel_mut(d0 + c), norm, row);
         }
     }
+}
+
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn resample_avx2(rs: &Resampler, src: &[f32], dst: &mut [f32], norm: f32, row: &mut [f32]) {
+    resample_impl(rs, src, dst, norm, row)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn resample_dispatch(level: CpuLevel, rs: &Resampler, src: &[f32], dst: &mut [f32], norm: f32, row: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if level == CpuLevel::Avx2Fma && level.is_supported() {
+        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+        return unsafe { resample_avx2(rs, src, dst, norm, row) };
+    }
+    let _ = level;
+    resample_impl(rs, src, dst, norm, row)
+}
+
+#[inline(always)]
+fn resample_impl(rs: &Resampler, src: &[f32], dst: &mut [f32], norm: f32, row: &mut [f32]) {
+    rs.plane_impl(src, dst, norm, row)
 }
 
 // ---------------------------------------------------------------- all channels
@@ -600,7 +787,7 @@ pub fn compute_channels(luv: &FeatureMap, p: &ChnsParams, ws: &mut ChnsWorkspace
         grad_mag_norm(&mut ws.mag[..n], &ws.mag_s[..n], p.norm_const);
     }
     // 3. histograms at cell resolution
-    grad_hist(&ws.mag[..n], &ws.ori[..n], w, h, p.shrink, p.n_orients, &mut ws.hist);
+    grad_hist(&ws.mag[..n], &ws.ori[..n], w, h, p.shrink, p.n_orients, &mut ws.hist, &mut ws.scratch);
     // 4. shrink colour and magnitude, assemble
     out.reshape(wc, hc, 4 + p.n_orients);
     if !ws.shrink_rs.is_for(w, h, wc, hc) {

@@ -230,7 +230,7 @@ fn histograms_and_resampling_match_tightly_on_reference_inputs() {
             }
         }
         let mut hist = FeatureMap::new();
-        chns::grad_hist(&m, &o, w, h, 4, 6, &mut hist);
+        chns::grad_hist(&m, &o, w, h, 4, 6, &mut hist, &mut Vec::new());
         compare(&format!("{name} hist (ref input)"), &hist, 0, &g("gradhist_shrink4"), 0, 6, 1e-5, false);
         let rs = Resampler::new(w, h, w / 4, h / 4);
         let mut small = FeatureMap::zeros(w / 4, h / 4, 1);

@@ -487,8 +487,9 @@ pub struct SvmModel {
     pub train_accuracy: f64,
     /// Samples with `a_i > 0`.
     pub support_vectors: usize,
-    /// The factor the warm start was scaled by (see the module doc); 1 for a cold start.
-    pub warm_scale: f64,
+    /// The factors `(t_pos, t_neg)` the warm start's positive and negative dual variables were
+    /// scaled by (see the module doc); `(1, 1)` for a cold start.
+    pub warm_scale: [f64; 2],
 }
 
 impl SvmModel {
@@ -643,21 +644,15 @@ pub fn train(
         }
     }
 
-    // w = sum_i a_i y_i x_i, the invariant every update relies on.
+    // w = sum_i a_i y_i x_i, the invariant every update relies on, built with the start's
+    // per-class scaling.
     let mut w64 = vec![0f64; d];
     let mut w32 = vec![0f32; d];
     let mut wb = 0f64;
-    for i in 0..n {
-        if alpha[i] > 0.0 {
-            let delta = alpha[i] * sign(y[i]);
-            k.axpy(delta, problem.row(i), &mut w64, &mut w32);
-            wb += delta * b;
-        }
-    }
-    let warm_scale = if matches!(warm, WarmStart::Cold) || std::env::var_os("SVM_NOSCALE").is_some() {
-        1.0
+    let warm_scale = if matches!(warm, WarmStart::Cold) {
+        [1.0, 1.0]
     } else {
-        scale_start(&mut alpha, &mut w64, &mut w32, &mut wb, y, &diag, &upper)
+        scale_start(problem, k, &mut alpha, &mut w64, &mut w32, &mut wb, &diag, &upper)
     };
 
     let exact_dot = std::env::var_os("SVM_EXACT_DOT").is_some();
@@ -756,45 +751,99 @@ pub fn train(
     })
 }
 
-/// Scales a warm start by the `t` maximising the dual along `t a`, capped to the box; returns `t`.
+/// Scales the warm start's positive and negative dual variables by the `(t_pos, t_neg) >= 0`
+/// that maximise the dual, capped to the box; rebuilds `w` accordingly; returns the factors.
+///
+/// With `w_+ = sum_{y_i = +1} a_i x_i` and `w_- = sum_{y_i = -1} a_i x_i` (bias feature
+/// included), `w = t_pos w_+ - t_neg w_-`, and the dual is the concave quadratic
+/// `t.l - 0.5 t' H t` with `l = (sum_+ a_i, sum_- a_i)`, `H = [[|w_+|^2 + q_+, -w_+.w_-],
+/// [-w_+.w_-, |w_-|^2 + q_-]]`, `q = sum D_ii a_i^2` per class. Its maximum over the box is the
+/// unconstrained one if feasible, else on an edge: a handful of candidates, all checked.
+#[allow(clippy::too_many_arguments)]
 fn scale_start(
+    problem: &Problem,
+    k: Kernels,
     alpha: &mut [f64],
     w64: &mut [f64],
     w32: &mut [f32],
     wb: &mut f64,
-    y: &[i8],
     diag: &[f64; 2],
     upper: &[f64; 2],
-) -> f64 {
-    let lin: f64 = alpha.iter().sum();
-    let quad = w64.iter().map(|v| v * v).sum::<f64>()
-        + *wb * *wb
-        + alpha.iter().zip(y).map(|(a, &yi)| diag[class(yi)] * a * a).sum::<f64>();
-    if lin <= 0.0 || quad <= 0.0 || !quad.is_finite() {
-        return 1.0;
+) -> [f64; 2] {
+    let (y, d, b) = (problem.y, problem.d, problem.b());
+    // Per-class sums: index 0 is the negatives, 1 the positives.
+    let mut part = [vec![0f64; d], vec![0f64; d]];
+    let mut part32 = vec![0f32; d];
+    let mut part_b = [0f64; 2];
+    let mut lin = [0f64; 2];
+    let mut q = [0f64; 2];
+    let mut cap = [f64::INFINITY; 2];
+    for i in 0..problem.n {
+        let a = alpha[i];
+        if a > 0.0 {
+            let c = class(y[i]);
+            k.axpy(a, problem.row(i), &mut part[c], &mut part32);
+            part_b[c] += a * b;
+            lin[c] += a;
+            q[c] += diag[c] * a * a;
+            cap[c] = cap[c].min(upper[c] / a);
+        }
     }
-    let cap = alpha
-        .iter()
-        .zip(y)
-        .filter(|&(&a, _)| a > 0.0)
-        .map(|(&a, &yi)| upper[class(yi)] / a)
-        .fold(f64::INFINITY, f64::min);
-    let t = (lin / quad).min(cap);
-    if t == 1.0 {
-        return 1.0;
+    let sq = |u: &[f64], ub: f64| u.iter().map(|v| v * v).sum::<f64>() + ub * ub;
+    let h11 = sq(&part[1], part_b[1]) + q[1];
+    let h00 = sq(&part[0], part_b[0]) + q[0];
+    let h01 = -(part[0].iter().zip(&part[1]).map(|(u, v)| u * v).sum::<f64>() + part_b[0] * part_b[1]);
+    // t = (t_neg, t_pos); dual(t) = l.t - 0.5 t'Ht.
+    let dual = |t: [f64; 2]| {
+        lin[0] * t[0] + lin[1] * t[1]
+            - 0.5 * (h00 * t[0] * t[0] + 2.0 * h01 * t[0] * t[1] + h11 * t[1] * t[1])
+    };
+    // Best t_j in [0, cap_j] with the other fixed.
+    let line = |j: usize, other: f64| {
+        let (hjj, l) = if j == 0 { (h00, lin[0] - h01 * other) } else { (h11, lin[1] - h01 * other) };
+        if hjj > 0.0 { (l / hjj).clamp(0.0, cap[j]) } else if l > 0.0 { cap[j] } else { 0.0 }
+    };
+    let mut candidates = vec![[1.0, 1.0], [0.0, 0.0]];
+    let det = h00 * h11 - h01 * h01;
+    if det > 0.0 {
+        let t0 = (lin[0] * h11 - lin[1] * h01) / det;
+        let t1 = (lin[1] * h00 - lin[0] * h01) / det;
+        if (0.0..=cap[0]).contains(&t0) && (0.0..=cap[1]).contains(&t1) {
+            candidates.push([t0, t1]);
+        }
+    }
+    for edge in [0.0, cap[0]] {
+        if edge.is_finite() {
+            candidates.push([edge, line(1, edge)]);
+        }
+    }
+    for edge in [0.0, cap[1]] {
+        if edge.is_finite() {
+            candidates.push([line(0, edge), edge]);
+        }
+    }
+    let mut best = [1.0, 1.0];
+    let mut best_val = dual(best);
+    for t in candidates {
+        let v = dual(t);
+        if v.is_finite() && v > best_val {
+            best = t;
+            best_val = v;
+        }
     }
     for (a, &yi) in alpha.iter_mut().zip(y) {
-        let u = upper[class(yi)];
-        // At the cap, the variables that hit it must sit exactly on the bound.
-        *a = (*a * t).min(u);
+        let c = class(yi);
+        let u = upper[c];
+        *a = (*a * best[c]).min(u);
+        // At the cap, the variables that reach it must sit exactly on the bound.
         if u.is_finite() && *a >= u * (1.0 - 1e-12) {
             *a = u;
         }
     }
-    for (m, v) in w64.iter_mut().zip(w32.iter_mut()) {
-        *m *= t;
-        *v = *m as f32;
+    for j in 0..d {
+        w64[j] = best[1] * part[1][j] - best[0] * part[0][j];
+        w32[j] = w64[j] as f32;
     }
-    *wb *= t;
-    t
+    *wb = best[1] * part_b[1] - best[0] * part_b[0];
+    [best[1], best[0]]
 }

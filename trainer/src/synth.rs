@@ -47,19 +47,22 @@ impl AcfLike {
     pub fn generate(&self) -> Dataset {
         let d = self.d;
         let mut t = SplitMix64::new(self.template_seed ^ 0x5EED_7E3F_1A7E_0001);
-        let scale: Vec<f32> = (0..d).map(|_| 0.05 + 0.95 * t.next_f32()).collect();
+        // Per-feature mean around 0.1, as ACF channel sums of a normalised image are.
+        let scale: Vec<f32> = (0..d).map(|_| 0.1 * (0.5 + t.next_f32())).collect();
         let template: Vec<f32> = (0..d)
             .map(|_| {
                 let u = t.next_f32();
                 if u < 0.25 {
                     1.0
                 } else if u < 0.40 {
-                    -0.6
+                    -0.5
                 } else {
                     0.0
                 }
             })
             .collect();
+        // The same class distance whatever `d`: the template's effect adds up over features.
+        let sep = self.separation * (320.0 / d.max(1) as f32).sqrt();
         let n = self.n_pos + self.n_neg;
         let mut r = SplitMix64::new(self.sample_seed);
         let mut x = Vec::with_capacity(n * d);
@@ -67,17 +70,20 @@ impl AcfLike {
         for i in 0..n {
             let pos = i < self.n_pos;
             let strength = if pos {
-                self.separation * (0.2 + 0.8 * r.next_f32())
+                sep * (0.5 + r.next_f32())
             } else if r.next_f32() < self.hard_fraction {
-                self.separation * 0.6 * r.next_f32()
+                sep * r.next_f32()
             } else {
                 0.0
             };
-            let contrast = 0.5 + r.next_f32();
+            let contrast = 0.8 + 0.4 * r.next_f32();
             for j in 0..d {
-                // Exponential(1) noise: gradient-like channels are heavy-tailed and non-negative.
-                let e = -(1.0 - r.next_f64()).ln() as f32;
-                let v = scale[j] * contrast * e * (1.0 + strength * template[j]).max(0.0);
+                // Gamma(4) / 4 noise (mean 1, coefficient of variation 0.5): non-negative,
+                // skewed, like channel sums over a cell.
+                let u = (1.0 - r.next_f64()) * (1.0 - r.next_f64()) * (1.0 - r.next_f64())
+                    * (1.0 - r.next_f64());
+                let g = (-0.25 * u.ln()) as f32;
+                let v = scale[j] * contrast * g * (1.0 + strength * template[j]).max(0.0);
                 x.push(v);
             }
             y.push(if pos { 1 } else { -1 });

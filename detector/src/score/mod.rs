@@ -694,7 +694,7 @@ mod tiled {
                 } else {
                     // SAFETY: channel c - 1 exists; its row r0 + m + ch, see above.
                     let fb = unsafe { fc.sub(plane).add((m + ch) * stride) };
-                    by_m!(m, fa, fb, t; 0 => 1, 1; 1 => 2, 3; 2 => 3, 3; 3 => 4, 4; 4 => 5, 5;);
+                    by_m!(m, fa, fb, t; 0 => 1, 1; 1 => 2, 2; 2 => 3, 3; 3 => 4, 4; 4 => 5, 5;);
                 }
             }
             for m in R - 1..ch {
