@@ -100,11 +100,17 @@ fn bench_score(c: &mut Criterion) {
     let mut out = vec![0.0f32; ow * oh];
     let mut group = c.benchmark_group("score_map");
     group.throughput(Throughput::Elements(scorer_flops(ow, oh, &model) as u64));
-    group.sample_size(20).measurement_time(Duration::from_secs(4));
+    group
+        .sample_size(20)
+        .measurement_time(Duration::from_secs(4));
     for level in CpuLevel::supported() {
-        group.bench_with_input(BenchmarkId::new(level.to_string(), format!("{w}x{h}")), &level, |b, &level| {
-            b.iter(|| score_map(level, black_box(&view), &model, &mut out).expect("valid job"))
-        });
+        group.bench_with_input(
+            BenchmarkId::new(level.to_string(), format!("{w}x{h}")),
+            &level,
+            |b, &level| {
+                b.iter(|| score_map(level, black_box(&view), &model, &mut out).expect("valid job"))
+            },
+        );
     }
     group.finish();
     report_vs_peak("after", &model);

@@ -502,6 +502,11 @@ struct AxisCoef {
     start: Vec<u32>, // per output: first tap index
     src: Vec<u32>,
     wt: Vec<f32>,
+    /// The same taps transposed to a fixed count per output (zero-weight padding), tap-major:
+    /// `fixed_src[t * nb + i]`, so that the horizontal pass is `taps` vectorisable gathers.
+    n_taps: usize,
+    fixed_src: Vec<u32>,
+    fixed_wt: Vec<f32>,
 }
 
 impl AxisCoef {
@@ -558,6 +563,18 @@ impl AxisCoef {
             }
         }
         c.start.push(c.src.len() as u32);
+        c.n_taps = (0..nb).map(|i| (c.start[i + 1] - c.start[i]) as usize).max().unwrap_or(0);
+        let mut fs = vec![0; c.n_taps * nb];
+        let mut fw = vec![0.0; c.n_taps * nb];
+        for i in 0..nb {
+            let (s, w) = c.taps(i);
+            for t in 0..c.n_taps {
+                fs[t * nb + i] = if t < s.len() { s[t] } else { s[0] };
+                fw[t * nb + i] = if t < w.len() { w[t] } else { 0.0 };
+            }
+        }
+        c.fixed_src = fs;
+        c.fixed_wt = fw;
         c
     }
 
@@ -634,13 +651,12 @@ impl Resampler {
                 }
             }
             let out = &mut dst[yb * wb..yb * wb + wb];
-            for (xb, o) in out.iter_mut().enumerate() {
-                let (xs, xw) = self.x.taps(xb);
-                let mut acc = 0f32;
-                for (&xa, &wx) in xs.iter().zip(xw) {
-                    acc += row[xa as usize] * wx;
+            out.fill(0.0);
+            for t in 0..self.x.n_taps {
+                let (xs, xw) = (&self.x.fixed_src[t * wb..(t + 1) * wb], &self.x.fixed_wt[t * wb..(t + 1) * wb]);
+                for ((o, &xa), &wx) in out.iter_mut().zip(xs).zip(xw) {
+                    *o += row[xa as usize] * wx;
                 }
-                *o = acc;
             }
         }
     }

@@ -28,24 +28,34 @@
 //! instantiates the tile shapes with its target features enabled.
 //!
 //! # The tiled algorithm
+//! Vectorised over output columns (`L` lanes), register-tiled over `R` output rows by `K`
+//! vectors of columns (AVX2: `R = 6`, `K = 2`, 8 lanes: 12 accumulators, 2 feature vectors and
+//! 1 broadcast weight of the 16 `ymm` registers; NEON: `4 x 4`, 4 lanes). The window's terms are
+//! walked as one flat sequence `t = c * cells_h + dy`; at step `t` output row `r` of the tile
+//! takes its term `t - r`, and all rows whose term lies in the same channel read the same input
+//! row, so one loaded feature vector feeds up to `R` rows:
+//!
 //! ```text
-//! for each band of R output rows r0..r0+R (R = 4; the last band may be shorter):
-//!   for each block of K vectors of output columns x0..x0+K*L (L lanes; K = 3 on AVX2):
-//!     acc[R][K] = bias                                   // R*K vector registers
-//!     for c in channels:
-//!       for j in 0..R + cells_h - 1:                      // input row r0 + j
-//!         rows r of the band that input row feeds: lo..hi, dy = j - r
-//!         for dx in 0..cells_w:
-//!           v[k] = load F(c, r0 + j, x0 + dx + k*L ..)    // K unaligned loads
-//!           for r in lo..hi:
-//!             b = broadcast w[c][j - r][dx]               // 1 broadcast load
-//!             for k: acc[r][k] += b * v[k]                // K fused multiply-adds
+//! for each band of R output rows r0.. (bands of equal height within one, R <= cells_h):
+//!   for each block of K vectors of output columns x0.. (the last block narrower, shifted):
+//!     acc[R][K] = bias
+//!     for t in 0..channels * cells_h + R - 1:     // c = t / cells_h, m = t % cells_h
+//!       rows 0..=m  (term t - r in channel c):     input row (c,   r0 + m)
+//!       rows m+1..R (term t - r in channel c - 1): input row (c-1, r0 + m + cells_h)
+//!       (rows whose term t - r is outside 0..channels * cells_h are idle)
+//!       for dx in 0..cells_w:
+//!         v[k] = load F(row, x0 + dx + k*L ..)     // K unaligned loads per input row used
+//!         for each busy row r:
+//!           b = broadcast packed[dx][t - r]        // adjacent weights, see PackedModel
+//!           for k: acc[r][k] += b * v[k]           // K fused multiply-adds
 //!     store acc
 //! ```
-//! Each loaded feature vector feeds up to `R` output rows, each broadcast weight `K` vectors, so
-//! the steady state issues `K + R` loads per `R * K` FMAs (7 per 12 on AVX2). The `lo..hi`
-//! range is a compile-time constant in every instantiation (a small `match` picks it per input
-//! row), so the accumulators stay in registers through the ramps at the top and bottom of a band.
+//!
+//! In the steady state (`m >= R - 1`, all rows on one input row) a step issues `K + R` loads per
+//! `R * K` FMAs (8 per 12 on AVX2). Which rows are busy, and on which of the two input rows, is
+//! a compile-time constant in every instantiation of the step (the tile is a loop over phases,
+//! see `tiled::tile`), so the accumulators stay in registers throughout; only the first and
+//! last `R - 1` steps of a whole tile have idle rows.
 //!
 //! Column tails: when fewer than `K * L` columns remain, the last block is narrowed to the
 //! fewest vectors that cover them and shifted left so that it ends exactly at `out_w`,
@@ -147,7 +157,9 @@ pub enum ScoreError {
         model: usize,
     },
     /// The map is narrower or shorter than the window, so there is no position to score.
-    #[error("feature map of {map_w} x {map_h} cells is smaller than the {window_w} x {window_h} window")]
+    #[error(
+        "feature map of {map_w} x {map_h} cells is smaller than the {window_w} x {window_h} window"
+    )]
     MapTooSmall {
         /// Map width in cells.
         map_w: usize,
@@ -212,15 +224,26 @@ impl PackedModel {
         bias: f32,
     ) -> Result<PackedModel, ScoreError> {
         if cells_w == 0 || cells_h == 0 || channels == 0 {
-            return Err(ScoreError::ZeroDimension { cells_w, cells_h, channels });
+            return Err(ScoreError::ZeroDimension {
+                cells_w,
+                cells_h,
+                channels,
+            });
         }
         let len = cells_w
             .checked_mul(cells_h)
             .and_then(|n| n.checked_mul(channels))
             .filter(|n| n.checked_add(BLOCK).is_some())
-            .ok_or(ScoreError::ModelTooLarge { cells_w, cells_h, channels })?;
+            .ok_or(ScoreError::ModelTooLarge {
+                cells_w,
+                cells_h,
+                channels,
+            })?;
         if weights.len() != len {
-            return Err(ScoreError::WeightCount { expected: len, got: weights.len() });
+            return Err(ScoreError::WeightCount {
+                expected: len,
+                got: weights.len(),
+            });
         }
         if let Some((index, &value)) = weights.iter().enumerate().find(|(_, w)| !w.is_finite()) {
             return Err(ScoreError::NonFiniteWeight { index, value });
@@ -229,11 +252,19 @@ impl PackedModel {
             return Err(ScoreError::NonFiniteBias(bias));
         }
         let mut storage = vec![Block([0.0; BLOCK]); len.div_ceil(BLOCK)];
-        let mut m = PackedModel { cells_w, cells_h, channels, bias, len, storage: Vec::new() };
+        let mut m = PackedModel {
+            cells_w,
+            cells_h,
+            channels,
+            bias,
+            len,
+            storage: Vec::new(),
+        };
         {
             // SAFETY: as in `as_slice`: `storage` is `16 * storage.len() >= len` contiguous,
             // initialised `f32`s, borrowed mutably and exclusively for this block.
-            let packed = unsafe { std::slice::from_raw_parts_mut(storage.as_mut_ptr().cast::<f32>(), len) };
+            let packed =
+                unsafe { std::slice::from_raw_parts_mut(storage.as_mut_ptr().cast::<f32>(), len) };
             for (i, &w) in weights.iter().enumerate() {
                 let (cdy, dx) = (i / cells_w, i % cells_w);
                 packed[m.index_of(cdy, dx)] = w;
@@ -276,12 +307,17 @@ impl PackedModel {
     /// The weights in canonical `[c][dy][dx]` order (a copy; the packed order differs).
     pub fn weights(&self) -> Vec<f32> {
         let packed = self.as_slice();
-        (0..self.len).map(|i| packed[self.index_of(i / self.cells_w, i % self.cells_w)]).collect()
+        (0..self.len)
+            .map(|i| packed[self.index_of(i / self.cells_w, i % self.cells_w)])
+            .collect()
     }
 
     /// Weight `w[c][dy][dx]`. Panics if an index is out of range.
     pub fn weight(&self, c: usize, dy: usize, dx: usize) -> f32 {
-        assert!(c < self.channels && dy < self.cells_h && dx < self.cells_w, "weight index out of range");
+        assert!(
+            c < self.channels && dy < self.cells_h && dx < self.cells_w,
+            "weight index out of range"
+        );
         self.as_slice()[self.index_of(c * self.cells_h + dy, dx)]
     }
 
@@ -327,10 +363,14 @@ pub fn pack(
 /// height - cells_h + 1)`, or `None` if the channel counts differ or the map is smaller than the
 /// window. (It does not check [`FeatureView::is_valid`]; [`score_map`] does.)
 pub fn output_size(view: &FeatureView<'_>, model: &PackedModel) -> Option<(usize, usize)> {
-    if view.channels != model.channels || view.width < model.cells_w || view.height < model.cells_h {
+    if view.channels != model.channels || view.width < model.cells_w || view.height < model.cells_h
+    {
         return None;
     }
-    Some((view.width - model.cells_w + 1, view.height - model.cells_h + 1))
+    Some((
+        view.width - model.cells_w + 1,
+        view.height - model.cells_h + 1,
+    ))
 }
 
 /// Scores every window position of `view` into `out[..out_w * out_h]` (row-major, row stride
@@ -374,8 +414,9 @@ pub fn score_map_above(
     let (out_w, out_h) = (job.out_w, job.out_h);
     let first = candidates.len();
     let mut scratch = [0.0f32; SCRATCH];
-    // Bands of whole rows; only maps over 4096 positions wide are also cut into column chunks.
-    let chunk_w = out_w.min(SCRATCH);
+    // Bands of whole rows; only maps over 4096 positions wide are also cut into column chunks,
+    // of equal widths (each over 2048 columns, so no chunk falls back to the scalar kernel).
+    let chunk_w = out_w.div_ceil(out_w.div_ceil(SCRATCH));
     let band_h = (SCRATCH / chunk_w).min(out_h);
     let mut r0 = 0;
     while r0 < out_h {
@@ -436,7 +477,11 @@ struct Job<'a> {
 }
 
 impl<'a> Job<'a> {
-    fn new(view: &FeatureView<'a>, model: &'a PackedModel, out_len: usize) -> Result<Job<'a>, ScoreError> {
+    fn new(
+        view: &FeatureView<'a>,
+        model: &'a PackedModel,
+        out_len: usize,
+    ) -> Result<Job<'a>, ScoreError> {
         if !view.is_valid() {
             return Err(ScoreError::InvalidView {
                 width: view.width,
@@ -448,7 +493,10 @@ impl<'a> Job<'a> {
             });
         }
         if view.channels != model.channels {
-            return Err(ScoreError::ChannelMismatch { map: view.channels, model: model.channels });
+            return Err(ScoreError::ChannelMismatch {
+                map: view.channels,
+                model: model.channels,
+            });
         }
         let (out_w, out_h) = output_size(view, model).ok_or(ScoreError::MapTooSmall {
             map_w: view.width,
@@ -459,9 +507,19 @@ impl<'a> Job<'a> {
         // `is_valid` bounds width * height by the slice length, so this cannot overflow.
         let needed = out_w * out_h;
         if out_len < needed {
-            return Err(ScoreError::OutputTooShort { needed, got: out_len, out_w, out_h });
+            return Err(ScoreError::OutputTooShort {
+                needed,
+                got: out_len,
+                out_w,
+                out_h,
+            });
         }
-        Ok(Job { view: *view, model, out_w, out_h })
+        Ok(Job {
+            view: *view,
+            model,
+            out_w,
+            out_h,
+        })
     }
 }
 
@@ -486,7 +544,10 @@ fn run(level: CpuLevel, job: &Job<'_>, out: &mut [f32]) {
 }
 
 /// The SIMD loop body shared by the AVX2 and NEON back ends (see the module doc).
-#[cfg_attr(not(any(target_arch = "x86_64", target_arch = "aarch64", test)), allow(dead_code))]
+#[cfg_attr(
+    not(any(target_arch = "x86_64", target_arch = "aarch64", test)),
+    allow(dead_code)
+)]
 mod tiled {
     use super::Job;
 
@@ -657,11 +718,19 @@ mod tiled {
     /// `1 <= R <= min(MAX_ROWS, cells_h)`, `K >= 1`, `r0 + R <= out_h`,
     /// `x0 + K * V::N <= out_w`.
     #[inline(always)]
-    pub(crate) unsafe fn tile<V: Lanes, const R: usize, const K: usize>(g: &Geometry, r0: usize, x0: usize) {
+    pub(crate) unsafe fn tile<V: Lanes, const R: usize, const K: usize>(
+        g: &Geometry,
+        r0: usize,
+        x0: usize,
+    ) {
         const { assert!(R >= 1 && R <= MAX_ROWS && K >= 1) };
         debug_assert!(R <= g.ch && r0 + R <= g.out_h && x0 + K * V::N <= g.out_w);
         let (ch, plane, stride) = (g.ch, g.plane, g.stride);
-        let k = Kernel { w: g.w, terms: g.channels * ch, cw: g.cw };
+        let k = Kernel {
+            w: g.w,
+            terms: g.channels * ch,
+            cw: g.cw,
+        };
         // SAFETY: the caller guarantees the back end is available.
         let mut acc = [[unsafe { V::splat(g.bias) }; K]; R];
         // SAFETY (every pointer below): rows r0..r0 + R - 1 + ch - 1 and columns x0..x0 + K * N
@@ -815,7 +884,9 @@ mod tiled {
                     ($($r:literal $k:literal),*) => {
                         match (rows, cols) {
                             // SAFETY: forwarded from the caller.
-                            $(($r, $k) if $r <= R && $k <= C => unsafe { tile::<Self, $r, $k>(g, r0, x0) },)*
+                            $(($r, $k) if $r <= R && $k <= C => unsafe {
+                                tile::<Self, $r, $k>(g, r0, x0)
+                            },)*
                             _ => unreachable!("tile {rows} x {cols}"),
                         }
                     };
@@ -901,7 +972,14 @@ mod tests {
                     }
                 }
             }
-            Map { data, width, height, channels, stride, plane }
+            Map {
+                data,
+                width,
+                height,
+                channels,
+                stride,
+                plane,
+            }
         }
 
         fn view(&self) -> FeatureView<'_> {
@@ -939,7 +1017,10 @@ mod tests {
 
     fn magnitudes(view: &FeatureView<'_>, m: &PackedModel) -> Vec<f64> {
         let (ow, oh) = output_size(view, m).unwrap();
-        (0..oh).flat_map(|r| (0..ow).map(move |x| (r, x))).map(|(r, x)| naive(view, m, r, x).1).collect()
+        (0..oh)
+            .flat_map(|r| (0..ow).map(move |x| (r, x)))
+            .map(|(r, x)| naive(view, m, r, x).1)
+            .collect()
     }
 
     fn assert_close(what: &str, got: &[f32], want: &[f32], mag: &[f64], ow: usize) {
@@ -961,7 +1042,10 @@ mod tests {
         let (ow, oh) = output_size(view, m).unwrap();
         let mut out = vec![-7.25f32; ow * oh + 9];
         assert_eq!(score_map(level, view, m, &mut out), Ok((ow, oh)));
-        assert!(out[ow * oh..].iter().all(|&v| v == -7.25), "{level} wrote past out_w * out_h");
+        assert!(
+            out[ow * oh..].iter().all(|&v| v == -7.25),
+            "{level} wrote past out_w * out_h"
+        );
         out.truncate(ow * oh);
         out
     }
@@ -988,14 +1072,40 @@ mod tests {
         let (ow, _) = output_size(view, m).unwrap();
         let mag = magnitudes(view, m);
         let reference = dense(CpuLevel::Scalar, view, m);
-        let exact: Vec<f32> = (0..reference.len()).map(|i| naive(view, m, i / ow, i % ow).0 as f32).collect();
+        let exact: Vec<f32> = (0..reference.len())
+            .map(|i| naive(view, m, i / ow, i % ow).0 as f32)
+            .collect();
         assert_close("scalar vs naive f64", &reference, &exact, &mag, ow);
         for level in CpuLevel::all() {
-            assert_close(&format!("{level} vs scalar"), &dense(level, view, m), &reference, &mag, ow);
+            assert_close(
+                &format!("{level} vs scalar"),
+                &dense(level, view, m),
+                &reference,
+                &mag,
+                ow,
+            );
         }
-        assert_close("emulated NEON shape", &emulated::<Emu<4, 4, 4>>(view, m), &reference, &mag, ow);
-        assert_close("emulated AVX2 shape", &emulated::<Emu<8, 6, 2>>(view, m), &reference, &mag, ow);
-        assert_close("emulated 8 lanes, 3 x 3", &emulated::<Emu<8, 3, 3>>(view, m), &reference, &mag, ow);
+        assert_close(
+            "emulated NEON shape",
+            &emulated::<Emu<4, 4, 4>>(view, m),
+            &reference,
+            &mag,
+            ow,
+        );
+        assert_close(
+            "emulated AVX2 shape",
+            &emulated::<Emu<8, 6, 2>>(view, m),
+            &reference,
+            &mag,
+            ow,
+        );
+        assert_close(
+            "emulated 8 lanes, 3 x 3",
+            &emulated::<Emu<8, 3, 3>>(view, m),
+            &reference,
+            &mag,
+            ow,
+        );
     }
 
     fn standard_model(seed: u64) -> PackedModel {
@@ -1011,7 +1121,8 @@ mod tests {
             pad_row in 0usize..=5, pad_plane in 0usize..=7, pad_end in 0usize..=3,
             nonneg in any::<bool>(), seed in any::<u64>(),
         ) {
-            let map = Map::random(cw + extra_w, ch + extra_h, channels, pad_row, pad_plane, pad_end, nonneg, seed);
+            let (w, h) = (cw + extra_w, ch + extra_h);
+            let map = Map::random(w, h, channels, pad_row, pad_plane, pad_end, nonneg, seed);
             check_all(&map.view(), &random_model(cw, ch, channels, seed));
         }
     }
@@ -1024,7 +1135,8 @@ mod tests {
             pad_row in 0usize..=9, pad_plane in 0usize..=33,
             nonneg in any::<bool>(), seed in any::<u64>(),
         ) {
-            let map = Map::random(16 + extra_w, 32 + extra_h, 10, pad_row, pad_plane, 0, nonneg, seed);
+            let (w, h) = (16 + extra_w, 32 + extra_h);
+            let map = Map::random(w, h, 10, pad_row, pad_plane, 0, nonneg, seed);
             check_all(&map.view(), &standard_model(seed));
         }
     }
@@ -1035,7 +1147,16 @@ mod tests {
         let m = random_model(3, 2, 2, 11);
         for ow in 1..=52 {
             for oh in 1..=9 {
-                let map = Map::random(ow + 2, oh + 1, 2, ow % 3, oh % 2, 0, ow % 2 == 0, (ow * 100 + oh) as u64);
+                let map = Map::random(
+                    ow + 2,
+                    oh + 1,
+                    2,
+                    ow % 3,
+                    oh % 2,
+                    0,
+                    ow % 2 == 0,
+                    (ow * 100 + oh) as u64,
+                );
                 check_all(&map.view(), &m);
             }
         }
@@ -1050,7 +1171,10 @@ mod tests {
                 let mut out = [0.0f32; 1];
                 assert_eq!(score_map(level, &map.view(), &m, &mut out), Ok((1, 1)));
                 let (want, mag) = naive(&map.view(), &m, 0, 0);
-                assert!((out[0] as f64 - want).abs() <= REL_TOL * mag + ABS_TOL, "{level}");
+                assert!(
+                    (out[0] as f64 - want).abs() <= REL_TOL * mag + ABS_TOL,
+                    "{level}"
+                );
             }
         }
     }
@@ -1060,12 +1184,22 @@ mod tests {
         let m = random_model(4, 6, 2, 1);
         for (w, h) in [(3, 6), (4, 5), (3, 5), (0, 0), (0, 10), (10, 0)] {
             let data = vec![1.0f32; 2 * (w * h).max(1)];
-            let view = FeatureView { data: &data, width: w, height: h, channels: 2, stride: w, plane: w * h };
+            let view = FeatureView {
+                data: &data,
+                width: w,
+                height: h,
+                channels: 2,
+                stride: w,
+                plane: w * h,
+            };
             assert_eq!(output_size(&view, &m), None);
             for level in CpuLevel::all() {
                 let mut out = vec![0.0f32; 64];
                 let err = score_map(level, &view, &m, &mut out).unwrap_err();
-                assert!(matches!(err, ScoreError::MapTooSmall { .. }), "{w}x{h}: {err}");
+                assert!(
+                    matches!(err, ScoreError::MapTooSmall { .. }),
+                    "{w}x{h}: {err}"
+                );
                 let mut cands = Vec::new();
                 assert_eq!(score_map_above(level, &view, &m, 0.0, &mut cands), Err(err));
                 assert!(cands.is_empty());
@@ -1094,7 +1228,15 @@ mod tests {
         let mut out = vec![0.0f32; 9 * 3 - 1];
         for level in CpuLevel::all() {
             let err = score_map(level, &map.view(), &m, &mut out).unwrap_err();
-            assert_eq!(err, ScoreError::OutputTooShort { needed: 27, got: 26, out_w: 9, out_h: 3 });
+            assert_eq!(
+                err,
+                ScoreError::OutputTooShort {
+                    needed: 27,
+                    got: 26,
+                    out_w: 9,
+                    out_h: 3
+                }
+            );
             assert!(err.to_string().contains("27"));
         }
         assert!(score_map(CpuLevel::Scalar, &map.view(), &m, &mut []).is_err());
@@ -1106,13 +1248,41 @@ mod tests {
         let data = vec![0.5f32; 100];
         let bad = [
             // Slice too short for the second plane.
-            FeatureView { data: &data[..60], width: 6, height: 6, channels: 2, stride: 6, plane: 36 },
+            FeatureView {
+                data: &data[..60],
+                width: 6,
+                height: 6,
+                channels: 2,
+                stride: 6,
+                plane: 36,
+            },
             // Stride shorter than a row.
-            FeatureView { data: &data, width: 6, height: 4, channels: 2, stride: 5, plane: 30 },
+            FeatureView {
+                data: &data,
+                width: 6,
+                height: 4,
+                channels: 2,
+                stride: 5,
+                plane: 30,
+            },
             // Planes overlap.
-            FeatureView { data: &data, width: 6, height: 4, channels: 2, stride: 6, plane: 20 },
+            FeatureView {
+                data: &data,
+                width: 6,
+                height: 4,
+                channels: 2,
+                stride: 6,
+                plane: 20,
+            },
             // Sizes that overflow.
-            FeatureView { data: &data, width: 6, height: 4, channels: 2, stride: 6, plane: usize::MAX },
+            FeatureView {
+                data: &data,
+                width: 6,
+                height: 4,
+                channels: 2,
+                stride: 6,
+                plane: usize::MAX,
+            },
         ];
         for view in bad {
             assert!(!view.is_valid());
@@ -1133,7 +1303,9 @@ mod tests {
         let scalar = dense(CpuLevel::Scalar, &view, &m);
         let (ow, _) = output_size(&view, &m).unwrap();
         let mag = magnitudes(&view, &m);
-        let exact: Vec<f32> = (0..scalar.len()).map(|i| naive(&view, &m, i / ow, i % ow).0 as f32).collect();
+        let exact: Vec<f32> = (0..scalar.len())
+            .map(|i| naive(&view, &m, i / ow, i % ow).0 as f32)
+            .collect();
         assert_close("scalar", &scalar, &exact, &mag, ow);
         for level in CpuLevel::all().into_iter().filter(|l| !l.is_supported()) {
             // Falls back to the scalar kernel: identical results.
@@ -1144,20 +1316,44 @@ mod tests {
     #[test]
     fn pack_checks_its_input() {
         let w = vec![0.5f32; 24];
-        assert!(matches!(PackedModel::pack(0, 4, 2, &[], 0.0), Err(ScoreError::ZeroDimension { .. })));
-        assert!(matches!(PackedModel::pack(3, 0, 2, &[], 0.0), Err(ScoreError::ZeroDimension { .. })));
-        assert!(matches!(PackedModel::pack(3, 4, 0, &[], 0.0), Err(ScoreError::ZeroDimension { .. })));
-        assert_eq!(PackedModel::pack(3, 4, 2, &w[..23], 0.0), Err(ScoreError::WeightCount { expected: 24, got: 23 }));
+        assert!(matches!(
+            PackedModel::pack(0, 4, 2, &[], 0.0),
+            Err(ScoreError::ZeroDimension { .. })
+        ));
+        assert!(matches!(
+            PackedModel::pack(3, 0, 2, &[], 0.0),
+            Err(ScoreError::ZeroDimension { .. })
+        ));
+        assert!(matches!(
+            PackedModel::pack(3, 4, 0, &[], 0.0),
+            Err(ScoreError::ZeroDimension { .. })
+        ));
+        assert_eq!(
+            PackedModel::pack(3, 4, 2, &w[..23], 0.0),
+            Err(ScoreError::WeightCount {
+                expected: 24,
+                got: 23
+            })
+        );
         assert!(matches!(
             PackedModel::pack(usize::MAX, 2, 2, &w, 0.0),
             Err(ScoreError::ModelTooLarge { .. })
         ));
         let mut bad = w.clone();
         bad[17] = f32::NAN;
-        assert!(matches!(PackedModel::pack(3, 4, 2, &bad, 0.0), Err(ScoreError::NonFiniteWeight { index: 17, .. })));
+        assert!(matches!(
+            PackedModel::pack(3, 4, 2, &bad, 0.0),
+            Err(ScoreError::NonFiniteWeight { index: 17, .. })
+        ));
         bad[17] = f32::NEG_INFINITY;
-        assert!(matches!(PackedModel::pack(3, 4, 2, &bad, 0.0), Err(ScoreError::NonFiniteWeight { index: 17, .. })));
-        assert!(matches!(PackedModel::pack(3, 4, 2, &w, f32::INFINITY), Err(ScoreError::NonFiniteBias(_))));
+        assert!(matches!(
+            PackedModel::pack(3, 4, 2, &bad, 0.0),
+            Err(ScoreError::NonFiniteWeight { index: 17, .. })
+        ));
+        assert!(matches!(
+            PackedModel::pack(3, 4, 2, &w, f32::INFINITY),
+            Err(ScoreError::NonFiniteBias(_))
+        ));
         assert!(pack(3, 4, 2, &w, 1.0).is_ok());
     }
 
@@ -1165,7 +1361,16 @@ mod tests {
     fn packed_model_round_trips_and_is_aligned() {
         let w: Vec<f32> = (0..5 * 3 * 2).map(|i| i as f32 * 0.25 - 3.0).collect();
         let m = PackedModel::pack(5, 3, 2, &w, -1.5).unwrap();
-        assert_eq!((m.cells_w(), m.cells_h(), m.channels(), m.bias(), m.n_weights()), (5, 3, 2, -1.5, 30));
+        assert_eq!(
+            (
+                m.cells_w(),
+                m.cells_h(),
+                m.channels(),
+                m.bias(),
+                m.n_weights()
+            ),
+            (5, 3, 2, -1.5, 30)
+        );
         assert_eq!(m.weights(), w);
         assert_eq!(m.weight(1, 2, 3), w[(3 + 2) * 5 + 3]);
         assert_eq!(m.as_slice().as_ptr() as usize % 64, 0);
@@ -1182,9 +1387,18 @@ mod tests {
         // Out widths across the scratch banding (151 wide: 27-row bands) and the column
         // chunking (> 4096 wide).
         let cases = [
-            (standard_model(4), Map::random(166, 128, 10, 2, 0, 0, true, 4)),
-            (random_model(2, 1, 1, 5), Map::random(5000, 3, 1, 3, 1, 0, false, 5)),
-            (random_model(3, 2, 2, 6), Map::random(7, 3, 2, 0, 0, 0, false, 6)),
+            (
+                standard_model(4),
+                Map::random(166, 128, 10, 2, 0, 0, true, 4),
+            ),
+            (
+                random_model(2, 1, 1, 5),
+                Map::random(5000, 3, 1, 3, 1, 0, false, 5),
+            ),
+            (
+                random_model(3, 2, 2, 6),
+                Map::random(7, 3, 2, 0, 0, 0, false, 6),
+            ),
         ];
         for (m, map) in &cases {
             let view = map.view();
@@ -1193,9 +1407,16 @@ mod tests {
                 let d = dense(level, &view, m);
                 let mut sorted = d.clone();
                 sorted.sort_by(f32::total_cmp);
-                for thr in [f32::NEG_INFINITY, sorted[sorted.len() / 2], sorted[sorted.len() - 1]] {
+                for thr in [
+                    f32::NEG_INFINITY,
+                    sorted[sorted.len() / 2],
+                    sorted[sorted.len() - 1],
+                ] {
                     let mut cands = vec![(9, 9, 9.0)];
-                    assert_eq!(score_map_above(level, &view, m, thr, &mut cands), Ok((ow, oh)));
+                    assert_eq!(
+                        score_map_above(level, &view, m, thr, &mut cands),
+                        Ok((ow, oh))
+                    );
                     assert_eq!(cands.remove(0), (9, 9, 9.0), "appends, does not clear");
                     let want: Vec<(u32, u32, f32)> = d
                         .iter()
@@ -1212,13 +1433,19 @@ mod tests {
 
     #[test]
     fn scorer_flops_counts_two_per_weight_and_position() {
-        assert_eq!(scorer_flops(151, 97, &standard_model(1)), 2.0 * 151.0 * 97.0 * 5120.0);
+        assert_eq!(
+            scorer_flops(151, 97, &standard_model(1)),
+            2.0 * 151.0 * 97.0 * 5120.0
+        );
     }
 
     #[test]
     fn errors_display() {
         let e = ScoreError::ChannelMismatch { map: 3, model: 10 };
-        assert_eq!(e.to_string(), "feature map has 3 channels but the model expects 10");
+        assert_eq!(
+            e.to_string(),
+            "feature map has 3 channels but the model expects 10"
+        );
         let _: &dyn std::error::Error = &e;
     }
 }

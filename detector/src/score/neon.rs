@@ -10,7 +10,9 @@
 // and safe ones in newer; keep the `unsafe` blocks and accept both.
 #![allow(unused_unsafe)]
 
-use std::arch::aarch64::{float32x4_t, vdupq_n_f32, vfmaq_f32, vld1q_dup_f32, vld1q_f32, vst1q_f32};
+use std::arch::aarch64::{
+    float32x4_t, vdupq_n_f32, vfmaq_f32, vld1q_dup_f32, vld1q_f32, vst1q_f32,
+};
 
 use super::Job;
 use super::tiled::{self, Geometry, Lanes};

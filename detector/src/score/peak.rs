@@ -41,7 +41,11 @@ impl PeakResult {
 /// of about 10 ms; the result is the best batch). Falls back to scalar if `level` is not
 /// supported on this CPU.
 pub fn measure_fma_peak(level: CpuLevel, min_seconds: f64) -> PeakResult {
-    let level = if level.is_supported() { level } else { CpuLevel::Scalar };
+    let level = if level.is_supported() {
+        level
+    } else {
+        CpuLevel::Scalar
+    };
     let (lanes, accumulators) = shape(level);
     let flops_per_iter = (2 * lanes * accumulators) as f64;
     // Calibrate: grow the batch until it takes about 10 ms.
@@ -61,7 +65,14 @@ pub fn measure_fma_peak(level: CpuLevel, min_seconds: f64) -> PeakResult {
         batches += 1;
         best = best.max(flops_per_iter * iters as f64 / t.as_secs_f64().max(1e-12));
     }
-    PeakResult { level, flops_per_sec: best, lanes, accumulators, seconds: total.as_secs_f64(), batches }
+    PeakResult {
+        level,
+        flops_per_sec: best,
+        lanes,
+        accumulators,
+        seconds: total.as_secs_f64(),
+        batches,
+    }
 }
 
 /// `(lanes, accumulators)` of the loop for a supported level.
@@ -108,7 +119,8 @@ fn scalar_loop(iters: u64, a: f32, b: f32) -> f32 {
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use std::arch::x86_64::{
-        __m256, _mm256_add_ps, _mm256_castps256_ps128, _mm_cvtss_f32, _mm256_fmadd_ps, _mm256_set1_ps,
+        __m256, _mm_cvtss_f32, _mm256_add_ps, _mm256_castps256_ps128, _mm256_fmadd_ps,
+        _mm256_set1_ps,
     };
 
     /// `iters` iterations of 12 independent `ymm` FMA chains; returns a value depending on all.
@@ -174,7 +186,10 @@ mod tests {
         for level in CpuLevel::supported() {
             let p = measure_fma_peak(level, 0.0);
             assert_eq!(p.level, level);
-            assert!(p.flops_per_sec.is_finite() && p.flops_per_sec > 1e6, "{p:?}");
+            assert!(
+                p.flops_per_sec.is_finite() && p.flops_per_sec > 1e6,
+                "{p:?}"
+            );
             assert!(p.batches >= 1);
         }
     }
@@ -182,8 +197,14 @@ mod tests {
     #[test]
     fn unsupported_level_falls_back_to_scalar() {
         #[cfg(target_arch = "x86_64")]
-        assert_eq!(measure_fma_peak(CpuLevel::Neon, 0.0).level, CpuLevel::Scalar);
+        assert_eq!(
+            measure_fma_peak(CpuLevel::Neon, 0.0).level,
+            CpuLevel::Scalar
+        );
         #[cfg(target_arch = "aarch64")]
-        assert_eq!(measure_fma_peak(CpuLevel::Avx2Fma, 0.0).level, CpuLevel::Scalar);
+        assert_eq!(
+            measure_fma_peak(CpuLevel::Avx2Fma, 0.0).level,
+            CpuLevel::Scalar
+        );
     }
 }
