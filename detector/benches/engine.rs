@@ -50,41 +50,54 @@ fn feature_map(width: usize, height: usize) -> FeatureMap {
     map
 }
 
-/// Times `score_map` directly (best of several runs of at least 0.2 s) and returns flop/s.
-fn measure_gflops(level: CpuLevel, map: &FeatureMap, model: &PackedModel, out: &mut [f32]) -> f64 {
+/// Times single `score_map` calls for at least 0.3 s and returns (best, median) flop/s. The best
+/// call is the kernel's undisturbed speed on a machine shared with other work.
+fn measure_gflops(
+    level: CpuLevel,
+    map: &FeatureMap,
+    model: &PackedModel,
+    out: &mut [f32],
+) -> (f64, f64) {
     let view = map.view();
     let (ow, oh) = output_size(&view, model).expect("map larger than the window");
     let flops = scorer_flops(ow, oh, model);
     score_map(level, &view, model, out).expect("valid job");
-    let mut best = f64::INFINITY;
-    for _ in 0..3 {
-        let (start, mut n) = (Instant::now(), 0u32);
-        while n == 0 || start.elapsed() < Duration::from_millis(200) {
-            score_map(level, black_box(&view), model, out).expect("valid job");
-            n += 1;
-        }
-        best = best.min(start.elapsed().as_secs_f64() / n as f64);
+    let mut times = Vec::new();
+    let start = Instant::now();
+    while times.len() < 5 || start.elapsed() < Duration::from_millis(300) {
+        let t = Instant::now();
+        score_map(level, black_box(&view), model, out).expect("valid job");
+        times.push(t.elapsed().as_secs_f64());
     }
-    flops / best * 1e-9
+    times.sort_by(f64::total_cmp);
+    (
+        flops / times[0] * 1e-9,
+        flops / times[times.len() / 2] * 1e-9,
+    )
 }
 
 /// Prints kernel GFLOP/s for every supported level and map size against the FMA peak.
 fn report_vs_peak(when: &str, model: &PackedModel) {
-    eprintln!("score_map vs FMA peak ({when}; 16x32x10 model, one core):");
+    eprintln!("score_map vs FMA peak ({when}; 16x32x10 model, one core; best and median call):");
     for level in CpuLevel::supported() {
         let peak = measure_fma_peak(level, 0.5);
+        eprintln!(
+            "  {level:>8} FMA peak {:7.2} GFLOP/s ({} lanes x {} accumulators, best of {} batches)",
+            peak.gflops(),
+            peak.lanes,
+            peak.accumulators,
+            peak.batches
+        );
         for &(w, h) in &MAP_SIZES {
             let map = feature_map(w, h);
             let (ow, oh) = output_size(&map.view(), model).expect("map larger than the window");
             let mut out = vec![0.0f32; ow * oh];
-            let got = measure_gflops(level, &map, model, &mut out);
+            let (best, median) = measure_gflops(level, &map, model, &mut out);
             eprintln!(
-                "  {level:>8} {w:>3}x{h:<3} cells ({ow}x{oh} windows): kernel {got:7.2} GFLOP/s, \
-                 peak {:7.2} GFLOP/s ({} lanes x {} accumulators), ratio {:5.1}%",
-                peak.gflops(),
-                peak.lanes,
-                peak.accumulators,
-                100.0 * got / peak.gflops()
+                "  {level:>8} {w:>3}x{h:<3} cells ({ow}x{oh} windows): kernel {best:7.2} GFLOP/s \
+                 ({:5.1}% of peak), median {median:7.2} GFLOP/s ({:5.1}%)",
+                100.0 * best / peak.gflops(),
+                100.0 * median / peak.gflops()
             );
         }
     }

@@ -728,7 +728,8 @@ pub struct ChnsWorkspace {
     hist: FeatureMap,
     scratch: Vec<f32>,
     row: Vec<f32>,
-    shrink_rs: Resampler,
+    /// Shrinking resamplers for the sizes seen (a pyramid computes channels at a few sizes).
+    shrink_rs: Vec<Resampler>,
 }
 
 impl ChnsWorkspace {
@@ -806,13 +807,20 @@ pub fn compute_channels(luv: &FeatureMap, p: &ChnsParams, ws: &mut ChnsWorkspace
     grad_hist(&ws.mag[..n], &ws.ori[..n], w, h, p.shrink, p.n_orients, &mut ws.hist, &mut ws.scratch);
     // 4. shrink colour and magnitude, assemble
     out.reshape(wc, hc, 4 + p.n_orients);
-    if !ws.shrink_rs.is_for(w, h, wc, hc) {
-        ws.shrink_rs = Resampler::new(w, h, wc, hc);
-    }
+    let k = match ws.shrink_rs.iter().position(|r| r.is_for(w, h, wc, hc)) {
+        Some(k) => k,
+        None => {
+            if ws.shrink_rs.len() >= 8 {
+                ws.shrink_rs.remove(0);
+            }
+            ws.shrink_rs.push(Resampler::new(w, h, wc, hc));
+            ws.shrink_rs.len() - 1
+        }
+    };
     if ws.row.len() < w {
         ws.row.resize(w, 0.0);
     }
-    let rs = &ws.shrink_rs;
+    let rs = &ws.shrink_rs[k];
     rs.map_channels(&ws.smooth, 0, 3, out, 0, 1.0, &mut ws.row);
     rs.plane(&ws.mag[..n], out.channel_mut(3), 1.0, &mut ws.row);
     for o in 0..p.n_orients {

@@ -1,5 +1,10 @@
-//! The AVX2 + FMA back end: 8 lanes, register tiles of up to 4 rows x 3 vectors (12
-//! accumulators, 3 loaded feature vectors and 1 broadcast weight: all 16 `ymm` registers).
+//! The AVX2 + FMA back end: 8 lanes, register tiles of up to 6 rows x 2 vectors (12
+//! accumulators, 2 loaded feature vectors and 1 broadcast weight: 15 of the 16 `ymm` registers).
+//!
+//! Why 6 x 2: it issues 8 loads per 12 FMAs in the steady state and leaves one register spare.
+//! A 4 x 3 tile (7 loads per 12 FMAs) needs all 16 registers, and LLVM's allocator then spills
+//! and shuffles accumulators inside the hot loop (measured at about 40% of peak, against about
+//! 90% for 6 x 2).
 //!
 //! The loop body is [`super::tiled`]; this file supplies the intrinsics and instantiates every
 //! tile shape inside a `#[target_feature(enable = "avx2,fma")]` function, so that the

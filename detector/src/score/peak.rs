@@ -38,7 +38,8 @@ impl PeakResult {
 }
 
 /// Measures the FMA peak of one core at `level` for at least `min_seconds` (at least one batch
-/// of about 10 ms; the result is the best batch). Falls back to scalar if `level` is not
+/// of about 2 ms; the result is the best batch, which on a busy machine is the
+/// one least disturbed). Falls back to scalar if `level` is not
 /// supported on this CPU.
 pub fn measure_fma_peak(level: CpuLevel, min_seconds: f64) -> PeakResult {
     let level = if level.is_supported() {
@@ -48,11 +49,12 @@ pub fn measure_fma_peak(level: CpuLevel, min_seconds: f64) -> PeakResult {
     };
     let (lanes, accumulators) = shape(level);
     let flops_per_iter = (2 * lanes * accumulators) as f64;
-    // Calibrate: grow the batch until it takes about 10 ms.
+    // Calibrate: grow the batch until it takes about 2 ms (short batches make the best one a
+    // good estimate of the undisturbed rate when other processes share the core).
     let mut iters: u64 = 1 << 12;
     loop {
         let t = time(level, iters);
-        if t >= Duration::from_millis(10) || iters >= 1 << 40 {
+        if t >= Duration::from_millis(2) || iters >= 1 << 40 {
             break;
         }
         iters *= 2;

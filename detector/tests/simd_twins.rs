@@ -1,0 +1,61 @@
+//! Every channel stage compiled for each supported instruction set gives bit-identical output
+//! to the portable build (the stages are the same Rust code, vectorised by the compiler; FMA
+//! contraction is never applied, so rounding is the same).
+
+use placed_detector::CpuLevel;
+use placed_detector::chns::{self, Resampler};
+use placed_detector::features::FeatureMap;
+use placed_detector::image::RgbView;
+use proptest::prelude::*;
+
+fn img(w: usize, h: usize, seed: u64) -> Vec<u8> {
+    let mut s = seed | 1;
+    (0..w * h * 3)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 56) as u8
+        })
+        .collect()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+    #[test]
+    fn stages_agree_across_levels(w in 2usize..90, h in 2usize..70, seed in any::<u64>(), r in prop_oneof![Just(0.5f32), Just(1.0), Just(2.0), Just(5.0)]) {
+        let data = img(w, h, seed);
+        let v = RgbView::new(&data, w, h, w * 3).unwrap();
+        let mut reference: Option<Vec<Vec<f32>>> = None;
+        for level in CpuLevel::supported() {
+            let mut luv = FeatureMap::new();
+            chns::rgb_to_luv_at(level, &v, w, h, &mut luv);
+            let mut sm = FeatureMap::zeros(w, h, 3);
+            let mut scratch = Vec::new();
+            for c in 0..3 {
+                chns::conv_tri_at(level, luv.channel(c), w, h, r, sm.channel_mut(c), &mut scratch);
+            }
+            let (mut m, mut o) = (vec![0f32; w * h], vec![0f32; w * h]);
+            chns::gradient_mag_at(level, sm.as_slice(), w, h, 3, &mut m, &mut o, &mut scratch);
+            let mut hist = FeatureMap::new();
+            chns::grad_hist_at(level, &m, &o, w, h, 2, 6, &mut hist, &mut scratch);
+            let (wb, hb) = ((w / 3).max(1), (h / 2).max(1));
+            let rs = Resampler::new(w, h, wb, hb);
+            let mut small = vec![0f32; wb * hb];
+            let mut row = vec![0f32; w];
+            rs.plane_at(level, &m, &mut small, 0.7, &mut row);
+            let up = Resampler::new(w, h, w * 2 - 1, h + 3);
+            let mut big = vec![0f32; (w * 2 - 1) * (h + 3)];
+            up.plane_at(level, &m, &mut big, 1.3, &mut row);
+            let outs = vec![luv.as_slice().to_vec(), sm.as_slice().to_vec(), m, o, hist.as_slice().to_vec(), small, big];
+            match &reference {
+                None => reference = Some(outs),
+                Some(r0) => {
+                    for (k, (a, b)) in r0.iter().zip(&outs).enumerate() {
+                        prop_assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()), "stage {} differs at {}", k, level);
+                    }
+                }
+            }
+        }
+    }
+}
