@@ -149,7 +149,7 @@ impl Detector {
         let shift_y = (g.window_h - g.object_h) / 2.0 - p.pad[0] as f64;
         let cap = cfg.max_candidates.max(2);
         let mut threshold = cfg.threshold;
-        for lvl in self.pyramid.levels() {
+        for (li, lvl) in self.pyramid.levels().iter().enumerate() {
             let view = lvl.data.view();
             let Some((ow, oh)) = output_size(&view, &model.packed) else { continue };
             if self.scores.len() < ow * oh {
@@ -173,7 +173,7 @@ impl Detector {
                         }
                         let x = ((c * g.shrink) as f64 + shift_x) / sw;
                         let y = ((r * g.shrink) as f64 + shift_y) / sh;
-                        out.push(Detection { x: x as f32, y: y as f32, w: bw, h: bh, score: s });
+                        out.push(Detection { x: x as f32, y: y as f32, w: bw, h: bh, score: s, level: li as u32, row: r as u32, col: c as u32 });
                     }
                 }
             }
@@ -196,4 +196,40 @@ impl Detector {
         self.detect(&view, model, cfg, out)?;
         Ok(())
     }
+}
+
+/// Features of one image crop as a training sample (`chnsCompute1` in `acfTrain.m`): channels
+/// of the whole crop, smoothed like a pyramid level, then the central `cells_w x cells_h`
+/// cells of the model window, canonical order `[channel][cell row][cell column]`. A crop larger
+/// than the window (e.g. INRIA's 96x160 around a 64x128 window) gives the window real context
+/// at its border instead of padding. `out` must be `channels * cells` long.
+pub fn crop_features(
+    img: &RgbView,
+    g: &ModelGeometry,
+    p: &PyramidParams,
+    ws: &mut crate::chns::ChnsWorkspace,
+    tmp: &mut crate::features::FeatureMap,
+    out: &mut [f32],
+) -> Result<(), DetectError> {
+    let (cw, ch) = (g.cells_w(), g.cells_h());
+    crate::chns::chns_compute(img, &p.chns, ws, tmp).map_err(|e| DetectError::Pyramid(e.into()))?;
+    let (w, h, nc) = (tmp.width(), tmp.height(), tmp.channels());
+    if w < cw || h < ch {
+        return Err(DetectError::Model(format!("crop of {}x{} px is smaller than the {}x{} px window", img.width, img.height, g.window_w, g.window_h)));
+    }
+    if out.len() != nc * cw * ch {
+        return Err(DetectError::Model(format!("feature buffer of {} for {} features", out.len(), nc * cw * ch)));
+    }
+    let (x0, y0) = ((w - cw) / 2, (h - ch) / 2);
+    let mut plane = vec![0f32; w * h];
+    let mut scratch = Vec::new();
+    for c in 0..nc {
+        crate::chns::conv_tri(tmp.channel(c), w, h, p.smooth, &mut plane, &mut scratch);
+        for dy in 0..ch {
+            let s = (y0 + dy) * w + x0;
+            let o = (c * ch + dy) * cw;
+            out[o..o + cw].copy_from_slice(&plane[s..s + cw]);
+        }
+    }
+    Ok(())
 }

@@ -156,3 +156,42 @@ impl FeatureView<'_> {
         self.data[c * self.plane + y * self.stride + x]
     }
 }
+
+/// Copies the window of `cells_w x cells_h` cells whose top-left cell is `(row, col)` out of
+/// `view`, in the scorer's canonical order `[channel][cell row][cell column]`, into `out`
+/// (`channels * cells_h * cells_w` long). This is exactly what the scorer multiplies by the
+/// weights at that position, so features for training come from the same place as detections.
+/// Returns `false` (writing nothing) if the window does not fit or `out` has the wrong length.
+pub fn extract_window(view: &FeatureView, row: usize, col: usize, cells_w: usize, cells_h: usize, out: &mut [f32]) -> bool {
+    if !view.is_valid() || row + cells_h > view.height || col + cells_w > view.width || out.len() != view.channels * cells_h * cells_w {
+        return false;
+    }
+    for c in 0..view.channels {
+        for dy in 0..cells_h {
+            let s = c * view.plane + (row + dy) * view.stride + col;
+            let o = (c * cells_h + dy) * cells_w;
+            out[o..o + cells_w].copy_from_slice(&view.data[s..s + cells_w]);
+        }
+    }
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn extract_window_matches_get() {
+        let mut m = FeatureMap::zeros(7, 9, 2);
+        for (i, v) in m.as_mut_slice().iter_mut().enumerate() {
+            *v = i as f32;
+        }
+        let mut out = vec![0f32; 2 * 3 * 4];
+        assert!(extract_window(&m.view(), 5, 2, 4, 3, &mut out));
+        assert_eq!(out[0], m.get(0, 5, 2));
+        assert_eq!(out[4 * 3 + 3], m.get(1, 5, 5));
+        assert_eq!(out[23], m.get(1, 7, 5));
+        assert!(!extract_window(&m.view(), 7, 2, 4, 3, &mut out));
+        assert!(!extract_window(&m.view(), 0, 4, 4, 3, &mut out));
+    }
+}

@@ -18,6 +18,12 @@ pub struct Detection {
     pub h: f32,
     /// Classifier score (higher is more confident).
     pub score: f32,
+    /// Where it was scored: pyramid level (0 = largest scale).
+    pub level: u32,
+    /// Window position in that level: cell row of the window's top edge (padded map).
+    pub row: u32,
+    /// Window position in that level: cell column of the window's left edge (padded map).
+    pub col: u32,
 }
 
 impl Detection {
@@ -90,7 +96,7 @@ mod tests {
     use super::*;
 
     fn d(x: f32, y: f32, w: f32, h: f32, s: f32) -> Detection {
-        Detection { x, y, w, h, score: s }
+        Detection { x, y, w, h, score: s, ..Default::default() }
     }
 
     #[test]

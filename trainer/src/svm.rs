@@ -636,7 +636,7 @@ pub fn train(
                 alpha[i] = match params.loss {
                     Loss::SquaredHinge => 2.0 * c * (1.0 - m).max(0.0),
                     Loss::Hinge => {
-                        let band = std::env::var("SVM_BAND").ok().and_then(|v| v.parse().ok()).unwrap_or(HINGE_MARGIN_BAND);
+                        let band = HINGE_MARGIN_BAND;
                         (c * (1.0 + band - m) / (2.0 * band)).clamp(0.0, c)
                     }
                 };
@@ -655,7 +655,6 @@ pub fn train(
         scale_start(problem, k, &mut alpha, &mut w64, &mut w32, &mut wb, &diag, &upper)
     };
 
-    let exact_dot = std::env::var_os("SVM_EXACT_DOT").is_some();
     let mut index: Vec<u32> = (0..n as u32).collect();
     let mut active = n;
     let mut rng = SplitMix64::new(params.seed);
@@ -671,8 +670,7 @@ pub fn train(
             let (yi, ci) = (sign(y[i]), class(y[i]));
             let row = problem.row(i);
             let a = alpha[i];
-            let dotv = if exact_dot { dot_f64(row, &w64) } else { k.dot(row, &w32) };
-            let g = yi * (dotv + wb * b) - 1.0 + a * diag[ci];
+            let g = yi * (k.dot(row, &w32) + wb * b) - 1.0 + a * diag[ci];
             let u = upper[ci];
             let mut pg = 0.0;
             if a == 0.0 {

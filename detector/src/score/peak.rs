@@ -5,7 +5,9 @@
 //! `v` registers on NEON), each updated as `acc = acc * a + b` with `a` just below one so the
 //! values settle and never become denormal. Every FMA lane counts as 2 flops. The level
 //! [`CpuLevel::Scalar`] measures separate multiply and add on plain `f32` accumulators (also 2
-//! flops per pair), whatever the compiler makes of them. Use it with
+//! flops per pair), whatever the compiler makes of them: it vectorises them as it
+//! vectorises the scalar kernel (SSE2 on x86-64), so this is the peak of portable code, and the
+//! scalar kernel's ratio is against that. Use it with
 //! [`super::scorer_flops`]: `kernel_flops_per_sec / peak.flops_per_sec`.
 
 use std::hint::black_box;
@@ -20,9 +22,9 @@ pub struct PeakResult {
     pub level: CpuLevel,
     /// Best rate over the timed batches, in flops per second (2 per FMA lane).
     pub flops_per_sec: f64,
-    /// `f32` lanes per FMA instruction (8 on AVX2, 4 on NEON, 1 for scalar).
+    /// `f32` lanes per FMA instruction (8 on AVX2, 4 on NEON; 1 for scalar, counted per `f32`).
     pub lanes: usize,
-    /// Independent accumulator registers in the loop.
+    /// Independent accumulators in the loop (registers; `f32` values for scalar).
     pub accumulators: usize,
     /// Total wall-clock time spent in timed batches, in seconds.
     pub seconds: f64,
@@ -77,12 +79,15 @@ pub fn measure_fma_peak(level: CpuLevel, min_seconds: f64) -> PeakResult {
     }
 }
 
+/// Independent `f32` chains of the scalar loop.
+const SCALAR_CHAINS: usize = 32;
+
 /// `(lanes, accumulators)` of the loop for a supported level.
 fn shape(level: CpuLevel) -> (usize, usize) {
     match level {
         CpuLevel::Avx2Fma => (8, 12),
         CpuLevel::Neon => (4, 16),
-        CpuLevel::Scalar => (1, 12),
+        CpuLevel::Scalar => (1, SCALAR_CHAINS),
     }
 }
 
@@ -106,14 +111,14 @@ fn time(level: CpuLevel, iters: u64) -> Duration {
     t
 }
 
-/// 12 independent multiply-add chains on plain `f32`.
+/// 32 independent multiply-add chains on plain `f32`, left for the compiler to vectorise as it
+/// vectorises the scalar kernel (SSE2 on x86-64: 8 registers of 4 lanes; more chains spill).
 fn scalar_loop(iters: u64, a: f32, b: f32) -> f32 {
-    let mut acc = [1.0f32; 12];
+    let mut acc = black_box([1.0f32; SCALAR_CHAINS]);
     for _ in 0..iters {
         for x in acc.iter_mut() {
             *x = *x * a + b;
         }
-        acc = black_box(acc);
     }
     acc.iter().sum()
 }
