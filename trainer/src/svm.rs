@@ -595,11 +595,12 @@ pub fn train(
     let (diag, upper) = params.diag_upper();
     let y = problem.y;
 
-    // |x_i|^2 + B^2 + D_ii; a non-finite norm is a non-finite (or huge) feature.
+    // |x_i|^2 + B^2 + D_ii. A non-finite norm is a non-finite feature; a norm beyond f32's
+    // range (which the f32 lanes of the dot products could not hold) is refused as well.
     let mut qd = Vec::with_capacity(n);
     for (i, &yi) in y.iter().enumerate() {
         let s = k.sumsq(problem.row(i));
-        if !s.is_finite() {
+        if !(s <= f64::from(f32::MAX)) {
             return Err(problem.row_error(i));
         }
         qd.push(s + b * b + diag[class(yi)]);

@@ -251,27 +251,24 @@ impl PackedModel {
         if !bias.is_finite() {
             return Err(ScoreError::NonFiniteBias(bias));
         }
+        let terms = channels * cells_h;
+        let mut packed = vec![0.0f32; len];
+        for (i, &w) in weights.iter().enumerate() {
+            // Canonical index i = t * cells_w + dx goes to packed index dx * terms + t.
+            packed[(i % cells_w) * terms + i / cells_w] = w;
+        }
         let mut storage = vec![Block([0.0; BLOCK]); len.div_ceil(BLOCK)];
-        let mut m = PackedModel {
+        for (block, chunk) in storage.iter_mut().zip(packed.chunks(BLOCK)) {
+            block.0[..chunk.len()].copy_from_slice(chunk);
+        }
+        Ok(PackedModel {
             cells_w,
             cells_h,
             channels,
             bias,
             len,
-            storage: Vec::new(),
-        };
-        {
-            // SAFETY: as in `as_slice`: `storage` is `16 * storage.len() >= len` contiguous,
-            // initialised `f32`s, borrowed mutably and exclusively for this block.
-            let packed =
-                unsafe { std::slice::from_raw_parts_mut(storage.as_mut_ptr().cast::<f32>(), len) };
-            for (i, &w) in weights.iter().enumerate() {
-                let (cdy, dx) = (i / cells_w, i % cells_w);
-                packed[m.index_of(cdy, dx)] = w;
-            }
-        }
-        m.storage = storage;
-        Ok(m)
+            storage,
+        })
     }
 
     /// Window width in cells.
