@@ -24,8 +24,8 @@ const CELLS_W: usize = 16;
 const CELLS_H: usize = 32;
 const CHANNELS: usize = 10;
 
-/// Map sizes (width, height) in cells: the padded 640 x 480 top scale first, then the range the
-/// daemon sees (the smallest useful scale to a padded 1280 x 960 frame).
+/// Map sizes (width, height) in cells: the padded 640 x 480 top scale (166 wide, 128 high) first,
+/// then the ends of the range the scorer is tuned for (160 x 120 and 400 x 300 cells).
 const MAP_SIZES: [(usize, usize); 3] = [(166, 128), (160, 120), (400, 300)];
 
 /// Deterministic pseudo-random values in `[lo, hi)` (xorshift).

@@ -4,6 +4,7 @@
 //! [`Detector`] owns every buffer. The first frame of a resolution sizes them; later frames of
 //! that resolution (or smaller) allocate nothing, which the daemon's hot path relies on.
 
+use crate::cascade::Cascade;
 use crate::cpu::CpuLevel;
 use crate::image::RgbView;
 use crate::nms::{Detection, nms_maxg};
@@ -21,6 +22,8 @@ pub struct Model {
     pub lambdas: [f32; 3],
     /// The weights in the scorer's layout.
     pub packed: PackedModel,
+    /// Optional early-rejection schedule (used when [`DetectorConfig::cascade`] is on).
+    pub cascade: Option<Cascade>,
 }
 
 /// Errors from detecting in one frame.
@@ -50,11 +53,14 @@ pub struct DetectorConfig {
     pub max_candidates: usize,
     /// Instruction set for the scorer.
     pub cpu: CpuLevel,
+    /// Use the model's early-rejection cascade when it has one (faster; its AP cost is
+    /// measured per model). Off by default: dense scoring is exact.
+    pub cascade: bool,
 }
 
 impl Default for DetectorConfig {
     fn default() -> Self {
-        DetectorConfig { threshold: -1.0, nms_overlap: 0.65, min_height: 50.0, max_candidates: 20_000, cpu: CpuLevel::detect() }
+        DetectorConfig { threshold: -1.0, nms_overlap: 0.65, min_height: 50.0, max_candidates: 20_000, cpu: CpuLevel::detect(), cascade: false }
     }
 }
 
@@ -98,6 +104,7 @@ pub struct Detector {
     pyramid: Pyramid,
     scores: Vec<f32>,
     keep: Vec<bool>,
+    cands: Vec<(u32, u32, f32)>,
 }
 
 impl Detector {
@@ -149,32 +156,44 @@ impl Detector {
         let shift_y = (g.window_h - g.object_h) / 2.0 - p.pad[0] as f64;
         let cap = cfg.max_candidates.max(2);
         let mut threshold = cfg.threshold;
+        let cascade = if cfg.cascade { model.cascade.as_ref() } else { None };
         for (li, lvl) in self.pyramid.levels().iter().enumerate() {
             let view = lvl.data.view();
+            let (sh, sw) = (lvl.scale_hw[0], lvl.scale_hw[1]);
+            let (bw, bh) = ((g.object_w / lvl.scale) as f32, (g.object_h / lvl.scale) as f32);
+            let mut push = |out: &mut Vec<Detection>, threshold: &mut f32, r: usize, c: usize, s: f32| {
+                if s <= *threshold || r % step != 0 || c % step != 0 {
+                    return;
+                }
+                if out.len() >= cap {
+                    // Full: keep the better half and raise the bar to its weakest score
+                    // (amortised O(1) per window, no allocation).
+                    *threshold = halve(out);
+                    if s <= *threshold {
+                        return;
+                    }
+                }
+                let x = ((c * g.shrink) as f64 + shift_x) / sw;
+                let y = ((r * g.shrink) as f64 + shift_y) / sh;
+                out.push(Detection { x: x as f32, y: y as f32, w: bw, h: bh, score: s, level: li as u32, row: r as u32, col: c as u32 });
+            };
+            if let Some(cas) = cascade {
+                self.cands.clear();
+                cas.score(cfg.cpu, &view, threshold, &mut self.scores, &mut self.cands)?;
+                for &(c, r, s) in &self.cands {
+                    push(out, &mut threshold, r as usize, c as usize, s);
+                }
+                continue;
+            }
             let Some((ow, oh)) = output_size(&view, &model.packed) else { continue };
             if self.scores.len() < ow * oh {
                 self.scores.resize(ow * oh, 0.0);
             }
             score_map(cfg.cpu, &view, &model.packed, &mut self.scores[..ow * oh])?;
-            let (sh, sw) = (lvl.scale_hw[0], lvl.scale_hw[1]);
-            let (bw, bh) = ((g.object_w / lvl.scale) as f32, (g.object_h / lvl.scale) as f32);
             for r in (0..oh).step_by(step) {
                 let row = &self.scores[r * ow..r * ow + ow];
                 for c in (0..ow).step_by(step) {
-                    let s = row[c];
-                    if s > threshold {
-                        if out.len() >= cap {
-                            // Full: keep the better half and raise the bar to its weakest score
-                            // (amortised O(1) per window, no allocation).
-                            threshold = halve(out);
-                            if s <= threshold {
-                                continue;
-                            }
-                        }
-                        let x = ((c * g.shrink) as f64 + shift_x) / sw;
-                        let y = ((r * g.shrink) as f64 + shift_y) / sh;
-                        out.push(Detection { x: x as f32, y: y as f32, w: bw, h: bh, score: s, level: li as u32, row: r as u32, col: c as u32 });
-                    }
+                    push(out, &mut threshold, r, c, row[c]);
                 }
             }
         }
@@ -193,6 +212,7 @@ impl Detector {
         let view = RgbView::new(&grey, width, height, width * 3).map_err(|e| DetectError::Model(e.to_string()))?;
         out.reserve(cfg.max_candidates.saturating_sub(out.capacity()));
         self.keep.reserve(cfg.max_candidates);
+        self.cands.reserve(cfg.max_candidates);
         self.detect(&view, model, cfg, out)?;
         Ok(())
     }

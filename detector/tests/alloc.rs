@@ -54,7 +54,7 @@ fn detect_allocates_nothing_after_warm_up() {
     let g = ModelGeometry::inria();
     let n = g.cells_w() * g.cells_h() * 10;
     let w: Vec<f32> = (0..n).map(|i| ((i * 7919) % 101) as f32 / 1000.0 - 0.05).collect();
-    let model = Model { geometry: g.clone(), lambdas: [0.0, 0.11, 0.11], packed: PackedModel::pack(g.cells_w(), g.cells_h(), 10, &w, 0.0).unwrap() };
+    let model = Model { geometry: g.clone(), lambdas: [0.0, 0.11, 0.11], packed: PackedModel::pack(g.cells_w(), g.cells_h(), 10, &w, 0.0).unwrap(), cascade: None };
     // A threshold every window passes, so that the candidate cap and NMS have real work;
     // min height 50 px upsamples one octave.
     let cfg = DetectorConfig { threshold: -1.0, max_candidates: 3000, ..DetectorConfig::default() };

@@ -11,7 +11,7 @@ use placed_detector::score::PackedModel;
 fn model() -> Model {
     let g = ModelGeometry::inria();
     let n = g.cells_w() * g.cells_h() * 10;
-    Model { geometry: g.clone(), lambdas: [0.0, 0.11, 0.11], packed: PackedModel::pack(g.cells_w(), g.cells_h(), 10, &vec![0.01; n], -1.0).unwrap() }
+    Model { geometry: g.clone(), lambdas: [0.0, 0.11, 0.11], packed: PackedModel::pack(g.cells_w(), g.cells_h(), 10, &vec![0.01; n], -1.0).unwrap(), cascade: None }
 }
 
 fn png(img: image::DynamicImage) -> Vec<u8> {

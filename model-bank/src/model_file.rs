@@ -244,7 +244,7 @@ impl ModelFile {
     pub fn to_model(&self) -> Result<Model, ModelFileError> {
         let g = &self.geometry;
         let packed = PackedModel::pack(g.cells_w(), g.cells_h(), self.channels, &self.weights, self.bias).map_err(|e| ModelFileError::Header(e.to_string()))?;
-        Ok(Model { geometry: g.clone(), lambdas: self.lambdas, packed })
+        Ok(Model { geometry: g.clone(), lambdas: self.lambdas, packed, cascade: None })
     }
 }
 

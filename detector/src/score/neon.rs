@@ -61,13 +61,24 @@ impl Lanes for Neon {
             ($($r:literal $k:literal),*) => {
                 match (rows, cols) {
                     // SAFETY: forwarded from the caller (`tile`'s contract).
-                    $(($r, $k) => unsafe { tiled::tile::<Neon, $r, $k>(g, r0, x0) },)*
+                    $(($r, $k) => unsafe { tile::<$r, $k>(g, r0, x0) },)*
                     _ => unreachable!("NEON tile of {rows} x {cols} vectors"),
                 }
             };
         }
         table!(1 1, 1 2, 1 3, 1 4, 2 1, 2 2, 2 3, 2 4, 3 1, 3 2, 3 3, 3 4, 4 1, 4 2, 4 3, 4 4);
     }
+}
+
+/// [`tiled::tile`] for NEON, one function per tile shape (kept out of line so that the table
+/// above stays a small dispatcher).
+///
+/// # Safety
+/// The arguments must satisfy [`tiled::tile`]'s contract.
+#[inline(never)]
+unsafe fn tile<const R: usize, const K: usize>(g: &Geometry, r0: usize, x0: usize) {
+    // SAFETY: forwarded from the caller; NEON is always available on aarch64.
+    unsafe { tiled::tile::<Neon, R, K>(g, r0, x0) }
 }
 
 /// Scores a validated job into `out` with NEON.

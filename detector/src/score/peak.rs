@@ -15,6 +15,9 @@ use std::time::{Duration, Instant};
 
 use crate::cpu::CpuLevel;
 
+/// Flops of one dense score map (also at [`super::scorer_flops`]).
+pub use super::scorer_flops;
+
 /// The outcome of [`measure_fma_peak`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PeakResult {

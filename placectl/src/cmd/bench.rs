@@ -111,7 +111,7 @@ pub fn timing_model() -> Model {
     let n = g.cells_w() * g.cells_h() * 10;
     let mut rng = crate::synth::Rng::new(42);
     let w: Vec<f32> = (0..n).map(|_| rng.range(-0.05, 0.05)).collect();
-    Model { geometry: g.clone(), lambdas: [0.0, 0.1105, 0.1083], packed: PackedModel::pack(g.cells_w(), g.cells_h(), 10, &w, -0.2).unwrap() }
+    Model { geometry: g.clone(), lambdas: [0.0, 0.1105, 0.1083], packed: PackedModel::pack(g.cells_w(), g.cells_h(), 10, &w, -0.2).unwrap(), cascade: None }
 }
 
 #[derive(Debug, serde::Serialize)]
@@ -210,7 +210,7 @@ fn ensure_hog(mode: &str) -> Result<bool> {
     }
     eprintln!("bench: OpenCV 4 not importable; installing opencv-python-headless<5 with pip (the HOG peer)...");
     let ok = Command::new("python3")
-        .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "opencv-python-headless>=4,<5"])
+        .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "--root-user-action=ignore", "opencv-python-headless>=4,<5"])
         .status()
         .map(|s| s.success())
         .unwrap_or(false);
@@ -222,11 +222,11 @@ fn ensure_hog(mode: &str) -> Result<bool> {
     Ok(false)
 }
 
-fn run_hog(paths: &[PathBuf], upscale: f64) -> Result<Vec<(f64, usize)>> {
+fn run_hog(paths: &[PathBuf], upscale: f64, repeats: usize) -> Result<Vec<(f64, usize)>> {
     let script = std::env::temp_dir().join(format!("placed-hog-peer-{}.py", std::process::id()));
     std::fs::write(&script, include_str!("../../assets/hog_peer.py"))?;
     let mut cmd = Command::new("python3");
-    cmd.arg(&script).arg(upscale.to_string()).args(paths).env("OMP_NUM_THREADS", "1");
+    cmd.arg(&script).arg(upscale.to_string()).arg(repeats.to_string()).args(paths).env("OMP_NUM_THREADS", "1");
     let out = cmd.output().context("running the HOG peer")?;
     let _ = std::fs::remove_file(&script);
     anyhow::ensure!(out.status.success(), "HOG peer failed: {}", String::from_utf8_lossy(&out.stderr));
@@ -272,7 +272,7 @@ fn bench_detect(a: &DetectBench) -> Result<()> {
     for (name, img, path) in &inputs {
         let mut r = bench_frame(name, img, &model, &cfg, a.iters)?;
         if hog {
-            let h = run_hog(std::slice::from_ref(path), a.hog_upscale)?;
+            let h = run_hog(std::slice::from_ref(path), a.hog_upscale, a.iters.div_ceil(3))?;
             r.hog_ms = h.first().map(|x| x.0);
             r.hog_detections = h.first().map(|x| x.1);
         }
