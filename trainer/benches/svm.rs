@@ -36,9 +36,13 @@ fn mib(kb: Option<u64>) -> String {
 }
 
 fn dataset() -> Dataset {
-    let scale: usize = env_or("SVM_BENCH_SCALE", "1").parse().expect("SVM_BENCH_SCALE");
+    let scale: usize = env_or("SVM_BENCH_SCALE", "1")
+        .parse()
+        .expect("SVM_BENCH_SCALE");
     let mut spec = AcfLike::new(2400 / scale, 10_000 / scale, 5120);
-    spec.separation = env_or("SVM_BENCH_SEP", "0.08").parse().expect("SVM_BENCH_SEP");
+    spec.separation = env_or("SVM_BENCH_SEP", "0.08")
+        .parse()
+        .expect("SVM_BENCH_SEP");
     spec.generate()
 }
 
@@ -51,13 +55,21 @@ fn losses() -> Vec<Loss> {
 }
 
 fn epss() -> Vec<f64> {
-    env_or("SVM_BENCH_EPS", "0.1,0.0001").split(',').map(|s| s.trim().parse().expect("SVM_BENCH_EPS")).collect()
+    env_or("SVM_BENCH_EPS", "0.1,0.0001")
+        .split(',')
+        .map(|s| s.trim().parse().expect("SVM_BENCH_EPS"))
+        .collect()
 }
 
 fn params(ds: &Dataset, loss: Loss, eps: f64) -> SvmParams {
     let (n_pos, n_neg) = ds.problem().class_counts();
-    let mut p = SvmParams::new(loss, 100.0).balanced(n_pos, n_neg).unwrap().with_eps(eps);
-    p.max_iter = env_or("SVM_BENCH_MAX_ITER", "300").parse().expect("SVM_BENCH_MAX_ITER");
+    let mut p = SvmParams::new(loss, 100.0)
+        .balanced(n_pos, n_neg)
+        .unwrap()
+        .with_eps(eps);
+    p.max_iter = env_or("SVM_BENCH_MAX_ITER", "300")
+        .parse()
+        .expect("SVM_BENCH_MAX_ITER");
     p
 }
 
@@ -115,7 +127,14 @@ fn liblinear() {
             let t = Instant::now();
             let labels: Vec<f64> = ds.y.iter().map(|&v| f64::from(v)).collect();
             let feats: Vec<Vec<(u32, f64)>> = (0..ds.n)
-                .map(|i| problem.row(i).iter().enumerate().map(|(j, &v)| (j as u32 + 1, f64::from(v))).collect())
+                .map(|i| {
+                    problem
+                        .row(i)
+                        .iter()
+                        .enumerate()
+                        .map(|(j, &v)| (j as u32 + 1, f64::from(v)))
+                        .collect()
+                })
                 .collect();
             let input = TrainingInput::from_sparse_features(labels, feats).unwrap();
             let mut b = Builder::new();
@@ -135,7 +154,9 @@ fn liblinear() {
             let secs = t.elapsed().as_secs_f64();
             // The weights of label +1, whichever order LIBLINEAR keeps its labels in.
             let sign = if model.labels()[0] == 1 { 1.0 } else { -1.0 };
-            let w: Vec<f32> = (1..=ds.d as i32).map(|j| (sign * model.feature_coefficient(j, 0)) as f32).collect();
+            let w: Vec<f32> = (1..=ds.d as i32)
+                .map(|j| (sign * model.feature_coefficient(j, 0)) as f32)
+                .collect();
             let bias = (sign * model.label_bias(0)) as f32;
             let obj = placed_trainer::primal_objective(&problem, &p, &w, bias).unwrap();
             let acc = placed_trainer::accuracy(&problem, &w, bias).unwrap();
@@ -170,7 +191,10 @@ fn main() {
         println!("(LIBLINEAR comparison: add --features liblinear-bench)");
     }
     for child in children {
-        let status = Command::new(&exe).env(CHILD, child).status().expect("spawn bench child");
+        let status = Command::new(&exe)
+            .env(CHILD, child)
+            .status()
+            .expect("spawn bench child");
         assert!(status.success(), "bench child {child} failed: {status}");
     }
 }

@@ -289,11 +289,21 @@ mod tests {
     #[test]
     fn dot_is_accurate_and_levels_agree() {
         let mut rng = SplitMix64::new(7);
-        for &n in &[0usize, 1, 7, 31, 32, 33, 255, 256, 257, 300, 320, 1000, 5120, 5121] {
+        for &n in &[
+            0usize, 1, 7, 31, 32, 33, 255, 256, 257, 300, 320, 1000, 5120, 5121,
+        ] {
             let x = vec_f32(&mut rng, n, 0.0, 3.0);
             let w = vec_f32(&mut rng, n, -2.0, 2.0);
-            let exact: f64 = x.iter().zip(&w).map(|(a, b)| f64::from(*a) * f64::from(*b)).sum();
-            let scale: f64 = x.iter().zip(&w).map(|(a, b)| f64::from((a * b).abs())).sum();
+            let exact: f64 = x
+                .iter()
+                .zip(&w)
+                .map(|(a, b)| f64::from(*a) * f64::from(*b))
+                .sum();
+            let scale: f64 = x
+                .iter()
+                .zip(&w)
+                .map(|(a, b)| f64::from((a * b).abs()))
+                .sum();
             let tol = 1e-6 * scale.max(1.0);
             for k in [Kernels::Portable, Kernels::Avx2Fma] {
                 let k = k.or_portable();
@@ -303,9 +313,10 @@ mod tests {
             let p = Kernels::Portable.dot(&x, &w);
             let v = Kernels::Avx2Fma.or_portable().dot(&x, &w);
             assert!((p - v).abs() <= tol, "levels disagree at n={n}: {p} vs {v}");
-            assert!((dot_f64(&x, &w.iter().map(|&v| f64::from(v)).collect::<Vec<_>>()) - exact)
-                .abs()
-                <= 1e-12 * scale.max(1.0));
+            assert!(
+                (dot_f64(&x, &w.iter().map(|&v| f64::from(v)).collect::<Vec<_>>()) - exact).abs()
+                    <= 1e-12 * scale.max(1.0)
+            );
         }
     }
 
@@ -320,10 +331,15 @@ mod tests {
             let mut b64 = w0.clone();
             let mut b32 = vec![0f32; n];
             Kernels::Portable.axpy(-0.37, &x, &mut a64, &mut a32);
-            Kernels::Avx2Fma.or_portable().axpy(-0.37, &x, &mut b64, &mut b32);
+            Kernels::Avx2Fma
+                .or_portable()
+                .axpy(-0.37, &x, &mut b64, &mut b32);
             for j in 0..n {
                 assert!((a64[j] - b64[j]).abs() <= 1e-15, "n={n} j={j}");
-                assert!((a32[j] - b32[j]).abs() <= f32::EPSILON * a32[j].abs(), "n={n} j={j}");
+                assert!(
+                    (a32[j] - b32[j]).abs() <= f32::EPSILON * a32[j].abs(),
+                    "n={n} j={j}"
+                );
                 assert_eq!(a32[j], a64[j] as f32);
             }
         }

@@ -245,12 +245,21 @@ pub struct Problem<'a> {
 impl<'a> Problem<'a> {
     /// A problem without bias feature (checked when used, see [`Problem::validate`]).
     pub fn new(x: &'a [f32], n: usize, d: usize, y: &'a [i8]) -> Problem<'a> {
-        Problem { x, n, d, y, bias: None }
+        Problem {
+            x,
+            n,
+            d,
+            y,
+            bias: None,
+        }
     }
 
     /// The same problem with the bias feature `b` (LIBLINEAR's `-B b`; the goldens use 1).
     pub fn with_bias(self, b: f32) -> Problem<'a> {
-        Problem { bias: Some(b), ..self }
+        Problem {
+            bias: Some(b),
+            ..self
+        }
     }
 
     /// Sample `i`'s features. Panics if `i >= n` or the shape is wrong; validate first.
@@ -272,19 +281,27 @@ impl<'a> Problem<'a> {
         let (n, d) = (self.n, self.d);
         let expected = n.checked_mul(d).ok_or(SvmError::SizeOverflow { n, d })?;
         if self.x.len() != expected {
-            return Err(SvmError::XShape { n, d, expected, got: self.x.len() });
+            return Err(SvmError::XShape {
+                n,
+                d,
+                expected,
+                got: self.x.len(),
+            });
         }
         if self.y.len() != n {
-            return Err(SvmError::YShape { n, got: self.y.len() });
+            return Err(SvmError::YShape {
+                n,
+                got: self.y.len(),
+            });
         }
         if let Some((index, &value)) = self.y.iter().enumerate().find(|&(_, &v)| v != 1 && v != -1)
         {
             return Err(SvmError::InvalidLabel { index, value });
         }
-        if let Some(b) = self.bias {
-            if !(b.is_finite() && b > 0.0) {
-                return Err(SvmError::InvalidBias(b));
-            }
+        if let Some(b) = self.bias
+            && !(b.is_finite() && b > 0.0)
+        {
+            return Err(SvmError::InvalidBias(b));
         }
         let (pos, neg) = self.class_counts();
         if pos == 0 {
@@ -312,7 +329,11 @@ impl<'a> Problem<'a> {
     /// The error for a row whose norm or margin came out non-finite.
     fn row_error(&self, row: usize) -> SvmError {
         match self.row(row).iter().position(|v| !v.is_finite()) {
-            Some(col) => SvmError::NonFiniteFeature { row, col, value: self.row(row)[col] },
+            Some(col) => SvmError::NonFiniteFeature {
+                row,
+                col,
+                value: self.row(row)[col],
+            },
             None => SvmError::FeatureOverflow { row },
         }
     }
@@ -380,13 +401,21 @@ impl Default for SvmParams {
 impl SvmParams {
     /// LIBLINEAR's defaults with the given loss and `C`.
     pub fn new(loss: Loss, c: f64) -> SvmParams {
-        SvmParams { loss, c, ..SvmParams::default() }
+        SvmParams {
+            loss,
+            c,
+            ..SvmParams::default()
+        }
     }
 
     /// The same parameters with the class-balanced weights of [`balanced_class_weights`].
     pub fn balanced(self, n_pos: usize, n_neg: usize) -> Result<SvmParams, SvmError> {
         let (weight_pos, weight_neg) = balanced_class_weights(n_pos, n_neg)?;
-        Ok(SvmParams { weight_pos, weight_neg, ..self })
+        Ok(SvmParams {
+            weight_pos,
+            weight_neg,
+            ..self
+        })
     }
 
     /// The same parameters with another tolerance.
@@ -517,7 +546,11 @@ fn sign(y: i8) -> f64 {
 
 fn check_finite(what: &'static str, v: &[f32]) -> Result<(), SvmError> {
     match v.iter().position(|a| !a.is_finite()) {
-        Some(index) => Err(SvmError::NonFinite { what, index, value: v[index] }),
+        Some(index) => Err(SvmError::NonFinite {
+            what,
+            index,
+            value: v[index],
+        }),
         None => Ok(()),
     }
 }
@@ -550,7 +583,11 @@ fn evaluate(
 
 fn check_weights(problem: &Problem, w: &[f32], bias: f32) -> Result<(), SvmError> {
     if w.len() != problem.d {
-        return Err(SvmError::Length { what: "weights", expected: problem.d, got: w.len() });
+        return Err(SvmError::Length {
+            what: "weights",
+            expected: problem.d,
+            got: w.len(),
+        });
     }
     check_finite("weights", w)?;
     check_finite("bias", &[bias])
@@ -582,11 +619,7 @@ pub fn accuracy(problem: &Problem, w: &[f32], bias: f32) -> Result<f64, SvmError
 
 /// Trains the SVM on `problem` (see the module doc for the problem, the algorithm and the warm
 /// starts). Validates everything first: no input makes it panic.
-pub fn train(
-    problem: &Problem,
-    params: &SvmParams,
-    warm: WarmStart,
-) -> Result<SvmModel, SvmError> {
+pub fn train(problem: &Problem, params: &SvmParams, warm: WarmStart) -> Result<SvmModel, SvmError> {
     problem.validate_shape()?;
     params.validate()?;
     let (n, d) = (problem.n, problem.d);
@@ -600,7 +633,7 @@ pub fn train(
     let mut qd = Vec::with_capacity(n);
     for (i, &yi) in y.iter().enumerate() {
         let s = k.sumsq(problem.row(i));
-        if !(s <= f64::from(f32::MAX)) {
+        if s.is_nan() || s > f64::from(f32::MAX) {
             return Err(problem.row_error(i));
         }
         qd.push(s + b * b + diag[class(yi)]);
@@ -612,20 +645,32 @@ pub fn train(
         WarmStart::Cold => {}
         WarmStart::Alpha(a) => {
             if a.len() != n {
-                return Err(SvmError::Length { what: "warm-start alpha", expected: n, got: a.len() });
+                return Err(SvmError::Length {
+                    what: "warm-start alpha",
+                    expected: n,
+                    got: a.len(),
+                });
             }
             check_finite("warm-start alpha", a)?;
             for i in 0..n {
                 let u = upper[class(y[i])];
                 let v = f64::from(a[i]).clamp(0.0, u);
                 // f32 round trips of U_i land within an ulp of it: snap them onto the bound.
-                alpha[i] = if u.is_finite() && v >= u * (1.0 - 1e-6) { u } else { v };
+                alpha[i] = if u.is_finite() && v >= u * (1.0 - 1e-6) {
+                    u
+                } else {
+                    v
+                };
             }
         }
         WarmStart::Weights { w, bias } => {
             check_weights(problem, w, bias)?;
             let w0: Vec<f64> = w.iter().map(|&v| f64::from(v)).collect();
-            let bias_term = if problem.bias.is_some() { f64::from(bias) } else { 0.0 };
+            let bias_term = if problem.bias.is_some() {
+                f64::from(bias)
+            } else {
+                0.0
+            };
             let costs = params.costs();
             for i in 0..n {
                 let f = dot_f64(problem.row(i), &w0) + bias_term;
@@ -653,7 +698,9 @@ pub fn train(
     let warm_scale = if matches!(warm, WarmStart::Cold) {
         [1.0, 1.0]
     } else {
-        scale_start(problem, k, &mut alpha, &mut w64, &mut w32, &mut wb, &diag, &upper)
+        scale_start(
+            problem, k, &mut alpha, &mut w64, &mut w32, &mut wb, &diag, &upper,
+        )
     };
 
     let mut index: Vec<u32> = (0..n as u32).collect();
@@ -724,13 +771,25 @@ pub fn train(
             continue;
         }
         if params.shrinking {
-            pgmax_old = if pgmax_new <= 0.0 { f64::INFINITY } else { pgmax_new };
-            pgmin_old = if pgmin_new >= 0.0 { f64::NEG_INFINITY } else { pgmin_new };
+            pgmax_old = if pgmax_new <= 0.0 {
+                f64::INFINITY
+            } else {
+                pgmax_new
+            };
+            pgmin_old = if pgmin_new >= 0.0 {
+                f64::NEG_INFINITY
+            } else {
+                pgmin_new
+            };
         }
     }
 
     let sq = w64.iter().map(|v| v * v).sum::<f64>() + wb * wb;
-    let dual_objective = alpha.iter().zip(y).map(|(a, &yi)| a - 0.5 * diag[class(yi)] * a * a).sum::<f64>()
+    let dual_objective = alpha
+        .iter()
+        .zip(y)
+        .map(|(a, &yi)| a - 0.5 * diag[class(yi)] * a * a)
+        .sum::<f64>()
         - 0.5 * sq;
     let w: Vec<f32> = w64.iter().map(|&v| v as f32).collect();
     let bias = (wb * b) as f32;
@@ -791,7 +850,12 @@ fn scale_start(
     let sq = |u: &[f64], ub: f64| u.iter().map(|v| v * v).sum::<f64>() + ub * ub;
     let h11 = sq(&part[1], part_b[1]) + q[1];
     let h00 = sq(&part[0], part_b[0]) + q[0];
-    let h01 = -(part[0].iter().zip(&part[1]).map(|(u, v)| u * v).sum::<f64>() + part_b[0] * part_b[1]);
+    let h01 = -(part[0]
+        .iter()
+        .zip(&part[1])
+        .map(|(u, v)| u * v)
+        .sum::<f64>()
+        + part_b[0] * part_b[1]);
     // t = (t_neg, t_pos); dual(t) = l.t - 0.5 t'Ht.
     let dual = |t: [f64; 2]| {
         lin[0] * t[0] + lin[1] * t[1]
@@ -799,8 +863,18 @@ fn scale_start(
     };
     // Best t_j in [0, cap_j] with the other fixed.
     let line = |j: usize, other: f64| {
-        let (hjj, l) = if j == 0 { (h00, lin[0] - h01 * other) } else { (h11, lin[1] - h01 * other) };
-        if hjj > 0.0 { (l / hjj).clamp(0.0, cap[j]) } else if l > 0.0 { cap[j] } else { 0.0 }
+        let (hjj, l) = if j == 0 {
+            (h00, lin[0] - h01 * other)
+        } else {
+            (h11, lin[1] - h01 * other)
+        };
+        if hjj > 0.0 {
+            (l / hjj).clamp(0.0, cap[j])
+        } else if l > 0.0 {
+            cap[j]
+        } else {
+            0.0
+        }
     };
     let mut candidates = vec![[1.0, 1.0], [0.0, 0.0]];
     let det = h00 * h11 - h01 * h01;

@@ -80,7 +80,9 @@ impl AcfLike {
             for j in 0..d {
                 // Gamma(4) / 4 noise (mean 1, coefficient of variation 0.5): non-negative,
                 // skewed, like channel sums over a cell.
-                let u = (1.0 - r.next_f64()) * (1.0 - r.next_f64()) * (1.0 - r.next_f64())
+                let u = (1.0 - r.next_f64())
+                    * (1.0 - r.next_f64())
+                    * (1.0 - r.next_f64())
                     * (1.0 - r.next_f64());
                 let g = (-0.25 * u.ln()) as f32;
                 let v = scale[j] * contrast * g * (1.0 + strength * template[j]).max(0.0);

@@ -15,12 +15,17 @@ fn solver_name(loss: Loss) -> &'static str {
 
 fn check(case_name: &str, loss: Loss) {
     let test = format!("golden {case_name} {loss:?}");
-    let Some(dir) = common::liblinear_golden_dir(&test) else { return };
+    let Some(dir) = common::liblinear_golden_dir(&test) else {
+        return;
+    };
     let case = common::Case::load(&dir, case_name);
     let reference = case.reference(solver_name(loss));
     let problem = Problem::new(&case.x, case.n, case.d, &case.y).with_bias(case.bias_feature);
     let (n_pos, n_neg) = problem.validate().unwrap();
-    let params = SvmParams::new(loss, case.c).balanced(n_pos, n_neg).unwrap().with_eps(reference.eps);
+    let params = SvmParams::new(loss, case.c)
+        .balanced(n_pos, n_neg)
+        .unwrap()
+        .with_eps(reference.eps);
     assert!((params.weight_pos - case.weight_pos).abs() < 1e-12);
     assert!((params.weight_neg - case.weight_neg).abs() < 1e-12);
 
@@ -29,7 +34,11 @@ fn check(case_name: &str, loss: Loss) {
     let w_ref: Vec<f32> = reference.w.iter().map(|&v| v as f32).collect();
     let ref_obj = primal_objective(&problem, &params, &w_ref, reference.bias as f32).unwrap();
     let rel = (ref_obj - reference.primal_objective).abs() / reference.primal_objective;
-    assert!(rel < 1e-4, "{test}: objective of LIBLINEAR's w: ours {ref_obj}, cases.json {}", reference.primal_objective);
+    assert!(
+        rel < 1e-4,
+        "{test}: objective of LIBLINEAR's w: ours {ref_obj}, cases.json {}",
+        reference.primal_objective
+    );
 
     // LIBLINEAR 2.50's own budget, 300 passes: reported, not asserted (the overlap case does not
     // converge in it, for LIBLINEAR either; `-s 1` then goes on with its primal Newton solver).
@@ -62,15 +71,29 @@ fn check(case_name: &str, loss: Loss) {
         reference.bias,
         secs
     );
-    assert!(rel <= 1e-3, "{test}: primal objective {} worse than LIBLINEAR's {} by {rel:.2e} relative", model.primal_objective, reference.primal_objective);
+    assert!(
+        rel <= 1e-3,
+        "{test}: primal objective {} worse than LIBLINEAR's {} by {rel:.2e} relative",
+        model.primal_objective,
+        reference.primal_objective
+    );
     // LIBLINEAR's hinge-loss solve of `overlap` stopped at its 300-pass limit (README), far
     // from the optimum (its objective is 3.6x ours); the optimum's training accuracy is what
     // it is, 8 samples in 3000 below that unconverged model's. Everywhere else LIBLINEAR
     // converged and we must match or beat its accuracy.
     let liblinear_stopped_early = case_name == "overlap" && loss == Loss::Hinge;
     let slack = if liblinear_stopped_early { 0.005 } else { 0.0 };
-    assert!(model.train_accuracy >= reference.train_accuracy - slack, "{test}: accuracy {} < LIBLINEAR's {}", model.train_accuracy, reference.train_accuracy);
-    assert!(model.converged, "{test}: not converged in {} passes", model.passes);
+    assert!(
+        model.train_accuracy >= reference.train_accuracy - slack,
+        "{test}: accuracy {} < LIBLINEAR's {}",
+        model.train_accuracy,
+        reference.train_accuracy
+    );
+    assert!(
+        model.converged,
+        "{test}: not converged in {} passes",
+        model.passes
+    );
     assert!(model.dual_objective <= model.primal_objective * (1.0 + 1e-9));
 }
 

@@ -17,7 +17,10 @@ fn base() -> AcfLike {
 fn solve(ds: &Dataset, loss: Loss, warm: WarmStart, label: &str) -> SvmModel {
     let p = ds.problem().with_bias(1.0);
     let (n_pos, n_neg) = p.class_counts();
-    let mut params = SvmParams::new(loss, C).balanced(n_pos, n_neg).unwrap().with_eps(EPS);
+    let mut params = SvmParams::new(loss, C)
+        .balanced(n_pos, n_neg)
+        .unwrap()
+        .with_eps(EPS);
     params.max_iter = 1_000_000;
     let m = train(&p, &params, warm).unwrap();
     println!(
@@ -30,9 +33,19 @@ fn solve(ds: &Dataset, loss: Loss, warm: WarmStart, label: &str) -> SvmModel {
 
 fn same_optimum(a: &SvmModel, b: &SvmModel, what: &str) {
     let rel = (a.dual_objective - b.dual_objective).abs() / a.dual_objective;
-    assert!(rel < 1e-5, "{what}: dual objectives {} vs {}", a.dual_objective, b.dual_objective);
+    assert!(
+        rel < 1e-5,
+        "{what}: dual objectives {} vs {}",
+        a.dual_objective,
+        b.dual_objective
+    );
     let rel = (a.primal_objective - b.primal_objective).abs() / a.primal_objective;
-    assert!(rel < 1e-3, "{what}: primal objectives {} vs {}", a.primal_objective, b.primal_objective);
+    assert!(
+        rel < 1e-3,
+        "{what}: primal objectives {} vs {}",
+        a.primal_objective,
+        b.primal_objective
+    );
 }
 
 /// Round 1 on the base set, then 10% more negatives, all hard.
@@ -55,9 +68,19 @@ fn hnm(loss: Loss) {
     let cold = solve(&second, loss, WarmStart::Cold, "round 2 cold");
     let mut alpha = round1.alpha.clone();
     alpha.resize(second.n, 0.0);
-    let warm = solve(&second, loss, WarmStart::Alpha(&alpha), "round 2 warm (alpha)");
+    let warm = solve(
+        &second,
+        loss,
+        WarmStart::Alpha(&alpha),
+        "round 2 warm (alpha)",
+    );
     same_optimum(&cold, &warm, "hnm");
-    assert!(warm.passes < cold.passes, "{loss:?}: warm {} passes, cold {}", warm.passes, cold.passes);
+    assert!(
+        warm.passes < cold.passes,
+        "{loss:?}: warm {} passes, cold {}",
+        warm.passes,
+        cold.passes
+    );
 }
 
 #[test]
@@ -86,8 +109,21 @@ fn nearby(loss: Loss) -> (SvmModel, SvmModel, SvmModel) {
     let (a, b) = nearby_sets();
     let ma = solve(&a, loss, WarmStart::Cold, "place A");
     let cold = solve(&b, loss, WarmStart::Cold, "place B cold");
-    let from_w = solve(&b, loss, WarmStart::Weights { w: &ma.w, bias: ma.bias }, "place B warm (w of A)");
-    let from_alpha = solve(&b, loss, WarmStart::Alpha(&ma.alpha), "place B warm (alpha of A)");
+    let from_w = solve(
+        &b,
+        loss,
+        WarmStart::Weights {
+            w: &ma.w,
+            bias: ma.bias,
+        },
+        "place B warm (w of A)",
+    );
+    let from_alpha = solve(
+        &b,
+        loss,
+        WarmStart::Alpha(&ma.alpha),
+        "place B warm (alpha of A)",
+    );
     same_optimum(&cold, &from_w, "nearby, from w");
     same_optimum(&cold, &from_alpha, "nearby, from alpha");
     (cold, from_w, from_alpha)
@@ -96,19 +132,37 @@ fn nearby(loss: Loss) -> (SvmModel, SvmModel, SvmModel) {
 #[test]
 fn nearby_place_squared_hinge() {
     let (cold, from_w, from_alpha) = nearby(Loss::SquaredHinge);
-    assert!(from_w.passes < cold.passes, "from w: {} passes, cold {}", from_w.passes, cold.passes);
-    assert!(from_alpha.passes < cold.passes, "from alpha: {} passes, cold {}", from_alpha.passes, cold.passes);
+    assert!(
+        from_w.passes < cold.passes,
+        "from w: {} passes, cold {}",
+        from_w.passes,
+        cold.passes
+    );
+    assert!(
+        from_alpha.passes < cold.passes,
+        "from alpha: {} passes, cold {}",
+        from_alpha.passes,
+        cold.passes
+    );
 }
 
 #[test]
 fn nearby_place_hinge() {
     let (cold, from_w, from_alpha) = nearby(Loss::Hinge);
-    assert!(from_alpha.passes < cold.passes, "from alpha: {} passes, cold {}", from_alpha.passes, cold.passes);
+    assert!(
+        from_alpha.passes < cold.passes,
+        "from alpha: {} passes, cold {}",
+        from_alpha.passes,
+        cold.passes
+    );
     // Hinge loss: the KKT conditions leave the free support vectors' duals undetermined, and
     // with C = 100 the weights-to-dual map amplifies any error in them (see the svm module doc),
     // so the derived start is scaled towards 0 and behaves like a cold one. Reported, not
     // asserted.
-    println!("hinge from weights: {} passes, cold {}", from_w.passes, cold.passes);
+    println!(
+        "hinge from weights: {} passes, cold {}",
+        from_w.passes, cold.passes
+    );
 }
 
 /// From the weights of the very same problem's optimum, the squared-hinge start reproduces the
@@ -117,9 +171,32 @@ fn nearby_place_hinge() {
 fn restart_from_own_optimum() {
     let a = base().generate();
     let cold = solve(&a, Loss::SquaredHinge, WarmStart::Cold, "cold");
-    let again = solve(&a, Loss::SquaredHinge, WarmStart::Weights { w: &cold.w, bias: cold.bias }, "from own w");
+    let again = solve(
+        &a,
+        Loss::SquaredHinge,
+        WarmStart::Weights {
+            w: &cold.w,
+            bias: cold.bias,
+        },
+        "from own w",
+    );
     same_optimum(&cold, &again, "restart");
-    assert!(again.passes * 5 < cold.passes, "warm {} passes, cold {}", again.passes, cold.passes);
-    let again = solve(&a, Loss::SquaredHinge, WarmStart::Alpha(&cold.alpha), "from own alpha");
-    assert!(again.passes * 5 < cold.passes, "warm {} passes, cold {}", again.passes, cold.passes);
+    assert!(
+        again.passes * 5 < cold.passes,
+        "warm {} passes, cold {}",
+        again.passes,
+        cold.passes
+    );
+    let again = solve(
+        &a,
+        Loss::SquaredHinge,
+        WarmStart::Alpha(&cold.alpha),
+        "from own alpha",
+    );
+    assert!(
+        again.passes * 5 < cold.passes,
+        "warm {} passes, cold {}",
+        again.passes,
+        cold.passes
+    );
 }

@@ -34,17 +34,25 @@ pub fn liblinear_golden_dir(test: &str) -> Option<PathBuf> {
 pub fn read_f32(path: &Path) -> Vec<f32> {
     let b = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     assert_eq!(b.len() % 4, 0, "{}", path.display());
-    b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+    b.chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect()
 }
 
 pub fn read_f64(path: &Path) -> Vec<f64> {
     let b = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     assert_eq!(b.len() % 8, 0, "{}", path.display());
-    b.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect()
+    b.chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+        .collect()
 }
 
 pub fn read_i8(path: &Path) -> Vec<i8> {
-    std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).into_iter().map(|v| v as i8).collect()
+    std::fs::read(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .into_iter()
+        .map(|v| v as i8)
+        .collect()
 }
 
 /// One golden case: the data and, per solver, LIBLINEAR's answer.
@@ -73,7 +81,8 @@ pub struct Reference {
 impl Case {
     pub fn load(dir: &Path, name: &str) -> Case {
         let cases: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("cases.json")).unwrap()).unwrap();
+            serde_json::from_str(&std::fs::read_to_string(dir.join("cases.json")).unwrap())
+                .unwrap();
         let meta = cases[name].clone();
         let n = meta["n"].as_u64().unwrap() as usize;
         let d = meta["d"].as_u64().unwrap() as usize;
