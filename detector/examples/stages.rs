@@ -22,6 +22,7 @@ fn t<F: FnMut()>(name: &str, mut f: F) {
 
 fn main() {
     let arg = std::env::args().nth(1).unwrap_or("640x480".into());
+    let only_pyramid = std::env::args().nth(2).as_deref() == Some("pyramid");
     let (w, h) = arg.split_once('x').map(|(a, b)| (a.parse().unwrap(), b.parse().unwrap())).unwrap();
     let mut s = 1u64;
     let data: Vec<u8> = (0..w * h * 3)
@@ -32,6 +33,15 @@ fn main() {
         .collect();
     let img = RgbImage::from_raw(w, h, data).unwrap();
     let v = img.view();
+    if only_pyramid {
+        let mut pyr = Pyramid::new();
+        let mut p = PyramidParams::for_model(&ModelGeometry::inria());
+        p.lambdas = Some([0.0, 0.1105, 0.1083]);
+        for _ in 0..10 {
+            t("pyramid", || pyr.compute(&v, &p).unwrap());
+        }
+        return;
+    }
     let mut luv = FeatureMap::new();
     t("rgb_to_luv", || chns::rgb_to_luv(&v, w, h, &mut luv));
     let mut sm = FeatureMap::zeros(w, h, 3);

@@ -655,7 +655,10 @@ impl Resampler {
             for t in 0..self.x.n_taps {
                 let (xs, xw) = (&self.x.fixed_src[t * wb..(t + 1) * wb], &self.x.fixed_wt[t * wb..(t + 1) * wb]);
                 for ((o, &xa), &wx) in out.iter_mut().zip(xs).zip(xw) {
-                    *o += row[xa as usize] * wx;
+                    // SAFETY: every source index of an `AxisCoef` built for `wa -> wb` is below
+                    // `wa` (see `AxisCoef::new`), and `row` is exactly `wa` long. Unchecked so
+                    // the compiler can turn the loop into vector gathers.
+                    *o += unsafe { *row.get_unchecked(xa as usize) } * wx;
                 }
             }
         }

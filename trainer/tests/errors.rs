@@ -32,8 +32,8 @@ fn good_input_trains() {
     assert_eq!(m.w.len(), 2);
     assert_eq!(m.alpha.len(), 4);
     assert!(m.converged);
-    for i in 0..4 {
-        assert_eq!(m.decision(p.row(i)) > 0.0, y[i] > 0);
+    for (i, &label) in y.iter().enumerate() {
+        assert_eq!(m.decision(p.row(i)) > 0.0, label > 0);
     }
 }
 
