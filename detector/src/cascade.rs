@@ -45,9 +45,18 @@ impl Cascade {
     /// Builds a cascade over a model's canonical weights. `stages` must cover the channels
     /// `0..channels` contiguously, in order; the last stage's threshold is the detection
     /// threshold's business, so it is ignored.
-    pub fn new(cells_w: usize, cells_h: usize, channels: usize, weights: &[f32], bias: f32, stages: Vec<Stage>) -> Result<Cascade, String> {
+    pub fn new(
+        cells_w: usize,
+        cells_h: usize,
+        channels: usize,
+        weights: &[f32],
+        bias: f32,
+        stages: Vec<Stage>,
+    ) -> Result<Cascade, String> {
         if stages.is_empty() || stages[0].first != 0 || stages.last().unwrap().end != channels {
-            return Err("cascade stages must start at channel 0 and end at the last channel".into());
+            return Err(
+                "cascade stages must start at channel 0 and end at the last channel".into(),
+            );
         }
         for w in stages.windows(2) {
             if w[0].end != w[1].first {
@@ -59,11 +68,28 @@ impl Cascade {
         }
         let per = cells_w * cells_h;
         if weights.len() != per * channels {
-            return Err(format!("{} weights for {channels} channels of {cells_w}x{cells_h} cells", weights.len()));
+            return Err(format!(
+                "{} weights for {channels} channels of {cells_w}x{cells_h} cells",
+                weights.len()
+            ));
         }
         let s0 = &stages[0];
-        let first = PackedModel::pack(cells_w, cells_h, s0.end - s0.first, &weights[s0.first * per..s0.end * per], bias).map_err(|e| e.to_string())?;
-        Ok(Cascade { stages, first, weights: weights.to_vec(), cells_w, cells_h, channels })
+        let first = PackedModel::pack(
+            cells_w,
+            cells_h,
+            s0.end - s0.first,
+            &weights[s0.first * per..s0.end * per],
+            bias,
+        )
+        .map_err(|e| e.to_string())?;
+        Ok(Cascade {
+            stages,
+            first,
+            weights: weights.to_vec(),
+            cells_w,
+            cells_h,
+            channels,
+        })
     }
 
     /// The stages.
@@ -74,17 +100,33 @@ impl Cascade {
     /// Scores `view`, appending `(col, row, score)` for every window that survives all stages
     /// with a full score above `threshold`. `partial` is a dense buffer for the first stage
     /// (grown once to the largest map). Allocation-free once `partial` and `out` have room.
-    pub fn score(&self, level: CpuLevel, view: &FeatureView, threshold: f32, partial: &mut Vec<f32>, out: &mut Vec<(u32, u32, f32)>) -> Result<(), ScoreError> {
+    pub fn score(
+        &self,
+        level: CpuLevel,
+        view: &FeatureView,
+        threshold: f32,
+        partial: &mut Vec<f32>,
+        out: &mut Vec<(u32, u32, f32)>,
+    ) -> Result<(), ScoreError> {
         if view.channels != self.channels {
-            return Err(ScoreError::ChannelMismatch { map: view.channels, model: self.channels });
+            return Err(ScoreError::ChannelMismatch {
+                map: view.channels,
+                model: self.channels,
+            });
         }
         if !view.is_valid() {
             // Let the dense kernel's validation name the problem.
             return score_map(level, view, &self.first, &mut []).map(|_| ());
         }
         let s0 = &self.stages[0];
-        let sub = FeatureView { data: &view.data[s0.first * view.plane..], channels: s0.end - s0.first, ..*view };
-        let Some((ow, oh)) = output_size(&sub, &self.first) else { return Ok(()) };
+        let sub = FeatureView {
+            data: &view.data[s0.first * view.plane..],
+            channels: s0.end - s0.first,
+            ..*view
+        };
+        let Some((ow, oh)) = output_size(&sub, &self.first) else {
+            return Ok(());
+        };
         if partial.len() < ow * oh {
             partial.resize(ow * oh, 0.0);
         }
@@ -103,7 +145,8 @@ impl Cascade {
                     for ch in st.first..st.end {
                         let wplane = &self.weights[ch * per..(ch + 1) * per];
                         for dy in 0..self.cells_h {
-                            let f = &view.data[ch * view.plane + (r + dy) * view.stride + c..][..self.cells_w];
+                            let f = &view.data[ch * view.plane + (r + dy) * view.stride + c..]
+                                [..self.cells_w];
                             let w = &wplane[dy * self.cells_w..(dy + 1) * self.cells_w];
                             s += dot(w, f);
                         }
@@ -152,7 +195,9 @@ mod tests {
         for (i, v) in m.as_mut_slice().iter_mut().enumerate() {
             *v = ((i * 7919) % 97) as f32 / 97.0;
         }
-        let w: Vec<f32> = (0..cw * ch * nc).map(|i| ((i * 31) % 17) as f32 / 17.0 - 0.5).collect();
+        let w: Vec<f32> = (0..cw * ch * nc)
+            .map(|i| ((i * 31) % 17) as f32 / 17.0 - 0.5)
+            .collect();
         let p = PackedModel::pack(cw, ch, nc, &w, 0.25).unwrap();
         (m, w, p)
     }
@@ -164,15 +209,35 @@ mod tests {
         let (ow, oh) = output_size(&v, &p).unwrap();
         let mut dense = vec![0f32; ow * oh];
         score_map(CpuLevel::Scalar, &v, &p, &mut dense).unwrap();
-        let stages = vec![Stage { first: 0, end: 1, reject: f32::NEG_INFINITY }, Stage { first: 1, end: 3, reject: f32::NEG_INFINITY }, Stage { first: 3, end: 4, reject: 0.0 }];
+        let stages = vec![
+            Stage {
+                first: 0,
+                end: 1,
+                reject: f32::NEG_INFINITY,
+            },
+            Stage {
+                first: 1,
+                end: 3,
+                reject: f32::NEG_INFINITY,
+            },
+            Stage {
+                first: 3,
+                end: 4,
+                reject: 0.0,
+            },
+        ];
         let cas = Cascade::new(5, 7, 4, &w, 0.25, stages).unwrap();
         for level in CpuLevel::supported() {
             let (mut partial, mut out) = (Vec::new(), Vec::new());
-            cas.score(level, &v, f32::NEG_INFINITY, &mut partial, &mut out).unwrap();
+            cas.score(level, &v, f32::NEG_INFINITY, &mut partial, &mut out)
+                .unwrap();
             assert_eq!(out.len(), ow * oh);
             for &(c, r, s) in &out {
                 let d = dense[r as usize * ow + c as usize];
-                assert!((s - d).abs() <= 1e-4 * (1.0 + d.abs()), "{level}: ({c},{r}) cascade {s} dense {d}");
+                assert!(
+                    (s - d).abs() <= 1e-4 * (1.0 + d.abs()),
+                    "{level}: ({c},{r}) cascade {s} dense {d}"
+                );
             }
         }
     }
@@ -181,24 +246,121 @@ mod tests {
     fn rejection_only_removes_windows() {
         let (m, w, _) = setup();
         let v = m.view();
-        let all = Cascade::new(5, 7, 4, &w, 0.25, vec![Stage { first: 0, end: 4, reject: 0.0 }]).unwrap();
+        let all = Cascade::new(
+            5,
+            7,
+            4,
+            &w,
+            0.25,
+            vec![Stage {
+                first: 0,
+                end: 4,
+                reject: 0.0,
+            }],
+        )
+        .unwrap();
         let (mut p, mut a, mut b) = (Vec::new(), Vec::new(), Vec::new());
-        all.score(CpuLevel::Scalar, &v, f32::NEG_INFINITY, &mut p, &mut a).unwrap();
+        all.score(CpuLevel::Scalar, &v, f32::NEG_INFINITY, &mut p, &mut a)
+            .unwrap();
         // Reject at the median partial score after two channels.
-        let half = Cascade::new(5, 7, 4, &w, 0.25, vec![Stage { first: 0, end: 2, reject: 0.0 }, Stage { first: 2, end: 4, reject: 0.0 }]).unwrap();
+        let half = Cascade::new(
+            5,
+            7,
+            4,
+            &w,
+            0.25,
+            vec![
+                Stage {
+                    first: 0,
+                    end: 2,
+                    reject: 0.0,
+                },
+                Stage {
+                    first: 2,
+                    end: 4,
+                    reject: 0.0,
+                },
+            ],
+        )
+        .unwrap();
         let mut partial = p.clone();
-        half.score(CpuLevel::Scalar, &v, f32::NEG_INFINITY, &mut partial, &mut Vec::new()).unwrap();
+        half.score(
+            CpuLevel::Scalar,
+            &v,
+            f32::NEG_INFINITY,
+            &mut partial,
+            &mut Vec::new(),
+        )
+        .unwrap();
         let n = a.len();
         let mut sorted = partial[..n].to_vec();
         sorted.sort_by(f32::total_cmp);
         let median = sorted[n / 2];
-        let some = Cascade::new(5, 7, 4, &w, 0.25, vec![Stage { first: 0, end: 2, reject: median }, Stage { first: 2, end: 4, reject: 0.0 }]).unwrap();
-        some.score(CpuLevel::Scalar, &v, 0.0, &mut p, &mut b).unwrap();
+        let some = Cascade::new(
+            5,
+            7,
+            4,
+            &w,
+            0.25,
+            vec![
+                Stage {
+                    first: 0,
+                    end: 2,
+                    reject: median,
+                },
+                Stage {
+                    first: 2,
+                    end: 4,
+                    reject: 0.0,
+                },
+            ],
+        )
+        .unwrap();
+        some.score(CpuLevel::Scalar, &v, 0.0, &mut p, &mut b)
+            .unwrap();
         assert!(b.len() < a.len() && !b.is_empty());
         for x in &b {
-            assert!(a.iter().any(|y| y.0 == x.0 && y.1 == x.1 && (y.2 - x.2).abs() < 1e-4));
+            assert!(
+                a.iter()
+                    .any(|y| y.0 == x.0 && y.1 == x.1 && (y.2 - x.2).abs() < 1e-4)
+            );
         }
-        assert!(Cascade::new(5, 7, 4, &w, 0.25, vec![Stage { first: 1, end: 4, reject: 0.0 }]).is_err());
-        assert!(Cascade::new(5, 7, 4, &w, 0.25, vec![Stage { first: 0, end: 2, reject: 0.0 }, Stage { first: 3, end: 4, reject: 0.0 }]).is_err());
+        assert!(
+            Cascade::new(
+                5,
+                7,
+                4,
+                &w,
+                0.25,
+                vec![Stage {
+                    first: 1,
+                    end: 4,
+                    reject: 0.0
+                }]
+            )
+            .is_err()
+        );
+        assert!(
+            Cascade::new(
+                5,
+                7,
+                4,
+                &w,
+                0.25,
+                vec![
+                    Stage {
+                        first: 0,
+                        end: 2,
+                        reject: 0.0
+                    },
+                    Stage {
+                        first: 3,
+                        end: 4,
+                        reject: 0.0
+                    }
+                ]
+            )
+            .is_err()
+        );
     }
 }

@@ -63,7 +63,11 @@ fn luv_tables() -> &'static LuvTables {
         let mut l = [0f32; 1064];
         for (i, v) in l.iter_mut().enumerate().take(1025) {
             let y = (i as f64 / 1024.0) as f32;
-            let lv = if y > y0 { 116.0 * ((y as f64).powf(1.0 / 3.0) as f32) - 16.0 } else { y * a };
+            let lv = if y > y0 {
+                116.0 * ((y as f64).powf(1.0 / 3.0) as f32) - 16.0
+            } else {
+                y * a
+            };
             *v = lv * maxi;
         }
         for i in 1025..1064 {
@@ -92,8 +96,17 @@ pub fn rgb_to_luv(img: &RgbView, width: usize, height: usize, out: &mut FeatureM
 
 /// [`rgb_to_luv`] compiled for a given instruction set (the same code, vectorised by the
 /// compiler for that level; results are bit-identical across levels).
-pub fn rgb_to_luv_at(level: CpuLevel, img: &RgbView, width: usize, height: usize, out: &mut FeatureMap) {
-    assert!(width <= img.width && height <= img.height, "crop larger than image");
+pub fn rgb_to_luv_at(
+    level: CpuLevel,
+    img: &RgbView,
+    width: usize,
+    height: usize,
+    out: &mut FeatureMap,
+) {
+    assert!(
+        width <= img.width && height <= img.height,
+        "crop larger than image"
+    );
     out.reshape(width, height, 3);
     rgb_to_luv_dispatch(level, img, width, height, out.as_mut_slice())
 }
@@ -106,7 +119,13 @@ unsafe fn rgb_to_luv_avx2(img: &RgbView, width: usize, height: usize, data: &mut
 }
 
 #[allow(clippy::too_many_arguments)]
-fn rgb_to_luv_dispatch(level: CpuLevel, img: &RgbView, width: usize, height: usize, data: &mut [f32]) {
+fn rgb_to_luv_dispatch(
+    level: CpuLevel,
+    img: &RgbView,
+    width: usize,
+    height: usize,
+    data: &mut [f32],
+) {
     #[cfg(target_arch = "x86_64")]
     if level == CpuLevel::Avx2Fma && level.is_supported() {
         // SAFETY: the CPU supports AVX2 and FMA (checked just above).
@@ -126,7 +145,11 @@ fn rgb_to_luv_impl(img: &RgbView, width: usize, height: usize, data: &mut [f32])
     for y in 0..height {
         let row = &img.row(y)[..3 * width];
         let o = y * width;
-        let (lr, ur, vr) = (&mut l_out[o..o + width], &mut u_out[o..o + width], &mut v_out[o..o + width]);
+        let (lr, ur, vr) = (
+            &mut l_out[o..o + width],
+            &mut u_out[o..o + width],
+            &mut v_out[o..o + width],
+        );
         for (x, px) in row.chunks_exact(3).enumerate() {
             let (r, g, b) = (px[0] as f32, px[1] as f32, px[2] as f32);
             let xx = t.m[0][0] * r + t.m[0][1] * g + t.m[0][2] * b;
@@ -150,7 +173,11 @@ fn rgb_to_luv_impl(img: &RgbView, width: usize, height: usize, data: &mut [f32])
 pub fn reflect(i: isize, n: usize) -> usize {
     let n2 = 2 * n as isize;
     let m = i.rem_euclid(n2);
-    if m < n as isize { m as usize } else { (n2 - 1 - m) as usize }
+    if m < n as isize {
+        m as usize
+    } else {
+        (n2 - 1 - m) as usize
+    }
 }
 
 /// Triangle filter of radius `r` (`convTri.m`) on one tight `w x h` plane, symmetric edges.
@@ -162,19 +189,42 @@ pub fn conv_tri(src: &[f32], w: usize, h: usize, r: f32, dst: &mut [f32], scratc
 }
 
 /// [`conv_tri`] compiled for a given instruction set (bit-identical results).
-pub fn conv_tri_at(level: CpuLevel, src: &[f32], w: usize, h: usize, r: f32, dst: &mut [f32], scratch: &mut Vec<f32>) {
+pub fn conv_tri_at(
+    level: CpuLevel,
+    src: &[f32],
+    w: usize,
+    h: usize,
+    r: f32,
+    dst: &mut [f32],
+    scratch: &mut Vec<f32>,
+) {
     conv_tri_dispatch(level, src, w, h, r, dst, scratch)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_arguments)]
-unsafe fn conv_tri_avx2(src: &[f32], w: usize, h: usize, r: f32, dst: &mut [f32], scratch: &mut Vec<f32>) {
+unsafe fn conv_tri_avx2(
+    src: &[f32],
+    w: usize,
+    h: usize,
+    r: f32,
+    dst: &mut [f32],
+    scratch: &mut Vec<f32>,
+) {
     conv_tri_impl(src, w, h, r, dst, scratch)
 }
 
 #[allow(clippy::too_many_arguments)]
-fn conv_tri_dispatch(level: CpuLevel, src: &[f32], w: usize, h: usize, r: f32, dst: &mut [f32], scratch: &mut Vec<f32>) {
+fn conv_tri_dispatch(
+    level: CpuLevel,
+    src: &[f32],
+    w: usize,
+    h: usize,
+    r: f32,
+    dst: &mut [f32],
+    scratch: &mut Vec<f32>,
+) {
     #[cfg(target_arch = "x86_64")]
     if level == CpuLevel::Avx2Fma && level.is_supported() {
         // SAFETY: the CPU supports AVX2 and FMA (checked just above).
@@ -206,7 +256,11 @@ fn conv_tri_impl(src: &[f32], w: usize, h: usize, r: f32, dst: &mut [f32], scrat
         for y in 0..h {
             let ym = reflect(y as isize - 1, h);
             let yp = reflect(y as isize + 1, h);
-            let (a, b, c) = (&src[ym * w..ym * w + w], &src[y * w..y * w + w], &src[yp * w..yp * w + w]);
+            let (a, b, c) = (
+                &src[ym * w..ym * w + w],
+                &src[y * w..y * w + w],
+                &src[yp * w..yp * w + w],
+            );
             // tmp[1..=w] = vertical filter; tmp[0] and tmp[w+1] the reflected edges.
             for x in 0..w {
                 tmp[x + 1] = a[x] + p * b[x] + c[x];
@@ -295,25 +349,59 @@ fn acos_table() -> &'static [f32] {
 ///
 /// The loops are branch-free over the interior so that the compiler vectorises them; only the
 /// table lookup of the orientation is scalar.
-pub fn gradient_mag(img: &[f32], w: usize, h: usize, chans: usize, mag: &mut [f32], ori: &mut [f32], scratch: &mut Vec<f32>) {
+pub fn gradient_mag(
+    img: &[f32],
+    w: usize,
+    h: usize,
+    chans: usize,
+    mag: &mut [f32],
+    ori: &mut [f32],
+    scratch: &mut Vec<f32>,
+) {
     gradient_mag_dispatch(CpuLevel::detect(), img, w, h, chans, mag, ori, scratch)
 }
 
 /// [`gradient_mag`] compiled for a given instruction set (bit-identical results).
 #[allow(clippy::too_many_arguments)]
-pub fn gradient_mag_at(level: CpuLevel, img: &[f32], w: usize, h: usize, chans: usize, mag: &mut [f32], ori: &mut [f32], scratch: &mut Vec<f32>) {
+pub fn gradient_mag_at(
+    level: CpuLevel,
+    img: &[f32],
+    w: usize,
+    h: usize,
+    chans: usize,
+    mag: &mut [f32],
+    ori: &mut [f32],
+    scratch: &mut Vec<f32>,
+) {
     gradient_mag_dispatch(level, img, w, h, chans, mag, ori, scratch)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_arguments)]
-unsafe fn gradient_mag_avx2(img: &[f32], w: usize, h: usize, chans: usize, mag: &mut [f32], ori: &mut [f32], scratch: &mut Vec<f32>) {
+unsafe fn gradient_mag_avx2(
+    img: &[f32],
+    w: usize,
+    h: usize,
+    chans: usize,
+    mag: &mut [f32],
+    ori: &mut [f32],
+    scratch: &mut Vec<f32>,
+) {
     gradient_mag_impl(img, w, h, chans, mag, ori, scratch)
 }
 
 #[allow(clippy::too_many_arguments)]
-fn gradient_mag_dispatch(level: CpuLevel, img: &[f32], w: usize, h: usize, chans: usize, mag: &mut [f32], ori: &mut [f32], scratch: &mut Vec<f32>) {
+fn gradient_mag_dispatch(
+    level: CpuLevel,
+    img: &[f32],
+    w: usize,
+    h: usize,
+    chans: usize,
+    mag: &mut [f32],
+    ori: &mut [f32],
+    scratch: &mut Vec<f32>,
+) {
     #[cfg(target_arch = "x86_64")]
     if level == CpuLevel::Avx2Fma && level.is_supported() {
         // SAFETY: the CPU supports AVX2 and FMA (checked just above).
@@ -324,7 +412,15 @@ fn gradient_mag_dispatch(level: CpuLevel, img: &[f32], w: usize, h: usize, chans
 }
 
 #[inline(always)]
-fn gradient_mag_impl(img: &[f32], w: usize, h: usize, chans: usize, mag: &mut [f32], ori: &mut [f32], scratch: &mut Vec<f32>) {
+fn gradient_mag_impl(
+    img: &[f32],
+    w: usize,
+    h: usize,
+    chans: usize,
+    mag: &mut [f32],
+    ori: &mut [f32],
+    scratch: &mut Vec<f32>,
+) {
     let n = w * h;
     assert!(w >= 2 && h >= 2 && img.len() >= n * chans && mag.len() >= n && ori.len() >= n);
     if scratch.len() < 5 * w {
@@ -365,7 +461,13 @@ fn gradient_mag_impl(img: &[f32], w: usize, h: usize, chans: usize, mag: &mut [f
                 bgx.copy_from_slice(gx);
                 bgy.copy_from_slice(gy);
             } else {
-                for ((((m, bx), by), &a), &b) in bm2.iter_mut().zip(bgx.iter_mut()).zip(bgy.iter_mut()).zip(gx.iter()).zip(gy.iter()) {
+                for ((((m, bx), by), &a), &b) in bm2
+                    .iter_mut()
+                    .zip(bgx.iter_mut())
+                    .zip(bgy.iter_mut())
+                    .zip(gx.iter())
+                    .zip(gy.iter())
+                {
                     let m2 = a * a + b * b;
                     let take = m2 > *m;
                     *m = if take { m2 } else { *m };
@@ -377,7 +479,13 @@ fn gradient_mag_impl(img: &[f32], w: usize, h: usize, chans: usize, mag: &mut [f
         let mrow = &mut mag[y * w..y * w + w];
         let orow = &mut ori[y * w..y * w + w];
         // Table indices into `gx` (as bit patterns of i32), vectorised.
-        for ((((mo, &m2), &bx), &by), gi) in mrow.iter_mut().zip(bm2.iter()).zip(bgx.iter()).zip(bgy.iter()).zip(gx.iter_mut()) {
+        for ((((mo, &m2), &bx), &by), gi) in mrow
+            .iter_mut()
+            .zip(bm2.iter())
+            .zip(bgx.iter())
+            .zip(bgy.iter())
+            .zip(gx.iter_mut())
+        {
             let m = m2.sqrt();
             let minv = (1.0 / m).min(1e10);
             *mo = m.max(1e-10);
@@ -407,28 +515,86 @@ pub fn grad_mag_norm(mag: &mut [f32], smooth: &[f32], norm_const: f32) {
 /// the two nearest orientation bins. `out` is reshaped to `w/bin x h/bin x n_orients`.
 /// `scratch` holds 3 rows.
 #[allow(clippy::too_many_arguments)]
-pub fn grad_hist(mag: &[f32], ori: &[f32], w: usize, h: usize, bin: usize, n_orients: usize, out: &mut FeatureMap, scratch: &mut Vec<f32>) {
-    grad_hist_at(CpuLevel::detect(), mag, ori, w, h, bin, n_orients, out, scratch)
+pub fn grad_hist(
+    mag: &[f32],
+    ori: &[f32],
+    w: usize,
+    h: usize,
+    bin: usize,
+    n_orients: usize,
+    out: &mut FeatureMap,
+    scratch: &mut Vec<f32>,
+) {
+    grad_hist_at(
+        CpuLevel::detect(),
+        mag,
+        ori,
+        w,
+        h,
+        bin,
+        n_orients,
+        out,
+        scratch,
+    )
 }
 
 /// [`grad_hist`] compiled for a given instruction set (bit-identical results).
 #[allow(clippy::too_many_arguments)]
-pub fn grad_hist_at(level: CpuLevel, mag: &[f32], ori: &[f32], w: usize, h: usize, bin: usize, n_orients: usize, out: &mut FeatureMap, scratch: &mut Vec<f32>) {
+pub fn grad_hist_at(
+    level: CpuLevel,
+    mag: &[f32],
+    ori: &[f32],
+    w: usize,
+    h: usize,
+    bin: usize,
+    n_orients: usize,
+    out: &mut FeatureMap,
+    scratch: &mut Vec<f32>,
+) {
     let (wb, hb) = (w / bin, h / bin);
     out.reshape(wb, hb, n_orients);
     out.as_mut_slice().fill(0.0);
-    grad_hist_dispatch(level, mag, ori, w, h, bin, n_orients, out.as_mut_slice(), scratch)
+    grad_hist_dispatch(
+        level,
+        mag,
+        ori,
+        w,
+        h,
+        bin,
+        n_orients,
+        out.as_mut_slice(),
+        scratch,
+    )
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_arguments)]
-unsafe fn grad_hist_avx2(mag: &[f32], ori: &[f32], w: usize, h: usize, bin: usize, n_orients: usize, hist: &mut [f32], scratch: &mut Vec<f32>) {
+unsafe fn grad_hist_avx2(
+    mag: &[f32],
+    ori: &[f32],
+    w: usize,
+    h: usize,
+    bin: usize,
+    n_orients: usize,
+    hist: &mut [f32],
+    scratch: &mut Vec<f32>,
+) {
     grad_hist_impl(mag, ori, w, h, bin, n_orients, hist, scratch)
 }
 
 #[allow(clippy::too_many_arguments)]
-fn grad_hist_dispatch(level: CpuLevel, mag: &[f32], ori: &[f32], w: usize, h: usize, bin: usize, n_orients: usize, hist: &mut [f32], scratch: &mut Vec<f32>) {
+fn grad_hist_dispatch(
+    level: CpuLevel,
+    mag: &[f32],
+    ori: &[f32],
+    w: usize,
+    h: usize,
+    bin: usize,
+    n_orients: usize,
+    hist: &mut [f32],
+    scratch: &mut Vec<f32>,
+) {
     #[cfg(target_arch = "x86_64")]
     if level == CpuLevel::Avx2Fma && level.is_supported() {
         // SAFETY: the CPU supports AVX2 and FMA (checked just above).
@@ -440,7 +606,16 @@ fn grad_hist_dispatch(level: CpuLevel, mag: &[f32], ori: &[f32], w: usize, h: us
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn grad_hist_impl(mag: &[f32], ori: &[f32], w: usize, h: usize, bin: usize, n_orients: usize, hist: &mut [f32], scratch: &mut Vec<f32>) {
+fn grad_hist_impl(
+    mag: &[f32],
+    ori: &[f32],
+    w: usize,
+    h: usize,
+    bin: usize,
+    n_orients: usize,
+    hist: &mut [f32],
+    scratch: &mut Vec<f32>,
+) {
     let (wb, hb) = (w / bin, h / bin);
     let (w0, h0) = (wb * bin, hb * bin);
     let o_mult = n_orients as f32 / std::f32::consts::PI;
@@ -459,7 +634,13 @@ fn grad_hist_impl(mag: &[f32], ori: &[f32], w: usize, h: usize, bin: usize, n_or
     for y in 0..h0 {
         let (mrow, orow) = (&mag[y * w..y * w + w0], &ori[y * w..y * w + w0]);
         // Quantise the row (vectorised): lower bin as a float, and the two weights.
-        for ((((b, m0), m1o), &or), &mr) in bins.iter_mut().zip(m0s.iter_mut()).zip(m1s.iter_mut()).zip(orow).zip(mrow) {
+        for ((((b, m0), m1o), &or), &mr) in bins
+            .iter_mut()
+            .zip(m0s.iter_mut())
+            .zip(m1s.iter_mut())
+            .zip(orow)
+            .zip(mrow)
+        {
             // max/min return the non-NaN operand: `o` is finite, in [0, n_orients].
             let o = (or * o_mult).max(0.0).min(nf);
             // SAFETY: `o` is in [0, n_orients], representable as i32.
@@ -476,7 +657,12 @@ fn grad_hist_impl(mag: &[f32], ori: &[f32], w: usize, h: usize, bin: usize, n_or
         for k in 0..no {
             let (kf, kp) = (k as f32, ((k + no - 1) % no) as f32);
             let a = &mut acc[k * w0..(k + 1) * w0];
-            for (((a, &b), &m0), &m1) in a.iter_mut().zip(bins.iter()).zip(m0s.iter()).zip(m1s.iter()) {
+            for (((a, &b), &m0), &m1) in a
+                .iter_mut()
+                .zip(bins.iter())
+                .zip(m0s.iter())
+                .zip(m1s.iter())
+            {
                 *a += if b == kf { m0 } else { 0.0 } + if b == kp { m1 } else { 0.0 };
             }
         }
@@ -511,7 +697,10 @@ struct AxisCoef {
 
 impl AxisCoef {
     fn new(na: usize, nb: usize) -> AxisCoef {
-        let mut c = AxisCoef { start: Vec::with_capacity(nb + 1), ..Default::default() };
+        let mut c = AxisCoef {
+            start: Vec::with_capacity(nb + 1),
+            ..Default::default()
+        };
         let s = nb as f32 / na as f32;
         let s_inv = 1.0 / s;
         if na > nb {
@@ -563,7 +752,10 @@ impl AxisCoef {
             }
         }
         c.start.push(c.src.len() as u32);
-        c.n_taps = (0..nb).map(|i| (c.start[i + 1] - c.start[i]) as usize).max().unwrap_or(0);
+        c.n_taps = (0..nb)
+            .map(|i| (c.start[i + 1] - c.start[i]) as usize)
+            .max()
+            .unwrap_or(0);
         let mut fs = vec![0; c.n_taps * nb];
         let mut fw = vec![0.0; c.n_taps * nb];
         for i in 0..nb {
@@ -601,8 +793,18 @@ pub struct Resampler {
 impl Resampler {
     /// Coefficients for `wa x ha -> wb x hb` (all sides positive).
     pub fn new(wa: usize, ha: usize, wb: usize, hb: usize) -> Resampler {
-        assert!(wa > 0 && ha > 0 && wb > 0 && hb > 0, "resample sizes must be positive");
-        Resampler { wa, ha, wb, hb, x: AxisCoef::new(wa, wb), y: AxisCoef::new(ha, hb) }
+        assert!(
+            wa > 0 && ha > 0 && wb > 0 && hb > 0,
+            "resample sizes must be positive"
+        );
+        Resampler {
+            wa,
+            ha,
+            wb,
+            hb,
+            x: AxisCoef::new(wa, wb),
+            y: AxisCoef::new(ha, hb),
+        }
     }
 
     /// Whether the resampler is for these sizes.
@@ -622,7 +824,14 @@ impl Resampler {
     }
 
     /// [`Resampler::plane`] compiled for a given instruction set (bit-identical results).
-    pub fn plane_at(&self, level: CpuLevel, src: &[f32], dst: &mut [f32], norm: f32, row: &mut [f32]) {
+    pub fn plane_at(
+        &self,
+        level: CpuLevel,
+        src: &[f32],
+        dst: &mut [f32],
+        norm: f32,
+        row: &mut [f32],
+    ) {
         resample_dispatch(level, self, src, dst, norm, row)
     }
 
@@ -653,7 +862,10 @@ impl Resampler {
             let out = &mut dst[yb * wb..yb * wb + wb];
             out.fill(0.0);
             for t in 0..self.x.n_taps {
-                let (xs, xw) = (&self.x.fixed_src[t * wb..(t + 1) * wb], &self.x.fixed_wt[t * wb..(t + 1) * wb]);
+                let (xs, xw) = (
+                    &self.x.fixed_src[t * wb..(t + 1) * wb],
+                    &self.x.fixed_wt[t * wb..(t + 1) * wb],
+                );
                 for ((o, &xa), &wx) in out.iter_mut().zip(xs).zip(xw) {
                     // SAFETY: every source index of an `AxisCoef` built for `wa -> wb` is below
                     // `wa` (see `AxisCoef::new`), and `row` is exactly `wa` long. Unchecked so
@@ -693,7 +905,6 @@ impl Resampler {
     }
 }
 
-
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_arguments)]
@@ -702,7 +913,14 @@ unsafe fn resample_avx2(rs: &Resampler, src: &[f32], dst: &mut [f32], norm: f32,
 }
 
 #[allow(clippy::too_many_arguments)]
-fn resample_dispatch(level: CpuLevel, rs: &Resampler, src: &[f32], dst: &mut [f32], norm: f32, row: &mut [f32]) {
+fn resample_dispatch(
+    level: CpuLevel,
+    rs: &Resampler,
+    src: &[f32],
+    dst: &mut [f32],
+    norm: f32,
+    row: &mut [f32],
+) {
     #[cfg(target_arch = "x86_64")]
     if level == CpuLevel::Avx2Fma && level.is_supported() {
         // SAFETY: the CPU supports AVX2 and FMA (checked just above).
@@ -758,17 +976,28 @@ fn check_size(w: usize, h: usize, p: &ChnsParams) -> Result<(), ChnsError> {
         return Err(ChnsError::BadParams("shrink and nOrients must be positive"));
     }
     if !(p.color_smooth >= 0.0 && p.color_smooth.is_finite() && p.norm_const.is_finite()) {
-        return Err(ChnsError::BadParams("smoothing radius and normConst must be finite and non-negative"));
+        return Err(ChnsError::BadParams(
+            "smoothing radius and normConst must be finite and non-negative",
+        ));
     }
     if w < p.shrink.max(2) || h < p.shrink.max(2) {
-        return Err(ChnsError::TooSmall { width: w, height: h, why: "need at least one cell and 2x2 pixels" });
+        return Err(ChnsError::TooSmall {
+            width: w,
+            height: h,
+            why: "need at least one cell and 2x2 pixels",
+        });
     }
     Ok(())
 }
 
 /// `chnsCompute` on an RGB image: crops to multiples of `shrink` (top-left), converts to LUV and
 /// computes the channels into `out` (`w/shrink x h/shrink x (4 + n_orients)`).
-pub fn chns_compute(img: &RgbView, p: &ChnsParams, ws: &mut ChnsWorkspace, out: &mut FeatureMap) -> Result<(), ChnsError> {
+pub fn chns_compute(
+    img: &RgbView,
+    p: &ChnsParams,
+    ws: &mut ChnsWorkspace,
+    out: &mut FeatureMap,
+) -> Result<(), ChnsError> {
     let s = p.shrink.max(1);
     let (w, h) = (img.width - img.width % s, img.height - img.height % s);
     check_size(w, h, p)?;
@@ -781,11 +1010,18 @@ pub fn chns_compute(img: &RgbView, p: &ChnsParams, ws: &mut ChnsWorkspace, out: 
 
 /// `chnsCompute` on an image already in LUV (three tight planes whose sides are multiples of
 /// `shrink`), as the pyramid calls it at each real scale.
-pub fn compute_channels(luv: &FeatureMap, p: &ChnsParams, ws: &mut ChnsWorkspace, out: &mut FeatureMap) -> Result<(), ChnsError> {
+pub fn compute_channels(
+    luv: &FeatureMap,
+    p: &ChnsParams,
+    ws: &mut ChnsWorkspace,
+    out: &mut FeatureMap,
+) -> Result<(), ChnsError> {
     let (w, h) = (luv.width(), luv.height());
     check_size(w, h, p)?;
     if w % p.shrink != 0 || h % p.shrink != 0 || luv.channels() != 3 {
-        return Err(ChnsError::BadParams("LUV input must have 3 channels and sides that are multiples of shrink"));
+        return Err(ChnsError::BadParams(
+            "LUV input must have 3 channels and sides that are multiples of shrink",
+        ));
     }
     let n = w * h;
     let (wc, hc) = (w / p.shrink, h / p.shrink);
@@ -801,13 +1037,37 @@ pub fn compute_channels(luv: &FeatureMap, p: &ChnsParams, ws: &mut ChnsWorkspace
         ws.ori.resize(n, 0.0);
         ws.mag_s.resize(n, 0.0);
     }
-    gradient_mag(ws.smooth.as_slice(), w, h, 3, &mut ws.mag[..n], &mut ws.ori[..n], &mut ws.scratch);
+    gradient_mag(
+        ws.smooth.as_slice(),
+        w,
+        h,
+        3,
+        &mut ws.mag[..n],
+        &mut ws.ori[..n],
+        &mut ws.scratch,
+    );
     if p.norm_rad > 0 {
-        conv_tri(&ws.mag[..n], w, h, p.norm_rad as f32, &mut ws.mag_s[..n], &mut ws.scratch);
+        conv_tri(
+            &ws.mag[..n],
+            w,
+            h,
+            p.norm_rad as f32,
+            &mut ws.mag_s[..n],
+            &mut ws.scratch,
+        );
         grad_mag_norm(&mut ws.mag[..n], &ws.mag_s[..n], p.norm_const);
     }
     // 3. histograms at cell resolution
-    grad_hist(&ws.mag[..n], &ws.ori[..n], w, h, p.shrink, p.n_orients, &mut ws.hist, &mut ws.scratch);
+    grad_hist(
+        &ws.mag[..n],
+        &ws.ori[..n],
+        w,
+        h,
+        p.shrink,
+        p.n_orients,
+        &mut ws.hist,
+        &mut ws.scratch,
+    );
     // 4. shrink colour and magnitude, assemble
     out.reshape(wc, hc, 4 + p.n_orients);
     let k = match ws.shrink_rs.iter().position(|r| r.is_for(w, h, wc, hc)) {
@@ -888,6 +1148,9 @@ mod tests {
         let img = RgbView::new(&data, 3, 3, 9).unwrap();
         let mut ws = ChnsWorkspace::new();
         let mut out = FeatureMap::new();
-        assert!(matches!(chns_compute(&img, &ChnsParams::default(), &mut ws, &mut out), Err(ChnsError::TooSmall { .. })));
+        assert!(matches!(
+            chns_compute(&img, &ChnsParams::default(), &mut ws, &mut out),
+            Err(ChnsError::TooSmall { .. })
+        ));
     }
 }

@@ -37,7 +37,11 @@ impl CpuLevel {
 
     /// The best level supported by this CPU, ignoring the environment.
     pub fn best_supported() -> CpuLevel {
-        Self::all().into_iter().rev().find(|l| l.is_supported()).unwrap_or(CpuLevel::Scalar)
+        Self::all()
+            .into_iter()
+            .rev()
+            .find(|l| l.is_supported())
+            .unwrap_or(CpuLevel::Scalar)
     }
 
     /// Every level this build knows, lowest first.
@@ -47,7 +51,10 @@ impl CpuLevel {
 
     /// The levels this CPU supports, lowest first (always includes [`CpuLevel::Scalar`]).
     pub fn supported() -> Vec<CpuLevel> {
-        Self::all().into_iter().filter(|l| l.is_supported()).collect()
+        Self::all()
+            .into_iter()
+            .filter(|l| l.is_supported())
+            .collect()
     }
 
     /// Whether this CPU (and this build's target) can run the level.

@@ -60,7 +60,14 @@ pub struct DetectorConfig {
 
 impl Default for DetectorConfig {
     fn default() -> Self {
-        DetectorConfig { threshold: -1.0, nms_overlap: 0.65, min_height: 50.0, max_candidates: 20_000, cpu: CpuLevel::detect(), cascade: false }
+        DetectorConfig {
+            threshold: -1.0,
+            nms_overlap: 0.65,
+            min_height: 50.0,
+            max_candidates: 20_000,
+            cpu: CpuLevel::detect(),
+            cascade: false,
+        }
     }
 }
 
@@ -70,8 +77,14 @@ impl DetectorConfig {
     pub fn pyramid_for(&self, model: &Model) -> PyramidParams {
         let mut p = PyramidParams::for_model(&model.geometry);
         p.lambdas = Some(model.lambdas);
-        let up = (model.geometry.object_h / self.min_height.max(1.0)).log2().ceil();
-        p.n_oct_up = if up.is_finite() && up > 0.0 { up as usize } else { 0 };
+        let up = (model.geometry.object_h / self.min_height.max(1.0))
+            .log2()
+            .ceil();
+        p.n_oct_up = if up.is_finite() && up > 0.0 {
+            up as usize
+        } else {
+            0
+        };
         p
     }
 }
@@ -125,16 +138,32 @@ impl Detector {
 
     /// Detects objects in `img` with `model`, writing boxes (after NMS, by decreasing score)
     /// into `out` (cleared first; keep it between frames so it does not reallocate).
-    pub fn detect(&mut self, img: &RgbView, model: &Model, cfg: &DetectorConfig, out: &mut Vec<Detection>) -> Result<StageTimes, DetectError> {
+    pub fn detect(
+        &mut self,
+        img: &RgbView,
+        model: &Model,
+        cfg: &DetectorConfig,
+        out: &mut Vec<Detection>,
+    ) -> Result<StageTimes, DetectError> {
         let p = cfg.pyramid_for(model);
         self.detect_with(img, model, &p, cfg, out)
     }
 
     /// As [`Detector::detect`] with an explicit pyramid (for tests and benches).
-    pub fn detect_with(&mut self, img: &RgbView, model: &Model, p: &PyramidParams, cfg: &DetectorConfig, out: &mut Vec<Detection>) -> Result<StageTimes, DetectError> {
+    pub fn detect_with(
+        &mut self,
+        img: &RgbView,
+        model: &Model,
+        p: &PyramidParams,
+        cfg: &DetectorConfig,
+        out: &mut Vec<Detection>,
+    ) -> Result<StageTimes, DetectError> {
         let g = &model.geometry;
         g.validate().map_err(DetectError::Model)?;
-        if g.cells_w() != model.packed.cells_w() || g.cells_h() != model.packed.cells_h() || model.packed.channels() != p.chns.n_channels() {
+        if g.cells_w() != model.packed.cells_w()
+            || g.cells_h() != model.packed.cells_h()
+            || model.packed.channels() != p.chns.n_channels()
+        {
             return Err(DetectError::Model(format!(
                 "geometry {}x{} cells x {} channels does not match packed weights {}x{}x{}",
                 g.cells_w(),
@@ -156,27 +185,44 @@ impl Detector {
         let shift_y = (g.window_h - g.object_h) / 2.0 - p.pad[0] as f64;
         let cap = cfg.max_candidates.max(2);
         let mut threshold = cfg.threshold;
-        let cascade = if cfg.cascade { model.cascade.as_ref() } else { None };
+        let cascade = if cfg.cascade {
+            model.cascade.as_ref()
+        } else {
+            None
+        };
         for (li, lvl) in self.pyramid.levels().iter().enumerate() {
             let view = lvl.data.view();
             let (sh, sw) = (lvl.scale_hw[0], lvl.scale_hw[1]);
-            let (bw, bh) = ((g.object_w / lvl.scale) as f32, (g.object_h / lvl.scale) as f32);
-            let mut push = |out: &mut Vec<Detection>, threshold: &mut f32, r: usize, c: usize, s: f32| {
-                if s <= *threshold || r % step != 0 || c % step != 0 {
-                    return;
-                }
-                if out.len() >= cap {
-                    // Full: keep the better half and raise the bar to its weakest score
-                    // (amortised O(1) per window, no allocation).
-                    *threshold = halve(out);
-                    if s <= *threshold {
+            let (bw, bh) = (
+                (g.object_w / lvl.scale) as f32,
+                (g.object_h / lvl.scale) as f32,
+            );
+            let mut push =
+                |out: &mut Vec<Detection>, threshold: &mut f32, r: usize, c: usize, s: f32| {
+                    if s <= *threshold || r % step != 0 || c % step != 0 {
                         return;
                     }
-                }
-                let x = ((c * g.shrink) as f64 + shift_x) / sw;
-                let y = ((r * g.shrink) as f64 + shift_y) / sh;
-                out.push(Detection { x: x as f32, y: y as f32, w: bw, h: bh, score: s, level: li as u32, row: r as u32, col: c as u32 });
-            };
+                    if out.len() >= cap {
+                        // Full: keep the better half and raise the bar to its weakest score
+                        // (amortised O(1) per window, no allocation).
+                        *threshold = halve(out);
+                        if s <= *threshold {
+                            return;
+                        }
+                    }
+                    let x = ((c * g.shrink) as f64 + shift_x) / sw;
+                    let y = ((r * g.shrink) as f64 + shift_y) / sh;
+                    out.push(Detection {
+                        x: x as f32,
+                        y: y as f32,
+                        w: bw,
+                        h: bh,
+                        score: s,
+                        level: li as u32,
+                        row: r as u32,
+                        col: c as u32,
+                    });
+                };
             if let Some(cas) = cascade {
                 self.cands.clear();
                 cas.score(cfg.cpu, &view, threshold, &mut self.scores, &mut self.cands)?;
@@ -185,7 +231,9 @@ impl Detector {
                 }
                 continue;
             }
-            let Some((ow, oh)) = output_size(&view, &model.packed) else { continue };
+            let Some((ow, oh)) = output_size(&view, &model.packed) else {
+                continue;
+            };
             if self.scores.len() < ow * oh {
                 self.scores.resize(ow * oh, 0.0);
             }
@@ -207,9 +255,17 @@ impl Detector {
 
     /// Reserves every buffer for frames of `width x height` with `model`, so that the first
     /// real frame does not allocate either (runs one detection on a grey frame).
-    pub fn warm_up(&mut self, width: usize, height: usize, model: &Model, cfg: &DetectorConfig, out: &mut Vec<Detection>) -> Result<(), DetectError> {
+    pub fn warm_up(
+        &mut self,
+        width: usize,
+        height: usize,
+        model: &Model,
+        cfg: &DetectorConfig,
+        out: &mut Vec<Detection>,
+    ) -> Result<(), DetectError> {
         let grey = vec![128u8; width * height * 3];
-        let view = RgbView::new(&grey, width, height, width * 3).map_err(|e| DetectError::Model(e.to_string()))?;
+        let view = RgbView::new(&grey, width, height, width * 3)
+            .map_err(|e| DetectError::Model(e.to_string()))?;
         out.reserve(cfg.max_candidates.saturating_sub(out.capacity()));
         self.keep.reserve(cfg.max_candidates);
         self.cands.reserve(cfg.max_candidates);
@@ -235,10 +291,17 @@ pub fn crop_features(
     crate::chns::chns_compute(img, &p.chns, ws, tmp).map_err(|e| DetectError::Pyramid(e.into()))?;
     let (w, h, nc) = (tmp.width(), tmp.height(), tmp.channels());
     if w < cw || h < ch {
-        return Err(DetectError::Model(format!("crop of {}x{} px is smaller than the {}x{} px window", img.width, img.height, g.window_w, g.window_h)));
+        return Err(DetectError::Model(format!(
+            "crop of {}x{} px is smaller than the {}x{} px window",
+            img.width, img.height, g.window_w, g.window_h
+        )));
     }
     if out.len() != nc * cw * ch {
-        return Err(DetectError::Model(format!("feature buffer of {} for {} features", out.len(), nc * cw * ch)));
+        return Err(DetectError::Model(format!(
+            "feature buffer of {} for {} features",
+            out.len(),
+            nc * cw * ch
+        )));
     }
     let (x0, y0) = ((w - cw) / 2, (h - ch) / 2);
     let mut plane = vec![0f32; w * h];

@@ -162,8 +162,19 @@ impl FeatureView<'_> {
 /// (`channels * cells_h * cells_w` long). This is exactly what the scorer multiplies by the
 /// weights at that position, so features for training come from the same place as detections.
 /// Returns `false` (writing nothing) if the window does not fit or `out` has the wrong length.
-pub fn extract_window(view: &FeatureView, row: usize, col: usize, cells_w: usize, cells_h: usize, out: &mut [f32]) -> bool {
-    if !view.is_valid() || row + cells_h > view.height || col + cells_w > view.width || out.len() != view.channels * cells_h * cells_w {
+pub fn extract_window(
+    view: &FeatureView,
+    row: usize,
+    col: usize,
+    cells_w: usize,
+    cells_h: usize,
+    out: &mut [f32],
+) -> bool {
+    if !view.is_valid()
+        || row + cells_h > view.height
+        || col + cells_w > view.width
+        || out.len() != view.channels * cells_h * cells_w
+    {
         return false;
     }
     for c in 0..view.channels {

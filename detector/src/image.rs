@@ -26,7 +26,9 @@ pub enum ImageError {
         height: usize,
     },
     /// A raw buffer's length does not match its declared shape.
-    #[error("RGB buffer of {len} bytes does not hold {width}x{height} pixels with row stride {stride}")]
+    #[error(
+        "RGB buffer of {len} bytes does not hold {width}x{height} pixels with row stride {stride}"
+    )]
     BadBuffer {
         /// Bytes given.
         len: usize,
@@ -54,17 +56,29 @@ impl RgbImage {
     /// Wraps a packed RGB buffer, checking its length.
     pub fn from_raw(width: usize, height: usize, data: Vec<u8>) -> Result<RgbImage, ImageError> {
         RgbView::new(&data, width, height, width * 3)?;
-        Ok(RgbImage { width, height, data })
+        Ok(RgbImage {
+            width,
+            height,
+            data,
+        })
     }
 
     /// A borrowed view.
     pub fn view(&self) -> RgbView<'_> {
-        RgbView { data: &self.data, width: self.width, height: self.height, stride: self.width * 3 }
+        RgbView {
+            data: &self.data,
+            width: self.width,
+            height: self.height,
+            stride: self.width * 3,
+        }
     }
 
     /// Decodes a PNG or JPEG file (any bit depth, grey or colour, with or without alpha).
     pub fn open(path: &Path) -> Result<RgbImage, ImageError> {
-        let err = |source| ImageError::Decode { path: path.display().to_string(), source };
+        let err = |source| ImageError::Decode {
+            path: path.display().to_string(),
+            source,
+        };
         let reader = ::image::ImageReader::open(path)
             .map_err(|e| err(::image::ImageError::IoError(e)))?
             .with_guessed_format()
@@ -75,8 +89,10 @@ impl RgbImage {
 
     /// Decodes an in-memory PNG or JPEG.
     pub fn decode(bytes: &[u8]) -> Result<RgbImage, ImageError> {
-        let img = ::image::load_from_memory(bytes)
-            .map_err(|source| ImageError::Decode { path: "<memory>".into(), source })?;
+        let img = ::image::load_from_memory(bytes).map_err(|source| ImageError::Decode {
+            path: "<memory>".into(),
+            source,
+        })?;
         Self::from_dynamic(img)
     }
 
@@ -87,7 +103,11 @@ impl RgbImage {
         }
         // `into_rgb8` scales 16-bit samples by 1/257 (rounded), replicates grey, drops alpha.
         let data = img.into_rgb8().into_raw();
-        Ok(RgbImage { width, height, data })
+        Ok(RgbImage {
+            width,
+            height,
+            data,
+        })
     }
 }
 
@@ -106,20 +126,38 @@ pub struct RgbView<'a> {
 
 impl<'a> RgbView<'a> {
     /// Checks the shape against the buffer.
-    pub fn new(data: &'a [u8], width: usize, height: usize, stride: usize) -> Result<RgbView<'a>, ImageError> {
+    pub fn new(
+        data: &'a [u8],
+        width: usize,
+        height: usize,
+        stride: usize,
+    ) -> Result<RgbView<'a>, ImageError> {
         if width == 0 || height == 0 {
             return Err(ImageError::Empty { width, height });
         }
-        let bad = || ImageError::BadBuffer { len: data.len(), width, height, stride };
+        let bad = || ImageError::BadBuffer {
+            len: data.len(),
+            width,
+            height,
+            stride,
+        };
         let row = width.checked_mul(3).ok_or_else(bad)?;
         if stride < row {
             return Err(bad());
         }
-        let need = (height - 1).checked_mul(stride).and_then(|v| v.checked_add(row)).ok_or_else(bad)?;
+        let need = (height - 1)
+            .checked_mul(stride)
+            .and_then(|v| v.checked_add(row))
+            .ok_or_else(bad)?;
         if data.len() < need {
             return Err(bad());
         }
-        Ok(RgbView { data, width, height, stride })
+        Ok(RgbView {
+            data,
+            width,
+            height,
+            stride,
+        })
     }
 
     /// Row `y` (exactly `3 * width` bytes).

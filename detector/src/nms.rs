@@ -96,13 +96,24 @@ mod tests {
     use super::*;
 
     fn d(x: f32, y: f32, w: f32, h: f32, s: f32) -> Detection {
-        Detection { x, y, w, h, score: s, ..Default::default() }
+        Detection {
+            x,
+            y,
+            w,
+            h,
+            score: s,
+            ..Default::default()
+        }
     }
 
     #[test]
     fn suppresses_by_min_area_overlap() {
         // A small box inside a big one is suppressed even though IoU is small.
-        let mut v = vec![d(0.0, 0.0, 100.0, 200.0, 1.0), d(10.0, 10.0, 20.0, 40.0, 0.5), d(300.0, 0.0, 10.0, 10.0, 0.2)];
+        let mut v = vec![
+            d(0.0, 0.0, 100.0, 200.0, 1.0),
+            d(10.0, 10.0, 20.0, 40.0, 0.5),
+            d(300.0, 0.0, 10.0, 10.0, 0.2),
+        ];
         let mut keep = Vec::new();
         nms_maxg(&mut v, 0.65, &mut keep);
         assert_eq!(v.len(), 2);
@@ -113,15 +124,26 @@ mod tests {
     #[test]
     fn greedy_suppressed_boxes_do_not_suppress() {
         // b overlaps a (suppressed), c overlaps b but not a: c survives (greedy 'maxg').
-        let mut v = vec![d(0.0, 0.0, 10.0, 10.0, 3.0), d(3.0, 0.0, 10.0, 10.0, 2.0), d(6.0, 0.0, 10.0, 10.0, 1.0)];
+        let mut v = vec![
+            d(0.0, 0.0, 10.0, 10.0, 3.0),
+            d(3.0, 0.0, 10.0, 10.0, 2.0),
+            d(6.0, 0.0, 10.0, 10.0, 1.0),
+        ];
         let mut keep = Vec::new();
         nms_maxg(&mut v, 0.65, &mut keep);
-        assert_eq!(v.iter().map(|d| d.score).collect::<Vec<_>>(), vec![3.0, 1.0]);
+        assert_eq!(
+            v.iter().map(|d| d.score).collect::<Vec<_>>(),
+            vec![3.0, 1.0]
+        );
     }
 
     #[test]
     fn order_independent() {
-        let base = vec![d(0.0, 0.0, 10.0, 10.0, 1.0), d(1.0, 1.0, 10.0, 10.0, 1.0), d(50.0, 1.0, 10.0, 10.0, 0.5)];
+        let base = vec![
+            d(0.0, 0.0, 10.0, 10.0, 1.0),
+            d(1.0, 1.0, 10.0, 10.0, 1.0),
+            d(50.0, 1.0, 10.0, 10.0, 0.5),
+        ];
         let mut a = base.clone();
         let mut b: Vec<_> = base.into_iter().rev().collect();
         let mut keep = Vec::new();

@@ -18,7 +18,13 @@ pub struct ChnsParams {
 
 impl Default for ChnsParams {
     fn default() -> Self {
-        ChnsParams { shrink: 4, color_smooth: 1.0, norm_rad: 5, norm_const: 0.005, n_orients: 6 }
+        ChnsParams {
+            shrink: 4,
+            color_smooth: 1.0,
+            norm_rad: 5,
+            norm_const: 0.005,
+            n_orients: 6,
+        }
     }
 }
 
@@ -63,7 +69,10 @@ impl PyramidParams {
     /// The pyramid `acfTrain` builds for a model: `minDs = modelDs`,
     /// `pad = ceil((modelDsPad - modelDs) / shrink / 2) * shrink`.
     pub fn for_model(g: &ModelGeometry) -> PyramidParams {
-        let chns = ChnsParams { shrink: g.shrink, ..ChnsParams::default() };
+        let chns = ChnsParams {
+            shrink: g.shrink,
+            ..ChnsParams::default()
+        };
         let s = g.shrink as f64;
         let pad_h = (((g.window_h - g.object_h) as f64) / s / 2.0).ceil() as usize * g.shrink;
         let pad_w = (((g.window_w - g.object_w) as f64) / s / 2.0).ceil() as usize * g.shrink;
@@ -100,11 +109,25 @@ pub struct ModelGeometry {
 impl ModelGeometry {
     /// The toolbox's INRIA model: a 64x128 window around a 41x100 person.
     pub fn inria() -> ModelGeometry {
-        ModelGeometry { window_w: 64.0, window_h: 128.0, object_w: 41.0, object_h: 100.0, shrink: 4, stride: 4 }
+        ModelGeometry {
+            window_w: 64.0,
+            window_h: 128.0,
+            object_w: 41.0,
+            object_h: 100.0,
+            shrink: 4,
+            stride: 4,
+        }
     }
     /// The toolbox's Caltech model: a 32x64 window around a 20.5x50 person.
     pub fn caltech() -> ModelGeometry {
-        ModelGeometry { window_w: 32.0, window_h: 64.0, object_w: 20.5, object_h: 50.0, shrink: 4, stride: 4 }
+        ModelGeometry {
+            window_w: 32.0,
+            window_h: 64.0,
+            object_w: 20.5,
+            object_h: 50.0,
+            shrink: 4,
+            stride: 4,
+        }
     }
     /// Window width in cells.
     pub fn cells_w(&self) -> usize {
@@ -121,12 +144,19 @@ impl ModelGeometry {
         if self.shrink == 0 || self.stride == 0 {
             return Err("shrink and stride must be positive".into());
         }
-        if !(ok_num(self.window_w) && ok_num(self.window_h) && ok_num(self.object_w) && ok_num(self.object_h)) {
+        if !(ok_num(self.window_w)
+            && ok_num(self.window_h)
+            && ok_num(self.object_w)
+            && ok_num(self.object_h))
+        {
             return Err("window and object sizes must be positive and finite".into());
         }
         let s = self.shrink as f64;
         if self.window_w % s != 0.0 || self.window_h % s != 0.0 {
-            return Err(format!("window {}x{} is not a multiple of shrink {}", self.window_w, self.window_h, self.shrink));
+            return Err(format!(
+                "window {}x{} is not a multiple of shrink {}",
+                self.window_w, self.window_h, self.shrink
+            ));
         }
         if self.object_w > self.window_w || self.object_h > self.window_h {
             return Err("the object box must fit inside the window".into());

@@ -42,7 +42,14 @@ pub enum PyramidError {
 /// The scales of a pyramid for an image of `height x width` (`getScales` in `chnsPyramid.m`):
 /// returns `(scales, scaleshw)` where `scaleshw[i] = [sh, sw]` are the exact per-axis scales of
 /// the resized image.
-pub fn get_scales(n_per_oct: usize, n_oct_up: usize, min_ds: [usize; 2], shrink: usize, height: usize, width: usize) -> (Vec<f64>, Vec<[f64; 2]>) {
+pub fn get_scales(
+    n_per_oct: usize,
+    n_oct_up: usize,
+    min_ds: [usize; 2],
+    shrink: usize,
+    height: usize,
+    width: usize,
+) -> (Vec<f64>, Vec<[f64; 2]>) {
     if height == 0 || width == 0 || n_per_oct == 0 {
         return (Vec::new(), Vec::new());
     }
@@ -55,7 +62,11 @@ pub fn get_scales(n_per_oct: usize, n_oct_up: usize, min_ds: [usize; 2], shrink:
     }
     let n = n as usize;
     let shrink_f = shrink as f64;
-    let (d0, d1) = if sz[0] < sz[1] { (sz[0], sz[1]) } else { (sz[1], sz[0]) };
+    let (d0, d1) = if sz[0] < sz[1] {
+        (sz[0], sz[1])
+    } else {
+        (sz[1], sz[0])
+    };
     let mut scales: Vec<f64> = Vec::with_capacity(n);
     for i in 0..n {
         let s = 2f64.powf(-(i as f64) / n_per_oct as f64 + n_oct_up as f64);
@@ -84,7 +95,12 @@ pub fn get_scales(n_per_oct: usize, n_oct_up: usize, min_ds: [usize; 2], shrink:
     }
     let hw = kept
         .iter()
-        .map(|&s| [(sz[0] * s / shrink_f).round() * shrink_f / sz[0], (sz[1] * s / shrink_f).round() * shrink_f / sz[1]])
+        .map(|&s| {
+            [
+                (sz[0] * s / shrink_f).round() * shrink_f / sz[0],
+                (sz[1] * s / shrink_f).round() * shrink_f / sz[1],
+            ]
+        })
         .collect();
     (kept, hw)
 }
@@ -156,7 +172,10 @@ impl Pyramid {
     /// Bytes held by all buffers (for memory accounting).
     pub fn capacity_bytes(&self) -> usize {
         let f = std::mem::size_of::<f32>();
-        self.levels.iter().map(|l| l.data.capacity_bytes() + l.raw.capacity_bytes()).sum::<usize>()
+        self.levels
+            .iter()
+            .map(|l| l.data.capacity_bytes() + l.raw.capacity_bytes())
+            .sum::<usize>()
             + self.luv_full.capacity_bytes()
             + self.luv_base.capacity_bytes()
             + self.luv_scaled.capacity_bytes()
@@ -164,15 +183,33 @@ impl Pyramid {
             + f * (self.tmp.capacity() + self.scratch.capacity() + self.row.capacity())
     }
 
-    fn make_plan(&mut self, height: usize, width: usize, p: &PyramidParams) -> Result<(), PyramidError> {
+    fn make_plan(
+        &mut self,
+        height: usize,
+        width: usize,
+        p: &PyramidParams,
+    ) -> Result<(), PyramidError> {
         let shrink = p.chns.shrink;
-        let key = (height, width, p.n_per_oct, p.n_oct_up, p.min_ds, p.n_approx, shrink);
+        let key = (
+            height,
+            width,
+            p.n_per_oct,
+            p.n_oct_up,
+            p.min_ds,
+            p.n_approx,
+            shrink,
+        );
         if self.plan.key == Some(key) {
             return Ok(());
         }
         let (scales, hw) = get_scales(p.n_per_oct, p.n_oct_up, p.min_ds, shrink, height, width);
         if scales.is_empty() {
-            return Err(PyramidError::TooSmall { width, height, min_w: p.min_ds[1], min_h: p.min_ds[0] });
+            return Err(PyramidError::TooSmall {
+                width,
+                height,
+                min_w: p.min_ds[1],
+                min_h: p.min_ds[0],
+            });
         }
         let n = scales.len();
         let real: Vec<usize> = (0..n).step_by(p.n_approx + 1).collect();
@@ -197,7 +234,12 @@ impl Pyramid {
             let h1 = ((sz[0] * s / shrink as f64).round() * shrink as f64) as usize;
             let w1 = ((sz[1] * s / shrink as f64).round() * shrink as f64) as usize;
             if h1 == 0 || w1 == 0 {
-                return Err(PyramidError::TooSmall { width, height, min_w: p.min_ds[1], min_h: p.min_ds[0] });
+                return Err(PyramidError::TooSmall {
+                    width,
+                    height,
+                    min_w: p.min_ds[1],
+                    min_h: p.min_ds[0],
+                });
             }
             if !(h1 == height && w1 == width) {
                 luv_rs[i] = Some(Resampler::new(base_w, base_h, w1, h1));
@@ -215,14 +257,34 @@ impl Pyramid {
                 continue;
             }
             let r = source[i];
-            let (hr, wr) = (((sz[0] * scales[r] / shrink as f64).round()) as usize, ((sz[1] * scales[r] / shrink as f64).round()) as usize);
-            let (hi, wi) = (((sz[0] * scales[i] / shrink as f64).round()) as usize, ((sz[1] * scales[i] / shrink as f64).round()) as usize);
+            let (hr, wr) = (
+                ((sz[0] * scales[r] / shrink as f64).round()) as usize,
+                ((sz[1] * scales[r] / shrink as f64).round()) as usize,
+            );
+            let (hi, wi) = (
+                ((sz[0] * scales[i] / shrink as f64).round()) as usize,
+                ((sz[1] * scales[i] / shrink as f64).round()) as usize,
+            );
             if hi == 0 || wi == 0 {
-                return Err(PyramidError::TooSmall { width, height, min_w: p.min_ds[1], min_h: p.min_ds[0] });
+                return Err(PyramidError::TooSmall {
+                    width,
+                    height,
+                    min_w: p.min_ds[1],
+                    min_h: p.min_ds[0],
+                });
             }
             approx_rs[i] = Some(Resampler::new(wr, hr, wi, hi));
         }
-        self.plan = Plan { key: Some(key), scales, hw, real, source, luv_rs, becomes_base, approx_rs };
+        self.plan = Plan {
+            key: Some(key),
+            scales,
+            hw,
+            real,
+            source,
+            luv_rs,
+            becomes_base,
+            approx_rs,
+        };
         Ok(())
     }
 
@@ -230,7 +292,9 @@ impl Pyramid {
     pub fn compute(&mut self, img: &RgbView, p: &PyramidParams) -> Result<(), PyramidError> {
         let shrink = p.chns.shrink;
         if shrink == 0 || p.n_per_oct == 0 {
-            return Err(PyramidError::BadParams("shrink and nPerOct must be positive"));
+            return Err(PyramidError::BadParams(
+                "shrink and nPerOct must be positive",
+            ));
         }
         if p.pad[0] % shrink != 0 || p.pad[1] % shrink != 0 {
             return Err(PyramidError::BadParams("pad must be a multiple of shrink"));
@@ -256,11 +320,19 @@ impl Pyramid {
             let lvl_raw = &mut self.levels[i].raw;
             match &self.plan.luv_rs[i] {
                 None => {
-                    let src = if base_is_full { &self.luv_full } else { &self.luv_base };
+                    let src = if base_is_full {
+                        &self.luv_full
+                    } else {
+                        &self.luv_base
+                    };
                     compute_channels(src, &p.chns, &mut self.ws, lvl_raw)?;
                 }
                 Some(rs) => {
-                    let src = if base_is_full { &self.luv_full } else { &self.luv_base };
+                    let src = if base_is_full {
+                        &self.luv_full
+                    } else {
+                        &self.luv_base
+                    };
                     rs.map(src, &mut self.luv_scaled, 1.0, &mut self.row);
                     compute_channels(&self.luv_scaled, &p.chns, &mut self.ws, lvl_raw)?;
                 }
@@ -271,7 +343,9 @@ impl Pyramid {
                 } else {
                     let (w, h) = (self.luv_full.width(), self.luv_full.height());
                     self.luv_base.reshape(w, h, 3);
-                    self.luv_base.as_mut_slice().copy_from_slice(self.luv_full.as_slice());
+                    self.luv_base
+                        .as_mut_slice()
+                        .copy_from_slice(self.luv_full.as_slice());
                 }
                 base_is_full = false;
             }
@@ -283,7 +357,11 @@ impl Pyramid {
             None => {
                 let real = &self.plan.real;
                 if p.n_approx > 0 && real.len() >= 2 {
-                    let (a, b) = if real.len() > 2 { (real[1], real[2]) } else { (real[0], real[1]) };
+                    let (a, b) = if real.len() > 2 {
+                        (real[1], real[2])
+                    } else {
+                        (real[0], real[1])
+                    };
                     let mean = |m: &FeatureMap, c0: usize, k: usize| {
                         let mut s = 0f64;
                         for c in c0..c0 + k {
@@ -294,7 +372,10 @@ impl Pyramid {
                     let (sa, sb) = (self.plan.scales[a], self.plan.scales[b]);
                     let mut l = [0f32; 3];
                     for (t, &(c0, k)) in types.iter().enumerate() {
-                        let (f0, f1) = (mean(&self.levels[a].raw, c0, k), mean(&self.levels[b].raw, c0, k));
+                        let (f0, f1) = (
+                            mean(&self.levels[a].raw, c0, k),
+                            mean(&self.levels[b].raw, c0, k),
+                        );
                         l[t] = (-(f0 / f1).log2() / (sa / sb).log2()) as f32;
                         if !l[t].is_finite() {
                             l[t] = 0.0;
@@ -308,11 +389,30 @@ impl Pyramid {
         };
         // Approximated scales.
         for i in 0..n {
-            let Some(rs) = &self.plan.approx_rs[i] else { continue };
+            let Some(rs) = &self.plan.approx_rs[i] else {
+                continue;
+            };
             let r = self.plan.source[i];
-            let (lo, hi) = if r < i { self.levels.split_at_mut(i) } else { self.levels.split_at_mut(r) };
-            let (src, dst) = if r < i { (&lo[r].raw, &mut hi[0].raw) } else { (&hi[0].raw, &mut lo[i].raw) };
-            approximate(rs, src, self.plan.scales[r], self.plan.scales[i], self.lambdas, p.chns.n_orients, dst, &mut self.row);
+            let (lo, hi) = if r < i {
+                self.levels.split_at_mut(i)
+            } else {
+                self.levels.split_at_mut(r)
+            };
+            let (src, dst) = if r < i {
+                (&lo[r].raw, &mut hi[0].raw)
+            } else {
+                (&hi[0].raw, &mut lo[i].raw)
+            };
+            approximate(
+                rs,
+                src,
+                self.plan.scales[r],
+                self.plan.scales[i],
+                self.lambdas,
+                p.chns.n_orients,
+                dst,
+                &mut self.row,
+            );
         }
         // Smooth and pad every scale.
         let (pt, pl) = (p.pad[0] / shrink, p.pad[1] / shrink);
@@ -322,7 +422,16 @@ impl Pyramid {
             lvl.scale_hw = self.plan.hw[i];
             lvl.real = self.plan.real.contains(&i);
             lvl.source = self.plan.source[i];
-            smooth_and_pad(&lvl.raw, p.smooth, pt, pl, 3, &mut lvl.data, &mut self.tmp, &mut self.scratch);
+            smooth_and_pad(
+                &lvl.raw,
+                p.smooth,
+                pt,
+                pl,
+                3,
+                &mut lvl.data,
+                &mut self.tmp,
+                &mut self.scratch,
+            );
         }
         Ok(())
     }
@@ -337,7 +446,16 @@ pub fn channel_types(n_orients: usize) -> [(usize, usize); 3] {
 /// Approximates the channels at scale `s_to` from real channels at `s_from` (one level of
 /// `chnsPyramid`'s second loop): resample each type with gain `(s_to / s_from)^-lambda`.
 #[allow(clippy::too_many_arguments)]
-pub fn approximate(rs: &Resampler, src: &FeatureMap, s_from: f64, s_to: f64, lambdas: [f32; 3], n_orients: usize, dst: &mut FeatureMap, row: &mut Vec<f32>) {
+pub fn approximate(
+    rs: &Resampler,
+    src: &FeatureMap,
+    s_from: f64,
+    s_to: f64,
+    lambdas: [f32; 3],
+    n_orients: usize,
+    dst: &mut FeatureMap,
+    row: &mut Vec<f32>,
+) {
     let (wo, ho) = rs.out_size();
     dst.reshape(wo, ho, src.channels());
     for (t, &(c0, k)) in channel_types(n_orients).iter().enumerate() {
@@ -350,7 +468,16 @@ pub fn approximate(rs: &Resampler, src: &FeatureMap, s_from: f64, s_to: f64, lam
 /// top and bottom and `pl` left and right (`imPad`): the first `n_replicate` channels
 /// replicate their edge, the others are padded with zeros. `tmp` and `scratch` are reused.
 #[allow(clippy::too_many_arguments)]
-pub fn smooth_and_pad(raw: &FeatureMap, smooth: f32, pt: usize, pl: usize, n_replicate: usize, out: &mut FeatureMap, tmp: &mut Vec<f32>, scratch: &mut Vec<f32>) {
+pub fn smooth_and_pad(
+    raw: &FeatureMap,
+    smooth: f32,
+    pt: usize,
+    pl: usize,
+    n_replicate: usize,
+    out: &mut FeatureMap,
+    tmp: &mut Vec<f32>,
+    scratch: &mut Vec<f32>,
+) {
     let (w, h, nc) = (raw.width(), raw.height(), raw.channels());
     let (wp, hp) = (w + 2 * pl, h + 2 * pt);
     out.reshape(wp, hp, nc);

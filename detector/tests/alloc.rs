@@ -53,11 +53,22 @@ fn frame(w: usize, h: usize, seed: u32) -> Vec<u8> {
 fn detect_allocates_nothing_after_warm_up() {
     let g = ModelGeometry::inria();
     let n = g.cells_w() * g.cells_h() * 10;
-    let w: Vec<f32> = (0..n).map(|i| ((i * 7919) % 101) as f32 / 1000.0 - 0.05).collect();
-    let model = Model { geometry: g.clone(), lambdas: [0.0, 0.11, 0.11], packed: PackedModel::pack(g.cells_w(), g.cells_h(), 10, &w, 0.0).unwrap(), cascade: None };
+    let w: Vec<f32> = (0..n)
+        .map(|i| ((i * 7919) % 101) as f32 / 1000.0 - 0.05)
+        .collect();
+    let model = Model {
+        geometry: g.clone(),
+        lambdas: [0.0, 0.11, 0.11],
+        packed: PackedModel::pack(g.cells_w(), g.cells_h(), 10, &w, 0.0).unwrap(),
+        cascade: None,
+    };
     // A threshold every window passes, so that the candidate cap and NMS have real work;
     // min height 50 px upsamples one octave.
-    let cfg = DetectorConfig { threshold: -1.0, max_candidates: 3000, ..DetectorConfig::default() };
+    let cfg = DetectorConfig {
+        threshold: -1.0,
+        max_candidates: 3000,
+        ..DetectorConfig::default()
+    };
     let (fw, fh) = (320, 240);
     let frames: Vec<Vec<u8>> = (0..4).map(|s| frame(fw, fh, s)).collect();
     let mut det = Detector::new();
@@ -65,7 +76,13 @@ fn detect_allocates_nothing_after_warm_up() {
     det.warm_up(fw, fh, &model, &cfg, &mut out).unwrap();
     for f in &frames {
         // a first pass over the actual frames may still grow the candidate vector
-        det.detect(&RgbView::new(f, fw, fh, fw * 3).unwrap(), &model, &cfg, &mut out).unwrap();
+        det.detect(
+            &RgbView::new(f, fw, fh, fw * 3).unwrap(),
+            &model,
+            &cfg,
+            &mut out,
+        )
+        .unwrap();
     }
     let before = allocations();
     let mut total = 0;
@@ -78,14 +95,35 @@ fn detect_allocates_nothing_after_warm_up() {
     }
     let after = allocations();
     assert!(total > 0, "the test should exercise NMS");
-    assert_eq!(after - before, 0, "{} allocations in 12 frames after warm-up", after - before);
+    assert_eq!(
+        after - before,
+        0,
+        "{} allocations in 12 frames after warm-up",
+        after - before
+    );
     // A smaller frame fits the buffers too.
     let small = frame(200, 150, 9);
     let before = allocations();
-    det.detect(&RgbView::new(&small, 200, 150, 600).unwrap(), &model, &cfg, &mut out).unwrap();
+    det.detect(
+        &RgbView::new(&small, 200, 150, 600).unwrap(),
+        &model,
+        &cfg,
+        &mut out,
+    )
+    .unwrap();
     // The scale plan of a new resolution is built once (a handful of allocations), not per frame.
     let first = allocations() - before;
     let before = allocations();
-    det.detect(&RgbView::new(&small, 200, 150, 600).unwrap(), &model, &cfg, &mut out).unwrap();
-    assert_eq!(allocations() - before, 0, "second frame at a new resolution allocated (first: {first})");
+    det.detect(
+        &RgbView::new(&small, 200, 150, 600).unwrap(),
+        &model,
+        &cfg,
+        &mut out,
+    )
+    .unwrap();
+    assert_eq!(
+        allocations() - before,
+        0,
+        "second frame at a new resolution allocated (first: {first})"
+    );
 }

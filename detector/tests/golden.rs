@@ -21,7 +21,12 @@ fn golden_dir() -> Option<PathBuf> {
     }
 }
 
-const IMAGES: [&str; 4] = ["a_640x480", "b_160x120_noise", "c_64x128_figure", "d_97x61_noise"];
+const IMAGES: [&str; 4] = [
+    "a_640x480",
+    "b_160x120_noise",
+    "c_64x128_figure",
+    "d_97x61_noise",
+];
 
 /// A golden array: (height, width, channels) and values indexed (c, y, x).
 struct Golden {
@@ -33,13 +38,18 @@ struct Golden {
 
 impl Golden {
     fn load(path: &Path) -> Golden {
-        let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path.with_extension("json")).unwrap()).unwrap();
+        let meta: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(path.with_extension("json")).unwrap())
+                .unwrap();
         let h = meta["height"].as_u64().unwrap() as usize;
         let w = meta["width"].as_u64().unwrap() as usize;
         let c = meta["channels"].as_u64().unwrap_or(1) as usize;
         let bytes = std::fs::read(path).unwrap();
         assert_eq!(bytes.len(), h * w * c * 4, "{}", path.display());
-        let v = bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+        let v = bytes
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect();
         Golden { h, w, c, v }
     }
     /// Column-major (y, x, c) -> value.
@@ -50,7 +60,16 @@ impl Golden {
 
 /// Compares channels `c0..c0+n` of `ours` to golden channels `g0..g0+n`; returns the worst
 /// absolute error and panics when it exceeds `tol` (absolute, scaled by max(1, |ref|) if `rel`).
-fn compare(name: &str, ours: &FeatureMap, c0: usize, g: &Golden, g0: usize, n: usize, tol: f32, rel: bool) -> f32 {
+fn compare(
+    name: &str,
+    ours: &FeatureMap,
+    c0: usize,
+    g: &Golden,
+    g0: usize,
+    n: usize,
+    tol: f32,
+    rel: bool,
+) -> f32 {
     assert_eq!((ours.width(), ours.height()), (g.w, g.h), "{name}: size");
     let mut worst = 0f32;
     let mut at = (0, 0, 0, 0.0, 0.0);
@@ -69,13 +88,30 @@ fn compare(name: &str, ours: &FeatureMap, c0: usize, g: &Golden, g0: usize, n: u
             }
         }
     }
-    assert!(worst <= tol, "{name}: worst error {worst} > {tol} at (c,y,x)=({},{},{}): ours {} golden {}", at.0, at.1, at.2, at.3, at.4);
+    assert!(
+        worst <= tol,
+        "{name}: worst error {worst} > {tol} at (c,y,x)=({},{},{}): ours {} golden {}",
+        at.0,
+        at.1,
+        at.2,
+        at.3,
+        at.4
+    );
     worst
 }
 
 /// Mean and worst absolute error over channels; asserts both bounds and prints them.
 #[allow(clippy::too_many_arguments)]
-fn compare_mean(name: &str, ours: &FeatureMap, c0: usize, g: &Golden, g0: usize, n: usize, mean_tol: f64, max_tol: f32) {
+fn compare_mean(
+    name: &str,
+    ours: &FeatureMap,
+    c0: usize,
+    g: &Golden,
+    g0: usize,
+    n: usize,
+    mean_tol: f64,
+    max_tol: f32,
+) {
     assert_eq!((ours.width(), ours.height()), (g.w, g.h), "{name}: size");
     for c in 0..n {
         let (mut sum, mut worst) = (0f64, 0f32);
@@ -88,8 +124,15 @@ fn compare_mean(name: &str, ours: &FeatureMap, c0: usize, g: &Golden, g0: usize,
             }
         }
         let mean = sum / (g.w * g.h) as f64;
-        eprintln!("{name} channel {}: mean |err| {mean:.2e}, max {worst:.2e}", g0 + c);
-        assert!(mean <= mean_tol && worst <= max_tol, "{name} channel {}: mean {mean} (tol {mean_tol}), max {worst} (tol {max_tol})", g0 + c);
+        eprintln!(
+            "{name} channel {}: mean |err| {mean:.2e}, max {worst:.2e}",
+            g0 + c
+        );
+        assert!(
+            mean <= mean_tol && worst <= max_tol,
+            "{name} channel {}: mean {mean} (tol {mean_tol}), max {worst} (tol {max_tol})",
+            g0 + c
+        );
     }
 }
 
@@ -136,7 +179,14 @@ fn every_stage_matches_the_toolbox_on_all_four_images() {
         let mut scratch = Vec::new();
         let gl_planes = to_planes(&gl);
         for c in 0..3 {
-            chns::conv_tri(gl_planes.channel(c), w, h, 1.0, sm.channel_mut(c), &mut scratch);
+            chns::conv_tri(
+                gl_planes.channel(c),
+                w,
+                h,
+                1.0,
+                sm.channel_mut(c),
+                &mut scratch,
+            );
         }
         let gs = g("full_luv_convTri1");
         compare(&format!("{name} smooth"), &sm, 0, &gs, 0, 3, 1e-5, false);
@@ -153,24 +203,60 @@ fn every_stage_matches_the_toolbox_on_all_four_images() {
         let (mut m, mut o) = (vec![0f32; w * h], vec![0f32; w * h]);
         chns::gradient_mag(gin.as_slice(), w, h, 3, &mut m, &mut o, &mut scratch);
         let gm_un = g("full_gradmag_unnormalized");
-        compare(&format!("{name} M unnormalised"), &plane_map(&m, w, h), 0, &gm_un, 0, 1, 1e-3, true);
+        compare(
+            &format!("{name} M unnormalised"),
+            &plane_map(&m, w, h),
+            0,
+            &gm_un,
+            0,
+            1,
+            1e-3,
+            true,
+        );
         if name == "a_640x480" {
             let ex = g("full_gradmag_unnormalized_exact");
-            compare(&format!("{name} M unnormalised exact"), &plane_map(&m, w, h), 0, &ex, 0, 1, 1e-5, true);
+            compare(
+                &format!("{name} M unnormalised exact"),
+                &plane_map(&m, w, h),
+                0,
+                &ex,
+                0,
+                1,
+                1e-5,
+                true,
+            );
         }
         // Normalisation alone, on the toolbox's unnormalised magnitude (it divides with SSE rcp).
         let mut mref = to_planes(&gm_un).as_slice().to_vec();
         let mut s = vec![0f32; w * h];
         chns::conv_tri(&mref.clone(), w, h, 5.0, &mut s, &mut scratch);
         chns::grad_mag_norm(&mut mref, &s, 0.005);
-        compare(&format!("{name} M normalised"), &plane_map(&mref, w, h), 0, &g("full_gradmag_M"), 0, 1, 1e-3, true);
+        compare(
+            &format!("{name} M normalised"),
+            &plane_map(&mref, w, h),
+            0,
+            &g("full_gradmag_M"),
+            0,
+            1,
+            1e-3,
+            true,
+        );
         if name == "a_640x480" {
             // Ours vs the double-precision file: 1.1e-4 relative at worst, at one pixel where an
             // independent float64 computation from `full_gradmag_unnormalized_exact` (numpy:
             // triangle r=5, symmetric edges) gives our value, not the file's.
             chns::conv_tri(&m.clone(), w, h, 5.0, &mut s, &mut scratch);
             chns::grad_mag_norm(&mut m, &s, 0.005);
-            compare(&format!("{name} M exact"), &plane_map(&m, w, h), 0, &g("full_gradmag_M_exact"), 0, 1, 2e-4, true);
+            compare(
+                &format!("{name} M exact"),
+                &plane_map(&m, w, h),
+                0,
+                &g("full_gradmag_M_exact"),
+                0,
+                1,
+                2e-4,
+                true,
+            );
         }
         // Orientation is acos of gx/|g| looked up in a table of step 1e-4; the reference takes
         // 1/|g| from SSE rsqrt (~1e-4 relative), which near gx/|g| = +-1 moves the angle by up to
@@ -194,7 +280,16 @@ fn every_stage_matches_the_toolbox_on_all_four_images() {
         let mut small = FeatureMap::zeros(w / 4, h / 4, 3);
         let mut row = Vec::new();
         rs.map_channels(&to_planes(&gs), 0, 3, &mut small, 0, 1.0, &mut row);
-        compare(&format!("{name} colour shrink"), &small, 0, &g("color_luv_shrink4"), 0, 3, 1e-5, false);
+        compare(
+            &format!("{name} colour shrink"),
+            &small,
+            0,
+            &g("color_luv_shrink4"),
+            0,
+            3,
+            1e-5,
+            false,
+        );
 
         // The whole of chnsCompute from RGB. L is exact; U and V carry the reference's SSE `rcp`
         // error (up to 7e-4). That error, differentiated and then divided by the local gradient
@@ -209,7 +304,16 @@ fn every_stage_matches_the_toolbox_on_all_four_images() {
         assert_eq!(all.c, 10);
         compare(&format!("{name} chns L"), &out, 0, &all, 0, 1, 1e-5, false);
         compare(&format!("{name} chns UV"), &out, 1, &all, 1, 2, 1e-3, false);
-        compare_mean(&format!("{name} chns M+hist"), &out, 3, &all, 3, 7, 1e-3, 0.1);
+        compare_mean(
+            &format!("{name} chns M+hist"),
+            &out,
+            3,
+            &all,
+            3,
+            7,
+            1e-3,
+            0.1,
+        );
     }
 }
 
@@ -231,17 +335,36 @@ fn histograms_and_resampling_match_tightly_on_reference_inputs() {
         }
         let mut hist = FeatureMap::new();
         chns::grad_hist(&m, &o, w, h, 4, 6, &mut hist, &mut Vec::new());
-        compare(&format!("{name} hist (ref input)"), &hist, 0, &g("gradhist_shrink4"), 0, 6, 1e-5, false);
+        compare(
+            &format!("{name} hist (ref input)"),
+            &hist,
+            0,
+            &g("gradhist_shrink4"),
+            0,
+            6,
+            1e-5,
+            false,
+        );
         let rs = Resampler::new(w, h, w / 4, h / 4);
         let mut small = FeatureMap::zeros(w / 4, h / 4, 1);
         let mut row = vec![0f32; w];
         rs.plane(&m, small.channel_mut(0), 1.0, &mut row);
-        compare(&format!("{name} M shrink (ref input)"), &small, 0, &g("gradmag_shrink4"), 0, 1, 1e-5, false);
+        compare(
+            &format!("{name} M shrink (ref input)"),
+            &small,
+            0,
+            &g("gradmag_shrink4"),
+            0,
+            1,
+            1e-5,
+            false,
+        );
     }
 }
 
 fn pyramid_meta(dir: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("pyramid/pyramid_meta.json")).unwrap()).unwrap()
+    serde_json::from_str(&std::fs::read_to_string(dir.join("pyramid/pyramid_meta.json")).unwrap())
+        .unwrap()
 }
 
 fn golden_pyramid_params(meta: &serde_json::Value) -> PyramidParams {
@@ -259,13 +382,21 @@ fn pyramid_scales_sizes_and_values_match() {
     let meta = pyramid_meta(&dir);
     let img = load_image(&dir, "a_640x480");
     let (scales, hw) = get_scales(8, 0, [100, 41], 4, img.height, img.width);
-    let gs: Vec<f64> = meta["scales"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let gs: Vec<f64> = meta["scales"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
     assert_eq!(scales.len(), gs.len());
     for (a, b) in scales.iter().zip(&gs) {
         assert!((a - b).abs() < 1e-9, "scale {a} vs {b}");
     }
     for (a, b) in hw.iter().zip(meta["scaleshw"].as_array().unwrap()) {
-        assert!((a[0] - b[0].as_f64().unwrap()).abs() < 1e-12 && (a[1] - b[1].as_f64().unwrap()).abs() < 1e-12);
+        assert!(
+            (a[0] - b[0].as_f64().unwrap()).abs() < 1e-12
+                && (a[1] - b[1].as_f64().unwrap()).abs() < 1e-12
+        );
     }
     let p = golden_pyramid_params(&meta);
     let mut pyr = Pyramid::new();
@@ -273,20 +404,49 @@ fn pyramid_scales_sizes_and_values_match() {
     let levels = pyr.levels();
     assert_eq!(levels.len(), 19);
     // Lambdas estimated from real scales 9 and 17 (1-based) as the toolbox does.
-    let gl: Vec<f64> = meta["lambdas"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let gl: Vec<f64> = meta["lambdas"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
     let l = pyr.lambdas();
-    assert!((l[0] as f64 - gl[0]).abs() < 1e-4, "lambda colour {} vs {}", l[0], gl[0]);
+    assert!(
+        (l[0] as f64 - gl[0]).abs() < 1e-4,
+        "lambda colour {} vs {}",
+        l[0],
+        gl[0]
+    );
     for t in 1..3 {
-        assert!(((l[t] as f64 - gl[t]) / gl[t]).abs() < 1e-3, "lambda {t}: {} vs {}", l[t], gl[t]);
+        assert!(
+            ((l[t] as f64 - gl[t]) / gl[t]).abs() < 1e-3,
+            "lambda {t}: {} vs {}",
+            l[t],
+            gl[t]
+        );
     }
-    let real: Vec<u64> = meta["is_real_scale"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
-    let src: Vec<u64> = meta["source_real_scale_index_1based"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+    let real: Vec<u64> = meta["is_real_scale"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    let src: Vec<u64> = meta["source_real_scale_index_1based"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
     let sizes = meta["channel_sizes_hwc_padded"].as_array().unwrap();
     for (i, lvl) in levels.iter().enumerate() {
         assert_eq!(lvl.real, real[i] == 1, "scale {i} real");
         assert_eq!(lvl.source as u64 + 1, src[i], "scale {i} source");
         let sz = sizes[i].as_array().unwrap();
-        assert_eq!((lvl.data.height() as u64, lvl.data.width() as u64), (sz[0].as_u64().unwrap(), sz[1].as_u64().unwrap()), "scale {i} size");
+        assert_eq!(
+            (lvl.data.height() as u64, lvl.data.width() as u64),
+            (sz[0].as_u64().unwrap(), sz[1].as_u64().unwrap()),
+            "scale {i} size"
+        );
         let g = Golden::load(&dir.join(format!("pyramid/scale_{:02}.f32", i + 1)));
         let name = format!("pyramid scale {}", i + 1);
         compare(&format!("{name} L"), &lvl.data, 0, &g, 0, 1, 1e-4, false);
@@ -303,25 +463,59 @@ fn pyramid_stages_match_tightly_on_reference_inputs() {
     // real channels), smoothing, padding and the power-law approximation must agree to ~1e-5.
     let Some(dir) = golden_dir() else { return };
     let meta = pyramid_meta(&dir);
-    let raw = to_planes(&Golden::load(&dir.join("chns/a_640x480/all_concat_shrink4.f32")));
-    let gl: Vec<f32> = meta["lambdas"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap() as f32).collect();
-    let scales: Vec<f64> = meta["scales"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let raw = to_planes(&Golden::load(
+        &dir.join("chns/a_640x480/all_concat_shrink4.f32"),
+    ));
+    let gl: Vec<f32> = meta["lambdas"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap() as f32)
+        .collect();
+    let scales: Vec<f64> = meta["scales"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
     let unpadded = meta["channel_sizes_hw_unpadded"].as_array().unwrap();
-    let (mut out, mut tmp, mut scratch, mut row) = (FeatureMap::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut out, mut tmp, mut scratch, mut row) =
+        (FeatureMap::new(), Vec::new(), Vec::new(), Vec::new());
     for i in 0..5 {
         let g = Golden::load(&dir.join(format!("pyramid/scale_{:02}.f32", i + 1)));
         let src = if i == 0 {
             raw.clone()
         } else {
             let sz = unpadded[i].as_array().unwrap();
-            let (h, w) = (sz[0].as_u64().unwrap() as usize, sz[1].as_u64().unwrap() as usize);
+            let (h, w) = (
+                sz[0].as_u64().unwrap() as usize,
+                sz[1].as_u64().unwrap() as usize,
+            );
             let rs = Resampler::new(raw.width(), raw.height(), w, h);
             let mut a = FeatureMap::new();
-            pyramid::approximate(&rs, &raw, scales[0], scales[i], [gl[0], gl[1], gl[2]], 6, &mut a, &mut row);
+            pyramid::approximate(
+                &rs,
+                &raw,
+                scales[0],
+                scales[i],
+                [gl[0], gl[1], gl[2]],
+                6,
+                &mut a,
+                &mut row,
+            );
             a
         };
         pyramid::smooth_and_pad(&src, 1.0, 4, 3, 3, &mut out, &mut tmp, &mut scratch);
-        compare(&format!("scale {} from reference channels", i + 1), &out, 0, &g, 0, 10, 1e-5, true);
+        compare(
+            &format!("scale {} from reference channels", i + 1),
+            &out,
+            0,
+            &g,
+            0,
+            10,
+            1e-5,
+            true,
+        );
     }
 }
 
@@ -338,8 +532,35 @@ fn exact_scales_check_resampling_alone() {
         let g = Golden::load(&dir.join(format!("pyramid/napprox0_scale_{i:02}.f32")));
         let lvl = &pyr.levels()[i - 1];
         assert!(lvl.real);
-        compare(&format!("napprox0 {i} L"), &lvl.data, 0, &g, 0, 1, 1e-4, false);
-        compare(&format!("napprox0 {i} UV"), &lvl.data, 1, &g, 1, 2, 1e-3, false);
-        compare_mean(&format!("napprox0 {i} M+hist"), &lvl.data, 3, &g, 3, 7, 1e-3, 0.1);
+        compare(
+            &format!("napprox0 {i} L"),
+            &lvl.data,
+            0,
+            &g,
+            0,
+            1,
+            1e-4,
+            false,
+        );
+        compare(
+            &format!("napprox0 {i} UV"),
+            &lvl.data,
+            1,
+            &g,
+            1,
+            2,
+            1e-3,
+            false,
+        );
+        compare_mean(
+            &format!("napprox0 {i} M+hist"),
+            &lvl.data,
+            3,
+            &g,
+            3,
+            7,
+            1e-3,
+            0.1,
+        );
     }
 }

@@ -60,7 +60,9 @@ pub enum ModelFileError {
         have: usize,
     },
     /// The checksum does not match: the file is corrupt.
-    #[error("model file checksum mismatch (stored {stored:08x}, computed {computed:08x}): the file is corrupt")]
+    #[error(
+        "model file checksum mismatch (stored {stored:08x}, computed {computed:08x}): the file is corrupt"
+    )]
     Checksum {
         /// Stored CRC.
         stored: u32,
@@ -146,9 +148,16 @@ impl ModelFile {
 
     /// Parses and validates a model file's bytes.
     pub fn from_bytes(b: &[u8]) -> Result<ModelFile, ModelFileError> {
-        let trunc = |need: usize| ModelFileError::Truncated { need, have: b.len() };
+        let trunc = |need: usize| ModelFileError::Truncated {
+            need,
+            have: b.len(),
+        };
         if b.len() < 8 {
-            return Err(if b.is_empty() || !MAGIC.starts_with(b) { ModelFileError::Magic } else { trunc(20) });
+            return Err(if b.is_empty() || !MAGIC.starts_with(b) {
+                ModelFileError::Magic
+            } else {
+                trunc(20)
+            });
         }
         if &b[..8] != MAGIC {
             return Err(ModelFileError::Magic);
@@ -158,11 +167,16 @@ impl ModelFile {
         }
         let version = u32::from_le_bytes(b[8..12].try_into().unwrap());
         if version != VERSION {
-            return Err(ModelFileError::Version { expected: VERSION, got: version });
+            return Err(ModelFileError::Version {
+                expected: VERSION,
+                got: version,
+            });
         }
         let hlen = u32::from_le_bytes(b[12..16].try_into().unwrap()) as usize;
         if hlen > MAX_HEADER {
-            return Err(ModelFileError::Header(format!("header length {hlen} is implausible")));
+            return Err(ModelFileError::Header(format!(
+                "header length {hlen} is implausible"
+            )));
         }
         let hend = 16 + hlen;
         if b.len() < hend + 4 {
@@ -172,13 +186,19 @@ impl ModelFile {
         let header: Result<Header, _> = postcard::from_bytes(&b[16..hend]);
         let n = header.as_ref().map(|h| h.n_weights as usize).unwrap_or(0);
         if n > MAX_WEIGHTS {
-            return Err(ModelFileError::Header(format!("{n} weights is implausible")));
+            return Err(ModelFileError::Header(format!(
+                "{n} weights is implausible"
+            )));
         }
         let total = hend + 4 * n + 4;
         if header.is_ok() && b.len() < total {
             return Err(trunc(total));
         }
-        let body_end = if header.is_ok() { total - 4 } else { b.len() - 4 };
+        let body_end = if header.is_ok() {
+            total - 4
+        } else {
+            b.len() - 4
+        };
         let stored = u32::from_le_bytes(b[body_end..body_end + 4].try_into().unwrap());
         let computed = crc32fast::hash(&b[..body_end]);
         if stored != computed {
@@ -186,9 +206,15 @@ impl ModelFile {
         }
         let header = header.map_err(|e| ModelFileError::Header(e.to_string()))?;
         if b.len() != total {
-            return Err(ModelFileError::Header(format!("{} trailing bytes after the checksum", b.len() - total)));
+            return Err(ModelFileError::Header(format!(
+                "{} trailing bytes after the checksum",
+                b.len() - total
+            )));
         }
-        let weights: Vec<f32> = b[hend..hend + 4 * n].chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect();
+        let weights: Vec<f32> = b[hend..hend + 4 * n]
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+            .collect();
         let g = header.geometry;
         let m = ModelFile {
             geometry: ModelGeometry {
@@ -222,29 +248,52 @@ impl ModelFile {
                 self.channels
             )));
         }
-        if !self.bias.is_finite() || !self.weights.iter().all(|w| w.is_finite()) || !self.lambdas.iter().all(|l| l.is_finite()) {
-            return Err(ModelFileError::Header("non-finite weight, bias or lambda".into()));
+        if !self.bias.is_finite()
+            || !self.weights.iter().all(|w| w.is_finite())
+            || !self.lambdas.iter().all(|l| l.is_finite())
+        {
+            return Err(ModelFileError::Header(
+                "non-finite weight, bias or lambda".into(),
+            ));
         }
         Ok(())
     }
 
     /// Reads and validates a model file.
     pub fn read(path: &Path) -> Result<ModelFile, ModelFileError> {
-        let b = std::fs::read(path).map_err(|source| ModelFileError::Io { path: path.display().to_string(), source })?;
+        let b = std::fs::read(path).map_err(|source| ModelFileError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
         Self::from_bytes(&b)
     }
 
     /// Writes the model atomically.
     pub fn write(&self, path: &Path) -> Result<(), ModelFileError> {
         let b = self.to_bytes()?;
-        write_atomic(path, &b).map_err(|source| ModelFileError::Io { path: path.display().to_string(), source })
+        write_atomic(path, &b).map_err(|source| ModelFileError::Io {
+            path: path.display().to_string(),
+            source,
+        })
     }
 
     /// The engine's view of the model (weights packed for the scorer).
     pub fn to_model(&self) -> Result<Model, ModelFileError> {
         let g = &self.geometry;
-        let packed = PackedModel::pack(g.cells_w(), g.cells_h(), self.channels, &self.weights, self.bias).map_err(|e| ModelFileError::Header(e.to_string()))?;
-        Ok(Model { geometry: g.clone(), lambdas: self.lambdas, packed, cascade: None })
+        let packed = PackedModel::pack(
+            g.cells_w(),
+            g.cells_h(),
+            self.channels,
+            &self.weights,
+            self.bias,
+        )
+        .map_err(|e| ModelFileError::Header(e.to_string()))?;
+        Ok(Model {
+            geometry: g.clone(),
+            lambdas: self.lambdas,
+            packed,
+            cascade: None,
+        })
     }
 }
 
@@ -281,7 +330,10 @@ mod tests {
     fn every_truncation_and_flip_is_an_error() {
         let b = sample().to_bytes().unwrap();
         for len in 0..b.len() {
-            assert!(ModelFile::from_bytes(&b[..len]).is_err(), "truncated to {len} accepted");
+            assert!(
+                ModelFile::from_bytes(&b[..len]).is_err(),
+                "truncated to {len} accepted"
+            );
         }
         for i in (0..b.len()).step_by(7) {
             let mut c = b.clone();
@@ -290,7 +342,13 @@ mod tests {
         }
         let mut v = b.clone();
         v[8] = 9;
-        assert!(matches!(ModelFile::from_bytes(&v), Err(ModelFileError::Version { got: 9, .. })));
-        assert!(matches!(ModelFile::from_bytes(b"hello world, not a model"), Err(ModelFileError::Magic)));
+        assert!(matches!(
+            ModelFile::from_bytes(&v),
+            Err(ModelFileError::Version { got: 9, .. })
+        ));
+        assert!(matches!(
+            ModelFile::from_bytes(b"hello world, not a model"),
+            Err(ModelFileError::Magic)
+        ));
     }
 }

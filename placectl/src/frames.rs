@@ -33,8 +33,12 @@ impl std::str::FromStr for FrameRanges {
                 Some((a, b)) => (a.trim(), b.trim()),
                 None => (part, part),
             };
-            let a: u64 = a.parse().map_err(|_| format!("bad frame number {a:?} in {s:?}"))?;
-            let b: u64 = b.parse().map_err(|_| format!("bad frame number {b:?} in {s:?}"))?;
+            let a: u64 = a
+                .parse()
+                .map_err(|_| format!("bad frame number {a:?} in {s:?}"))?;
+            let b: u64 = b
+                .parse()
+                .map_err(|_| format!("bad frame number {b:?} in {s:?}"))?;
             if a > b {
                 return Err(format!("empty frame range {a}-{b}"));
             }
@@ -48,11 +52,22 @@ impl std::str::FromStr for FrameRanges {
 }
 
 fn is_image(p: &Path) -> bool {
-    matches!(p.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref(), Some("png" | "jpg" | "jpeg"))
+    matches!(
+        p.extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase())
+            .as_deref(),
+        Some("png" | "jpg" | "jpeg")
+    )
 }
 
 fn number_in(stem: &str) -> Option<u64> {
-    let digits: String = stem.chars().rev().skip_while(|c| !c.is_ascii_digit()).take_while(|c| c.is_ascii_digit()).collect();
+    let digits: String = stem
+        .chars()
+        .rev()
+        .skip_while(|c| !c.is_ascii_digit())
+        .take_while(|c| c.is_ascii_digit())
+        .collect();
     if digits.is_empty() {
         return None;
     }
@@ -76,7 +91,10 @@ pub fn list_frames(input: &Path, ranges: Option<&FrameRanges>) -> Result<Vec<Fra
     if paths.is_empty() {
         bail!("{}: no PNG or JPEG images found", input.display());
     }
-    let nums: Vec<Option<u64>> = paths.iter().map(|p| p.file_stem().and_then(|s| s.to_str()).and_then(number_in)).collect();
+    let nums: Vec<Option<u64>> = paths
+        .iter()
+        .map(|p| p.file_stem().and_then(|s| s.to_str()).and_then(number_in))
+        .collect();
     let mut sorted: Vec<u64> = nums.iter().flatten().copied().collect();
     sorted.sort_unstable();
     sorted.dedup();
@@ -85,7 +103,10 @@ pub fn list_frames(input: &Path, ranges: Option<&FrameRanges>) -> Result<Vec<Fra
         .into_iter()
         .zip(nums)
         .enumerate()
-        .map(|(i, (path, n))| FrameFile { frame: if numbered { n.unwrap() } else { i as u64 + 1 }, path })
+        .map(|(i, (path, n))| FrameFile {
+            frame: if numbered { n.unwrap() } else { i as u64 + 1 },
+            path,
+        })
         .collect();
     if let Some(r) = ranges {
         frames.retain(|f| r.contains(f.frame));

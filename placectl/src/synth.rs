@@ -33,8 +33,14 @@ impl Rng {
 
 fn fill_rect(img: &mut RgbImage, x0: f32, y0: f32, x1: f32, y1: f32, c: [u8; 3]) {
     let (w, h) = (img.width as i64, img.height as i64);
-    let (xa, xb) = ((x0.round() as i64).clamp(0, w), (x1.round() as i64).clamp(0, w));
-    let (ya, yb) = ((y0.round() as i64).clamp(0, h), (y1.round() as i64).clamp(0, h));
+    let (xa, xb) = (
+        (x0.round() as i64).clamp(0, w),
+        (x1.round() as i64).clamp(0, w),
+    );
+    let (ya, yb) = (
+        (y0.round() as i64).clamp(0, h),
+        (y1.round() as i64).clamp(0, h),
+    );
     for y in ya..yb {
         for x in xa..xb {
             let i = 3 * (y as usize * img.width + x as usize);
@@ -60,24 +66,75 @@ fn fill_ellipse(img: &mut RgbImage, cx: f32, cy: f32, rx: f32, ry: f32, c: [u8; 
 pub fn draw_person(img: &mut RgbImage, cx: f32, foot: f32, height: f32, rng: &mut Rng) {
     let top = foot - height;
     let head = height * 0.13;
-    let skin = [(170.0 + rng.range(-30.0, 40.0)) as u8, (130.0 + rng.range(-30.0, 30.0)) as u8, (105.0 + rng.range(-30.0, 30.0)) as u8];
-    let shirt = [(rng.f32() * 255.0) as u8, (rng.f32() * 255.0) as u8, (rng.f32() * 255.0) as u8];
-    let legs = [(rng.f32() * 120.0) as u8, (rng.f32() * 120.0) as u8, (rng.f32() * 160.0) as u8];
+    let skin = [
+        (170.0 + rng.range(-30.0, 40.0)) as u8,
+        (130.0 + rng.range(-30.0, 30.0)) as u8,
+        (105.0 + rng.range(-30.0, 30.0)) as u8,
+    ];
+    let shirt = [
+        (rng.f32() * 255.0) as u8,
+        (rng.f32() * 255.0) as u8,
+        (rng.f32() * 255.0) as u8,
+    ];
+    let legs = [
+        (rng.f32() * 120.0) as u8,
+        (rng.f32() * 120.0) as u8,
+        (rng.f32() * 160.0) as u8,
+    ];
     let bw = height * 0.26;
     fill_ellipse(img, cx, top + head * 0.55, head * 0.42, head * 0.55, skin);
-    fill_rect(img, cx - bw / 2.0, top + head, cx + bw / 2.0, top + height * 0.55, shirt);
-    fill_rect(img, cx - bw / 2.0 - height * 0.06, top + head * 1.1, cx - bw / 2.0, top + height * 0.5, shirt);
-    fill_rect(img, cx + bw / 2.0, top + head * 1.1, cx + bw / 2.0 + height * 0.06, top + height * 0.5, shirt);
+    fill_rect(
+        img,
+        cx - bw / 2.0,
+        top + head,
+        cx + bw / 2.0,
+        top + height * 0.55,
+        shirt,
+    );
+    fill_rect(
+        img,
+        cx - bw / 2.0 - height * 0.06,
+        top + head * 1.1,
+        cx - bw / 2.0,
+        top + height * 0.5,
+        shirt,
+    );
+    fill_rect(
+        img,
+        cx + bw / 2.0,
+        top + head * 1.1,
+        cx + bw / 2.0 + height * 0.06,
+        top + height * 0.5,
+        shirt,
+    );
     let stride = rng.range(-0.08, 0.08) * height;
-    fill_rect(img, cx - bw / 2.0 + stride.min(0.0), top + height * 0.55, cx - height * 0.015, foot, legs);
-    fill_rect(img, cx + height * 0.015, top + height * 0.55, cx + bw / 2.0 + stride.max(0.0), foot, legs);
+    fill_rect(
+        img,
+        cx - bw / 2.0 + stride.min(0.0),
+        top + height * 0.55,
+        cx - height * 0.015,
+        foot,
+        legs,
+    );
+    fill_rect(
+        img,
+        cx + height * 0.015,
+        top + height * 0.55,
+        cx + bw / 2.0 + stride.max(0.0),
+        foot,
+        legs,
+    );
 }
 
 /// A `width x height` street-like frame with `n_people` figures; returns the frame and the
 /// figures' boxes `(x, y, w, h)` (the toolbox's person box: 0.41 of the height wide).
 pub fn frame(width: usize, height: usize, seed: u64, n_people: usize) -> (RgbImage, Vec<[f32; 4]>) {
     let mut rng = Rng::new(seed);
-    let mut img = RgbImage { width, height, data: vec![0; width * height * 3] };
+    let mut img = RgbImage {
+        width,
+        height,
+        data: vec![0; width * height * 3],
+    };
     let horizon = height as f32 * rng.range(0.35, 0.5);
     let (sky, ground) = ([150u8, 180, 215], [110u8, 105, 95]);
     for y in 0..height {
@@ -95,7 +152,11 @@ pub fn frame(width: usize, height: usize, seed: u64, n_people: usize) -> (RgbIma
         let x = rng.range(0.0, width as f32);
         let bw = rng.range(40.0, 160.0);
         let top = horizon - rng.range(30.0, horizon.max(31.0));
-        let c = [(rng.range(60.0, 200.0)) as u8, (rng.range(60.0, 180.0)) as u8, (rng.range(60.0, 170.0)) as u8];
+        let c = [
+            (rng.range(60.0, 200.0)) as u8,
+            (rng.range(60.0, 180.0)) as u8,
+            (rng.range(60.0, 170.0)) as u8,
+        ];
         fill_rect(&mut img, x, top, x + bw, horizon, c);
         for k in 0..4 {
             let wy = top + 10.0 + k as f32 * 25.0;
@@ -106,7 +167,14 @@ pub fn frame(width: usize, height: usize, seed: u64, n_people: usize) -> (RgbIma
         let x = rng.range(0.0, width as f32);
         let ph = rng.range(60.0, height as f32 * 0.6);
         let foot = rng.range(horizon + 10.0, height as f32);
-        fill_rect(&mut img, x, foot - ph, x + rng.range(4.0, 12.0), foot, [70, 70, 75]);
+        fill_rect(
+            &mut img,
+            x,
+            foot - ph,
+            x + rng.range(4.0, 12.0),
+            foot,
+            [70, 70, 75],
+        );
     }
     let mut boxes = Vec::new();
     for _ in 0..n_people {

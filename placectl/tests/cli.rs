@@ -6,7 +6,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn placectl(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_placectl")).args(args).output().expect("run placectl")
+    Command::new(env!("CARGO_BIN_EXE_placectl"))
+        .args(args)
+        .output()
+        .expect("run placectl")
 }
 
 fn tmpdir(name: &str) -> PathBuf {
@@ -29,12 +32,25 @@ fn bar_model(path: &Path) {
             w[dy * cw + dx] = v; // L: bright bar in the middle
         }
     }
-    ModelFile { geometry: g, channels: 10, lambdas: [0.0, 0.11, 0.11], weights: w, bias: -1.0, meta: Default::default() }.write(path).unwrap();
+    ModelFile {
+        geometry: g,
+        channels: 10,
+        lambdas: [0.0, 0.11, 0.11],
+        weights: w,
+        bias: -1.0,
+        meta: Default::default(),
+    }
+    .write(path)
+    .unwrap();
 }
 
 fn bar_image(path: &Path, x0: u32) {
     let img = image::RgbImage::from_fn(320, 240, |x, y| {
-        if (x0..x0 + 24).contains(&x) && (60..200).contains(&y) { image::Rgb([230, 230, 230]) } else { image::Rgb([20, 25, 30]) }
+        if (x0..x0 + 24).contains(&x) && (60..200).contains(&y) {
+            image::Rgb([230, 230, 230])
+        } else {
+            image::Rgb([20, 25, 30])
+        }
     });
     img.save(path).unwrap();
 }
@@ -49,28 +65,63 @@ fn detect_writes_numbered_frames_and_respects_ranges() {
     bar_image(&imgs.join("000010.png"), 100);
     bar_image(&imgs.join("000011.png"), 200);
     let out = d.join("dets.csv");
-    let o = placectl(&["detect", "--model", model.to_str().unwrap(), "--images", imgs.to_str().unwrap(), "--out", out.to_str().unwrap(), "--min-height", "100"]);
+    let o = placectl(&[
+        "detect",
+        "--model",
+        model.to_str().unwrap(),
+        "--images",
+        imgs.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--min-height",
+        "100",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let csv = std::fs::read_to_string(&out).unwrap();
     let mut lines = csv.lines();
     assert_eq!(lines.next(), Some("frame,x,y,w,h,score"));
-    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
     assert!(rows.iter().any(|r| r[0] == 10.0) && rows.iter().any(|r| r[0] == 11.0));
     // The best box of each frame is centred on its bar.
     for (frame, bar) in [(10.0, 112.0), (11.0, 212.0)] {
-        let best = rows.iter().filter(|r| r[0] == frame).max_by(|a, b| a[5].total_cmp(&b[5])).unwrap();
+        let best = rows
+            .iter()
+            .filter(|r| r[0] == frame)
+            .max_by(|a, b| a[5].total_cmp(&b[5]))
+            .unwrap();
         let cx = best[1] + best[3] / 2.0;
-        assert!((cx - bar).abs() < 12.0, "frame {frame}: best box centre {cx}, bar at {bar}");
+        assert!(
+            (cx - bar).abs() < 12.0,
+            "frame {frame}: best box centre {cx}, bar at {bar}"
+        );
     }
     // --frames keeps only the range.
-    let o = placectl(&["detect", "--model", model.to_str().unwrap(), "--images", imgs.to_str().unwrap(), "--out", out.to_str().unwrap(), "--frames", "11-11"]);
+    let o = placectl(&[
+        "detect",
+        "--model",
+        model.to_str().unwrap(),
+        "--images",
+        imgs.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--frames",
+        "11-11",
+    ]);
     assert!(o.status.success());
     let csv = std::fs::read_to_string(&out).unwrap();
     assert!(csv.lines().skip(1).all(|l| l.starts_with("11,")), "{csv}");
     // eval reads what detect wrote.
     let gt = d.join("gt.csv");
     std::fs::write(&gt, "frame,x,y,w,h,ignore\n11,190,60,44,140,0\n").unwrap();
-    let o = placectl(&["eval", "--gt", gt.to_str().unwrap(), "--dets", out.to_str().unwrap()]);
+    let o = placectl(&[
+        "eval",
+        "--gt",
+        gt.to_str().unwrap(),
+        "--dets",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(v["ap"].as_f64().is_some(), "{v}");
@@ -89,7 +140,17 @@ fn bad_inputs_are_clear_errors_with_exit_2() {
     let img = d.join("a.png");
     bar_image(&img, 50);
     let out = d.join("o.csv");
-    let run = |m: &Path, i: &Path| placectl(&["detect", "--model", m.to_str().unwrap(), "--images", i.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let run = |m: &Path, i: &Path| {
+        placectl(&[
+            "detect",
+            "--model",
+            m.to_str().unwrap(),
+            "--images",
+            i.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
     let check = |o: Output, needle: &str| {
         assert_eq!(o.status.code(), Some(2));
         let e = String::from_utf8_lossy(&o.stderr);
@@ -109,7 +170,17 @@ fn bad_inputs_are_clear_errors_with_exit_2() {
     std::fs::write(&bad, b"\x89PNG\r\n\x1a\n garbage").unwrap();
     check(run(&model, &bad), "bad.png");
     check(run(&model, &d.join("nowhere")), "no such file");
-    let o = placectl(&["detect", "--model", model.to_str().unwrap(), "--images", img.to_str().unwrap(), "--out", out.to_str().unwrap(), "--frames", "9-3"]);
+    let o = placectl(&[
+        "detect",
+        "--model",
+        model.to_str().unwrap(),
+        "--images",
+        img.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--frames",
+        "9-3",
+    ]);
     assert_eq!(o.status.code(), Some(2));
     std::fs::remove_dir_all(&d).unwrap();
 }

@@ -7,7 +7,8 @@
 //! `w <- [w, w_b]`, the primal is
 //!
 //! ```text
-//!   min_w  0.5 |w|^2 + sum_i C_i loss(y_i w.x_i),   C_i = C * weight_pos (y_i = +1) or C * weight_neg,
+//!   min_w  0.5 |w|^2 + sum_i C_i loss(y_i w.x_i)
+//!   C_i = C * weight_pos (y_i = +1), C * weight_neg (y_i = -1)
 //!   loss(m) = max(0, 1 - m)          (Loss::Hinge)
 //!   loss(m) = max(0, 1 - m)^2        (Loss::SquaredHinge)
 //! ```
@@ -70,10 +71,36 @@
 //!   clipped): the KKT conditions leave `a_i` free in `[0, U_i]` exactly at `m_i = 1`, and a
 //!   band around it puts those support vectors half-way rather than at a bound.
 //!
-//! Either start is then scaled by the `t >= 0` that maximises the dual along the ray `t a`
-//! (`t = sum_i a_i / (|w|^2 + sum_i D_ii a_i^2)`, capped so `t a` stays in the box). The scaled
-//! start has a dual objective at least that of the unscaled one and of the cold start `a = 0`,
-//! so a poor `w0` cannot start the solver further from the optimum than no `w0` at all.
+//! Either start is then scaled per class: the positives' `a_i` by `t_pos >= 0` and the
+//! negatives' by `t_neg >= 0`, the pair that maximises the dual (a 2x2 concave quadratic,
+//! capped so the scaled `a` stays in the box). The scaled start has a dual objective at least
+//! that of the unscaled one and of the cold start `a = 0`, so a poor start cannot put the solver
+//! further from the optimum, in the dual, than no start at all. Two factors rather than one
+//! because the largest error of a derived start is the class balance `sum_i a_i y_i`, which is
+//! the bias weight itself and, with non-negative features, the component of `w` along the mean
+//! feature vector.
+//!
+//! # What warm starts buy, measured (C = 100, class-balanced, `tests/warm_start.rs`)
+//! With `C_i` in the hundreds the duals are large and `w = sum_i a_i y_i x_i` is a sum with
+//! massive cancellation: a relative error `e` in the `a_i` gives an error in `w` many times
+//! `e |w|`.
+//! - From dual variables: hard negative mining (10% new hard negatives, 0 for them) saves
+//!   14% (squared hinge) and 19% (hinge) of the passes in the test, and on a set twice as large
+//!   8% and none: the long tail of the descent, not the start, dominates. The same samples
+//!   with features jittered by 0.3% (a neighbouring place whose samples correspond one to one)
+//!   save 50-80%.
+//! - From weights, squared hinge: works when `w0` is within about 1-3% of the new optimum
+//!   (0.3% jitter: about a third of the cold passes); beyond that the derived start is scaled
+//!   towards 0 and costs what a cold start does; from the problem's own optimum it needs 1%.
+//! - From weights, hinge: no gain: the free support vectors' duals are undetermined by `w0`,
+//!   and their error is amplified as above. Prefer [`WarmStart::Alpha`] whenever the samples of
+//!   the two problems correspond.
+//!
+//! Dual coordinate descent itself is slow at this `C`: the `overlap` golden (3,000 x 320) needs
+//! about 33,000 passes (squared hinge) and 84,000 (hinge) to reach `eps = 1e-4`. LIBLINEAR
+//! meets the same wall at its 300-pass limit; for `-s 1` its way out is its primal Newton
+//! solver, which is also where a warm start from weights is natural (LIBLINEAR accepts initial
+//! weights only for its primal solvers).
 
 use crate::kernels::{Kernels, dot_f64};
 use crate::rng::SplitMix64;
@@ -522,10 +549,9 @@ pub struct SvmModel {
 }
 
 impl SvmModel {
-    /// The decision value `w.x + bias` of one row of `d` features.
+    /// The decision value `w.x + bias` of one row of `d` features (no allocation).
     pub fn decision(&self, x: &[f32]) -> f32 {
-        (dot_f64(x, &self.w.iter().map(|&v| f64::from(v)).collect::<Vec<_>>())
-            + f64::from(self.bias)) as f32
+        (Kernels::detect().dot(x, &self.w) + f64::from(self.bias)) as f32
     }
 
     /// `primal_objective - dual_objective`, non-negative up to rounding, 0 at the optimum.

@@ -17,7 +17,9 @@ use placed_detector::image::RgbImage;
 use placed_detector::nms::{Detection, nms_maxg};
 use placed_detector::params::{ChnsParams, ModelGeometry};
 use placed_detector::pyramid::Pyramid;
-use placed_detector::score::{PackedModel, output_size, peak::measure_fma_peak, score_map, scorer_flops};
+use placed_detector::score::{
+    PackedModel, output_size, peak::measure_fma_peak, score_map, scorer_flops,
+};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -93,16 +95,23 @@ struct Stat {
 fn stat(mut v: Vec<Duration>) -> Stat {
     v.sort();
     let ms = |d: Duration| d.as_secs_f64() * 1e3;
-    Stat { median_ms: ms(v[v.len() / 2]), min_ms: ms(v[0]) }
+    Stat {
+        median_ms: ms(v[v.len() / 2]),
+        min_ms: ms(v[0]),
+    }
 }
 
 fn time<F: FnMut()>(iters: usize, mut f: F) -> Stat {
     f();
-    stat((0..iters.max(1)).map(|_| {
-        let t = Instant::now();
-        f();
-        t.elapsed()
-    }).collect())
+    stat(
+        (0..iters.max(1))
+            .map(|_| {
+                let t = Instant::now();
+                f();
+                t.elapsed()
+            })
+            .collect(),
+    )
 }
 
 /// A fixed pseudo-random model of the toolbox's INRIA geometry (for timing only).
@@ -111,7 +120,12 @@ pub fn timing_model() -> Model {
     let n = g.cells_w() * g.cells_h() * 10;
     let mut rng = crate::synth::Rng::new(42);
     let w: Vec<f32> = (0..n).map(|_| rng.range(-0.05, 0.05)).collect();
-    Model { geometry: g.clone(), lambdas: [0.0, 0.1105, 0.1083], packed: PackedModel::pack(g.cells_w(), g.cells_h(), 10, &w, -0.2).unwrap(), cascade: None }
+    Model {
+        geometry: g.clone(),
+        lambdas: [0.0, 0.1105, 0.1083],
+        packed: PackedModel::pack(g.cells_w(), g.cells_h(), 10, &w, -0.2).unwrap(),
+        cascade: None,
+    }
 }
 
 #[derive(Debug, serde::Serialize)]
@@ -133,12 +147,20 @@ struct FrameResult {
     hog_detections: Option<usize>,
 }
 
-fn bench_frame(name: &str, img: &RgbImage, model: &Model, cfg: &DetectorConfig, iters: usize) -> Result<FrameResult> {
+fn bench_frame(
+    name: &str,
+    img: &RgbImage,
+    model: &Model,
+    cfg: &DetectorConfig,
+    iters: usize,
+) -> Result<FrameResult> {
     let view = img.view();
     let p = cfg.pyramid_for(model);
     let mut ws = ChnsWorkspace::new();
     let mut chns = FeatureMap::new();
-    let channels_ms = time(iters, || chns_compute(&view, &ChnsParams::default(), &mut ws, &mut chns).unwrap());
+    let channels_ms = time(iters, || {
+        chns_compute(&view, &ChnsParams::default(), &mut ws, &mut chns).unwrap()
+    });
     let mut pyr = Pyramid::new();
     let pyramid_ms = time(iters, || pyr.compute(&view, &p).unwrap());
     let mut scores = Vec::new();
@@ -168,7 +190,15 @@ fn bench_frame(name: &str, img: &RgbImage, model: &Model, cfg: &DetectorConfig, 
     });
     // NMS alone on the frame's candidates (re-run on a copy each time).
     let mut cands = Vec::new();
-    let t = det.detect(&view, model, &DetectorConfig { nms_overlap: f32::INFINITY, ..cfg.clone() }, &mut cands)?;
+    let t = det.detect(
+        &view,
+        model,
+        &DetectorConfig {
+            nms_overlap: f32::INFINITY,
+            ..cfg.clone()
+        },
+        &mut cands,
+    )?;
     let mut work = Vec::with_capacity(cands.len());
     let mut keep = Vec::new();
     let nms_ms = time(iters, || {
@@ -196,7 +226,14 @@ fn bench_frame(name: &str, img: &RgbImage, model: &Model, cfg: &DetectorConfig, 
 }
 
 fn python_has_cv2() -> bool {
-    Command::new("python3").args(["-c", "import cv2; assert cv2.__version__.split('.')[0] == '4'"]).output().map(|o| o.status.success()).unwrap_or(false)
+    Command::new("python3")
+        .args([
+            "-c",
+            "import cv2; assert cv2.__version__.split('.')[0] == '4'",
+        ])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false)
 }
 
 fn ensure_hog(mode: &str) -> Result<bool> {
@@ -208,17 +245,32 @@ fn ensure_hog(mode: &str) -> Result<bool> {
     if python_has_cv2() {
         return Ok(true);
     }
-    eprintln!("bench: OpenCV 4 not importable; installing opencv-python-headless<5 with pip (the HOG peer)...");
+    eprintln!(
+        "bench: OpenCV 4 not importable; installing opencv-python-headless<5 with pip (the HOG peer)..."
+    );
     let ok = Command::new("python3")
-        .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "--root-user-action=ignore", "opencv-python-headless>=4,<5"])
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "--root-user-action=ignore",
+            "opencv-python-headless>=4,<5",
+        ])
         .status()
         .map(|s| s.success())
         .unwrap_or(false);
     if ok && python_has_cv2() {
         return Ok(true);
     }
-    anyhow::ensure!(mode != "require", "the OpenCV HOG peer is required but opencv-python-headless 4.x could not be installed");
-    eprintln!("bench: SKIPPED the OpenCV HOG peer: opencv-python-headless 4.x could not be installed");
+    anyhow::ensure!(
+        mode != "require",
+        "the OpenCV HOG peer is required but opencv-python-headless 4.x could not be installed"
+    );
+    eprintln!(
+        "bench: SKIPPED the OpenCV HOG peer: opencv-python-headless 4.x could not be installed"
+    );
     Ok(false)
 }
 
@@ -226,19 +278,42 @@ fn run_hog(paths: &[PathBuf], upscale: f64, repeats: usize) -> Result<Vec<(f64, 
     let script = std::env::temp_dir().join(format!("placed-hog-peer-{}.py", std::process::id()));
     std::fs::write(&script, include_str!("../../assets/hog_peer.py"))?;
     let mut cmd = Command::new("python3");
-    cmd.arg(&script).arg(upscale.to_string()).arg(repeats.to_string()).args(paths).env("OMP_NUM_THREADS", "1");
+    cmd.arg(&script)
+        .arg(upscale.to_string())
+        .arg(repeats.to_string())
+        .args(paths)
+        .env("OMP_NUM_THREADS", "1");
     let out = cmd.output().context("running the HOG peer")?;
     let _ = std::fs::remove_file(&script);
-    anyhow::ensure!(out.status.success(), "HOG peer failed: {}", String::from_utf8_lossy(&out.stderr));
+    anyhow::ensure!(
+        out.status.success(),
+        "HOG peer failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).context("HOG peer output")?;
-    let frames = v["frames"].as_array().context("HOG peer output has no frames")?;
-    Ok(frames.iter().map(|f| (f["ms"].as_f64().unwrap_or(f64::NAN), f["boxes"].as_array().map_or(0, |b| b.len()))).collect())
+    let frames = v["frames"]
+        .as_array()
+        .context("HOG peer output has no frames")?;
+    Ok(frames
+        .iter()
+        .map(|f| {
+            (
+                f["ms"].as_f64().unwrap_or(f64::NAN),
+                f["boxes"].as_array().map_or(0, |b| b.len()),
+            )
+        })
+        .collect())
 }
 
 fn parse_size(s: &str) -> Result<(usize, usize)> {
-    let (w, h) = s.split_once('x').with_context(|| format!("size {s:?} is not WxH"))?;
+    let (w, h) = s
+        .split_once('x')
+        .with_context(|| format!("size {s:?} is not WxH"))?;
     let (w, h): (usize, usize) = (w.trim().parse()?, h.trim().parse()?);
-    anyhow::ensure!(w >= 64 && h >= 128 && w <= 8192 && h <= 8192, "size {s} out of range");
+    anyhow::ensure!(
+        w >= 64 && h >= 128 && w <= 8192 && h <= 8192,
+        "size {s} out of range"
+    );
     Ok((w, h))
 }
 
@@ -247,15 +322,26 @@ fn bench_detect(a: &DetectBench) -> Result<()> {
         Some(p) => load_model(p)?,
         None => timing_model(),
     };
-    let threshold = a.threshold.unwrap_or(if a.model.is_some() { -1.0 } else { 3.0 });
-    let cfg = DetectorConfig { threshold, min_height: a.min_height, cpu: cpu_level(a.cpu.as_deref())?, ..DetectorConfig::default() };
+    let threshold = a
+        .threshold
+        .unwrap_or(if a.model.is_some() { -1.0 } else { 3.0 });
+    let cfg = DetectorConfig {
+        threshold,
+        min_height: a.min_height,
+        cpu: cpu_level(a.cpu.as_deref())?,
+        ..DetectorConfig::default()
+    };
     let tmp = std::env::temp_dir().join(format!("placed-bench-{}", std::process::id()));
     std::fs::create_dir_all(&tmp)?;
     let mut inputs: Vec<(String, RgbImage, PathBuf)> = Vec::new();
     if let Some(dir) = &a.images {
         for f in list_frames(dir, a.frames.as_ref())? {
             let img = RgbImage::open(&f.path)?;
-            inputs.push((f.path.file_name().unwrap().to_string_lossy().into_owned(), img, f.path.clone()));
+            inputs.push((
+                f.path.file_name().unwrap().to_string_lossy().into_owned(),
+                img,
+                f.path.clone(),
+            ));
         }
     } else {
         for (k, s) in a.sizes.iter().enumerate() {
@@ -272,7 +358,11 @@ fn bench_detect(a: &DetectBench) -> Result<()> {
     for (name, img, path) in &inputs {
         let mut r = bench_frame(name, img, &model, &cfg, a.iters)?;
         if hog {
-            let h = run_hog(std::slice::from_ref(path), a.hog_upscale, a.iters.div_ceil(3))?;
+            let h = run_hog(
+                std::slice::from_ref(path),
+                a.hog_upscale,
+                a.iters.div_ceil(3),
+            )?;
             r.hog_ms = h.first().map(|x| x.0);
             r.hog_detections = h.first().map(|x| x.1);
         }
@@ -293,20 +383,38 @@ fn bench_detect(a: &DetectBench) -> Result<()> {
 }
 
 fn write_png(path: &Path, img: &RgbImage) -> Result<()> {
-    let buf = image::RgbImage::from_raw(img.width as u32, img.height as u32, img.data.clone()).context("image buffer")?;
-    buf.save(path).with_context(|| format!("writing {}", path.display()))?;
+    let buf = image::RgbImage::from_raw(img.width as u32, img.height as u32, img.data.clone())
+        .context("image buffer")?;
+    buf.save(path)
+        .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
 
-fn print_report(rs: &[FrameResult], peak: &placed_detector::score::peak::PeakResult, cfg: &DetectorConfig, a: &DetectBench) {
-    println!("placectl bench detect: one thread, scorer {} , {} timed runs per frame (median, min in brackets)", cfg.cpu, a.iters);
-    println!("FMA peak measured in this run: {:.1} GFLOP/s ({} lanes)", peak.gflops(), peak.lanes);
+fn print_report(
+    rs: &[FrameResult],
+    peak: &placed_detector::score::peak::PeakResult,
+    cfg: &DetectorConfig,
+    a: &DetectBench,
+) {
+    println!(
+        "placectl bench detect: one thread, scorer {} , {} timed runs per frame (median, min in brackets)",
+        cfg.cpu, a.iters
+    );
+    println!(
+        "FMA peak measured in this run: {:.1} GFLOP/s ({} lanes)",
+        peak.gflops(),
+        peak.lanes
+    );
     println!();
-    println!("| frame | scales | channels ms | pyramid ms | scoring ms | scalar scoring ms | SIMD/scalar | kernel GFLOP/s (of peak) | NMS ms (cands) | whole frame ms | OpenCV HOG ms | HOG / ours |");
+    println!(
+        "| frame | scales | channels ms | pyramid ms | scoring ms | scalar scoring ms | SIMD/scalar | kernel GFLOP/s (of peak) | NMS ms (cands) | whole frame ms | OpenCV HOG ms | HOG / ours |"
+    );
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in rs {
         let hog = r.hog_ms.map_or("skipped".into(), |h| format!("{h:.1}"));
-        let ratio = r.hog_ms.map_or("-".into(), |h| format!("{:.1}x", h / r.whole_ms.median_ms));
+        let ratio = r
+            .hog_ms
+            .map_or("-".into(), |h| format!("{:.1}x", h / r.whole_ms.median_ms));
         println!(
             "| {} {}x{} | {} | {:.2} ({:.2}) | {:.2} ({:.2}) | {:.2} ({:.2}) | {:.1} | {:.1}x | {:.1} ({:.0}%) | {:.2} ({}) | {:.2} ({:.2}) | {} | {} |",
             r.name,

@@ -49,7 +49,8 @@ pub fn cpu_level(s: Option<&str>) -> Result<CpuLevel> {
     match s {
         None => Ok(CpuLevel::detect()),
         Some(s) => {
-            let l = CpuLevel::parse(s).with_context(|| format!("unknown --cpu {s:?} (scalar, avx2, neon)"))?;
+            let l = CpuLevel::parse(s)
+                .with_context(|| format!("unknown --cpu {s:?} (scalar, avx2, neon)"))?;
             anyhow::ensure!(l.is_supported(), "this CPU cannot run {l}");
             Ok(l)
         }
@@ -67,21 +68,41 @@ pub fn write_dets(path: &Path, rows: &[(u64, Vec<Detection>)]) -> Result<()> {
     let mut s = String::from("frame,x,y,w,h,score\n");
     for (f, dets) in rows {
         for d in dets {
-            s.push_str(&format!("{f},{:.2},{:.2},{:.2},{:.2},{:.5}\n", d.x, d.y, d.w, d.h, d.score));
+            s.push_str(&format!(
+                "{f},{:.2},{:.2},{:.2},{:.2},{:.5}\n",
+                d.x, d.y, d.w, d.h, d.score
+            ));
         }
     }
-    placed_model_bank::atomic::write_atomic(path, s.as_bytes()).with_context(|| format!("writing {}", path.display()))
+    placed_model_bank::atomic::write_atomic(path, s.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 /// Runs the command.
 pub fn run(a: &DetectArgs) -> Result<()> {
     let model = load_model(&a.model)?;
-    let cfg = DetectorConfig { threshold: a.threshold, nms_overlap: a.nms, min_height: a.min_height, cpu: cpu_level(a.cpu.as_deref())?, ..DetectorConfig::default() };
-    anyhow::ensure!(a.min_height.is_finite() && a.min_height > 0.0, "--min-height must be positive");
+    let cfg = DetectorConfig {
+        threshold: a.threshold,
+        nms_overlap: a.nms,
+        min_height: a.min_height,
+        cpu: cpu_level(a.cpu.as_deref())?,
+        ..DetectorConfig::default()
+    };
+    anyhow::ensure!(
+        a.min_height.is_finite() && a.min_height > 0.0,
+        "--min-height must be positive"
+    );
     let frames = list_frames(&a.images, a.frames.as_ref())?;
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(a.threads.unwrap_or(0)).build()?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.threads.unwrap_or(0))
+        .build()?;
     let bar = indicatif::ProgressBar::new(frames.len() as u64);
-    bar.set_style(indicatif::ProgressStyle::with_template("{prefix} {bar:40} {pos}/{len} frames, {per_sec}, eta {eta}").unwrap());
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{prefix} {bar:40} {pos}/{len} frames, {per_sec}, eta {eta}",
+        )
+        .unwrap(),
+    );
     bar.set_prefix("detect");
     let results: Vec<Result<(u64, Vec<Detection>)>> = pool.install(|| {
         frames
@@ -89,7 +110,8 @@ pub fn run(a: &DetectArgs) -> Result<()> {
             .map_init(Detector::new, |det, f| {
                 let img = RgbImage::open(&f.path)?;
                 let mut out = Vec::new();
-                det.detect(&img.view(), &model, &cfg, &mut out).with_context(|| format!("detecting in {}", f.path.display()))?;
+                det.detect(&img.view(), &model, &cfg, &mut out)
+                    .with_context(|| format!("detecting in {}", f.path.display()))?;
                 bar.inc(1);
                 Ok((f.frame, out))
             })
@@ -99,6 +121,11 @@ pub fn run(a: &DetectArgs) -> Result<()> {
     let rows: Vec<(u64, Vec<Detection>)> = results.into_iter().collect::<Result<_>>()?;
     write_dets(&a.out, &rows)?;
     let n: usize = rows.iter().map(|r| r.1.len()).sum();
-    let _ = writeln!(std::io::stderr(), "{} frames, {n} detections -> {}", rows.len(), a.out.display());
+    let _ = writeln!(
+        std::io::stderr(),
+        "{} frames, {n} detections -> {}",
+        rows.len(),
+        a.out.display()
+    );
     Ok(())
 }

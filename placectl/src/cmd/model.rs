@@ -14,9 +14,15 @@ pub struct ModelArgs {
 
 /// Prints the model's geometry, lambdas and metadata as JSON.
 pub fn run(a: &ModelArgs) -> Result<()> {
-    let m = ModelFile::read(&a.model).with_context(|| format!("reading model {}", a.model.display()))?;
+    let m = ModelFile::read(&a.model)
+        .with_context(|| format!("reading model {}", a.model.display()))?;
     let g = &m.geometry;
-    let norm = m.weights.iter().map(|w| (*w as f64).powi(2)).sum::<f64>().sqrt();
+    let norm = m
+        .weights
+        .iter()
+        .map(|w| (*w as f64).powi(2))
+        .sum::<f64>()
+        .sqrt();
     let v = serde_json::json!({
         "window_px": [g.window_w, g.window_h],
         "object_px": [g.object_w, g.object_h],

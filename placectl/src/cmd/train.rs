@@ -1,0 +1,209 @@
+//! `placectl train generic`: the paper's generic "SVM+ACF" model by hard negative mining.
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand};
+use placed_detector::chns::ChnsWorkspace;
+use placed_detector::detect::crop_features;
+use placed_detector::features::FeatureMap;
+use placed_detector::image::RgbImage;
+use placed_detector::params::{ModelGeometry, PyramidParams};
+use placed_model_bank::ModelFile;
+use placed_trainer::hnm::{HnmParams, NegImage, RoundLog, train_hnm};
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// Arguments of `placectl train`.
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    #[command(subcommand)]
+    what: TrainWhat,
+}
+
+#[derive(Subcommand, Debug)]
+enum TrainWhat {
+    /// The generic model: INRIA-style positives, hard negatives mined from people-free images.
+    Generic(GenericArgs),
+}
+
+/// Arguments of `placectl train generic`.
+#[derive(Args, Debug)]
+pub struct GenericArgs {
+    /// Positive crops (96x160 around a 64x128 window, or exactly 64x128); default
+    /// `../shared/data/inria-person/train-pos-96x160` when it exists.
+    #[arg(long)]
+    positives: Option<PathBuf>,
+    /// People-free images; default `../shared/data/negatives` when it exists.
+    #[arg(long)]
+    negatives: Option<PathBuf>,
+    /// Output model file.
+    #[arg(long)]
+    out: PathBuf,
+    /// Use at most this many positives (0 = all), chosen deterministically from the seed.
+    #[arg(long, default_value_t = 0)]
+    max_positives: usize,
+    /// SVM cost (class-balanced).
+    #[arg(long, default_value_t = 100.0)]
+    c: f64,
+    /// Most mining rounds.
+    #[arg(long, default_value_t = 20)]
+    rounds: usize,
+    /// Random seed windows per negative image.
+    #[arg(long, default_value_t = 10)]
+    seed_windows: usize,
+    /// Hard negatives added per image per round.
+    #[arg(long, default_value_t = 25)]
+    per_image: usize,
+    /// Cap on the negative pool.
+    #[arg(long, default_value_t = 30_000)]
+    max_negatives: usize,
+    /// Smallest person height (px) mined for in the negative images.
+    #[arg(long, default_value_t = 100.0)]
+    min_height: f64,
+    /// Deterministic seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+/// Runs the command.
+pub fn run(a: &TrainArgs) -> Result<()> {
+    match &a.what {
+        TrainWhat::Generic(g) => generic(g),
+    }
+}
+
+fn shared_default(rel: &str) -> Option<PathBuf> {
+    let p = Path::new("../shared/data").join(rel);
+    p.is_dir().then_some(p)
+}
+
+fn images_in(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("cannot list {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| matches!(p.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref(), Some("png" | "jpg" | "jpeg")))
+        .collect();
+    v.sort();
+    if v.is_empty() {
+        bail!("{}: no PNG or JPEG images", dir.display());
+    }
+    Ok(v)
+}
+
+/// Features of positive crops (in parallel), in file order.
+pub fn positive_features(paths: &[PathBuf], g: &ModelGeometry, p: &PyramidParams) -> Result<Vec<f32>> {
+    let d = g.cells_w() * g.cells_h() * p.chns.n_channels();
+    let rows: Vec<Result<Vec<f32>>> = paths
+        .par_iter()
+        .map_init(
+            || (ChnsWorkspace::new(), FeatureMap::new()),
+            |(ws, tmp), path| {
+                let img = RgbImage::open(path)?;
+                let mut f = vec![0f32; d];
+                crop_features(&img.view(), g, p, ws, tmp, &mut f).with_context(|| format!("positive {}", path.display()))?;
+                Ok(f)
+            },
+        )
+        .collect();
+    let mut out = Vec::with_capacity(paths.len() * d);
+    for r in rows {
+        out.extend(r?);
+    }
+    Ok(out)
+}
+
+/// Lambdas estimated from images as `chnsPyramid` estimates them, averaged (`acfTrain` does the
+/// same with `chnsScaling` before training and stores the result in the model).
+pub fn estimate_lambdas(images: &[RgbImage], g: &ModelGeometry) -> [f32; 3] {
+    let mut p = PyramidParams::for_model(g);
+    p.lambdas = None;
+    let ls: Vec<[f32; 3]> = images
+        .par_iter()
+        .filter_map(|img| {
+            let mut pyr = placed_detector::pyramid::Pyramid::new();
+            pyr.compute(&img.view(), &p).ok()?;
+            Some(pyr.lambdas())
+        })
+        .filter(|l| l.iter().all(|v| v.is_finite()))
+        .collect();
+    if ls.is_empty() {
+        return [0.0, 0.1105, 0.1083];
+    }
+    let mut m = [0f32; 3];
+    for l in &ls {
+        for k in 0..3 {
+            m[k] += l[k] / ls.len() as f32;
+        }
+    }
+    // The toolbox rounds to 5 decimals.
+    m.map(|v| (v * 1e5).round() / 1e5)
+}
+
+fn generic(a: &GenericArgs) -> Result<()> {
+    let pos_dir = a.positives.clone().or_else(|| shared_default("inria-person/train-pos-96x160")).context("no --positives given and ../shared/data/inria-person/train-pos-96x160 not found")?;
+    let neg_dir = a.negatives.clone().or_else(|| shared_default("negatives")).context("no --negatives given and ../shared/data/negatives not found")?;
+    let g = ModelGeometry::inria();
+    let mut pos_paths = images_in(&pos_dir)?;
+    if a.max_positives > 0 && a.max_positives < pos_paths.len() {
+        // deterministic subset: evenly spaced, offset by the seed
+        let n = pos_paths.len();
+        let k = a.max_positives;
+        pos_paths = (0..k).map(|i| pos_paths[(i * n / k + a.seed as usize) % n].clone()).collect();
+    }
+    let neg_paths = images_in(&neg_dir)?;
+    eprintln!("train generic: {} positives from {}, {} negative images from {}", pos_paths.len(), pos_dir.display(), neg_paths.len(), neg_dir.display());
+    let negs: Vec<NegImage> = neg_paths.iter().map(|p| Ok(NegImage { image: RgbImage::open(p)?, avoid: Vec::new() })).collect::<Result<_>>()?;
+    let images: Vec<RgbImage> = negs.iter().map(|n| n.image.clone()).collect();
+    let lambdas = estimate_lambdas(&images, &g);
+    drop(images);
+    eprintln!("lambdas (estimated from the negative images): {lambdas:?}");
+    let mut pp = PyramidParams::for_model(&g);
+    pp.lambdas = Some(lambdas);
+    let pos = positive_features(&pos_paths, &g, &pp)?;
+    let d = g.cells_w() * g.cells_h() * 10;
+    let params = HnmParams {
+        c: a.c,
+        max_rounds: a.rounds,
+        seed_windows: a.seed_windows,
+        per_image: a.per_image,
+        max_negatives: a.max_negatives,
+        min_height: a.min_height,
+        seed: a.seed,
+        ..HnmParams::default()
+    };
+    let bar = indicatif::ProgressBar::new(a.rounds as u64 + 1);
+    bar.set_style(indicatif::ProgressStyle::with_template("{prefix} {bar:30} round {pos}/{len}, elapsed {elapsed}, eta {eta} {msg}").unwrap());
+    bar.set_prefix("hnm");
+    let log = |r: &RoundLog| {
+        bar.println(format!(
+            "round {:2}: +{:5} negatives (-{} dropped) -> {:6}, training error {:.4}, objective {:.2}, {} passes, {:.1}s",
+            r.round, r.added, r.dropped, r.negatives, r.train_error, r.objective, r.passes, r.seconds
+        ));
+        bar.inc(1);
+    };
+    let res = train_hnm(&pos, d, &negs, &g, lambdas, &params, None, &log)?;
+    bar.finish_and_clear();
+    let meta = [
+        ("kind", "generic".to_string()),
+        ("positives", format!("{} ({})", res.positives, pos_dir.display())),
+        ("negative_images", format!("{} ({})", negs.len(), neg_dir.display())),
+        ("c", a.c.to_string()),
+        ("seed", a.seed.to_string()),
+        ("rounds", (res.rounds.len() - 1).to_string()),
+        ("converged", res.converged.to_string()),
+        ("negatives", res.rounds.last().map_or(0, |r| r.negatives).to_string()),
+        ("round_log", serde_json::to_string(&res.rounds)?),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    let mf = ModelFile { geometry: g, channels: 10, lambdas, weights: res.w, bias: res.bias, meta };
+    mf.write(&a.out)?;
+    eprintln!(
+        "{} after {} mining rounds; {} negatives; model -> {}",
+        if res.converged { "converged" } else { "hit the round cap" },
+        res.rounds.len() - 1,
+        res.rounds.last().map_or(0, |r| r.negatives),
+        a.out.display()
+    );
+    Ok(())
+}

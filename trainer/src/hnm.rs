@@ -1,0 +1,419 @@
+//! Hard negative mining: grow a linear model's negative set from the windows it gets wrong.
+//!
+//! As the paper (and Dalal & Triggs before it) trains: start from the positives and a few random
+//! windows of every negative image, train, then repeatedly run the model over the negative
+//! images, add the highest-scoring false positives it finds, and retrain (warm-started from the
+//! previous round's dual variables), until a round finds no new hard negative (converged) or
+//! the round cap is reached. Which of the two happened is recorded: the paper explains the
+//! collapse of models fitted to very large places by mining that never converges.
+//!
+//! Negatives are taken from the detector's own pyramid (`extract_window` at the detection's
+//! level and cell), so a window is trained on exactly the features it is scored with. A window
+//! is a false positive when it overlaps no box to avoid (ground truth or ignore) by more than
+//! `avoid_iou`; ignore boxes are never negatives.
+//!
+//! Memory is bounded: the pool of negatives holds at most `max_negatives`; when a round would
+//! exceed it, the negatives the current model scores lowest (the easiest, farthest beyond the
+//! margin, which carry no dual weight) are dropped first.
+
+use crate::rng::SplitMix64 as Rng;
+use crate::svm::{Loss, Problem, SvmError, SvmParams, WarmStart, train};
+use placed_detector::CpuLevel;
+use placed_detector::detect::{DetectError, Detector, DetectorConfig, Model};
+use placed_detector::features::extract_window;
+use placed_detector::image::RgbImage;
+use placed_detector::params::ModelGeometry;
+use placed_detector::pyramid::Pyramid;
+use placed_detector::score::PackedModel;
+use rayon::prelude::*;
+use std::collections::HashSet;
+use std::time::Instant;
+
+/// A negative image: every window of it is a negative except those overlapping `avoid`.
+#[derive(Clone, Debug)]
+pub struct NegImage {
+    /// The pixels.
+    pub image: RgbImage,
+    /// Boxes `[x, y, w, h]` no negative may overlap (ground truth and ignore regions).
+    pub avoid: Vec<[f32; 4]>,
+}
+
+/// Parameters of hard negative mining.
+#[derive(Clone, Debug)]
+pub struct HnmParams {
+    /// SVM cost (the paper: 100), class-balanced.
+    pub c: f64,
+    /// SVM loss (LIBLINEAR's default `-s 1`, squared hinge).
+    pub loss: Loss,
+    /// SVM stopping tolerance.
+    pub eps: f64,
+    /// Most mining rounds after the seed round (the paper: 20).
+    pub max_rounds: usize,
+    /// Random seed windows per negative image (the paper: 10).
+    pub seed_windows: usize,
+    /// Most hard negatives added per image per round.
+    pub per_image: usize,
+    /// A negative scoring above this is hard (the SVM's margin: -1).
+    pub margin: f32,
+    /// Most negatives kept in the pool.
+    pub max_negatives: usize,
+    /// A window overlapping an avoid box by more IoU than this is not a negative.
+    pub avoid_iou: f32,
+    /// Smallest object height (pixels) the mining pyramid looks for.
+    pub min_height: f64,
+    /// Seed for the random windows and the solver.
+    pub seed: u64,
+    /// Instruction set for the scorer.
+    pub cpu: CpuLevel,
+}
+
+impl Default for HnmParams {
+    fn default() -> Self {
+        HnmParams {
+            c: 100.0,
+            loss: Loss::SquaredHinge,
+            eps: 0.01,
+            max_rounds: 20,
+            seed_windows: 10,
+            per_image: 25,
+            margin: -1.0,
+            max_negatives: 30_000,
+            avoid_iou: 0.1,
+            min_height: 100.0,
+            seed: 0,
+            cpu: CpuLevel::detect(),
+        }
+    }
+}
+
+/// What one round did.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct RoundLog {
+    /// 0 is the seed round (random windows); 1.. are mining rounds.
+    pub round: usize,
+    /// Negatives added this round.
+    pub added: usize,
+    /// Negatives dropped this round to respect the cap.
+    pub dropped: usize,
+    /// Negatives in the pool after the round.
+    pub negatives: usize,
+    /// Fraction of training samples misclassified by the retrained model.
+    pub train_error: f64,
+    /// The SVM's primal objective.
+    pub objective: f64,
+    /// Solver passes.
+    pub passes: usize,
+    /// Wall time of the round, seconds.
+    pub seconds: f64,
+}
+
+/// The result of mining.
+#[derive(Clone, Debug)]
+pub struct HnmResult {
+    /// Weights, canonical order `[channel][cell row][cell column]`.
+    pub w: Vec<f32>,
+    /// Bias.
+    pub bias: f32,
+    /// One entry per round, the seed round first.
+    pub rounds: Vec<RoundLog>,
+    /// Whether a round found no new hard negative (true) or the round cap was hit (false).
+    pub converged: bool,
+    /// Positives trained on.
+    pub positives: usize,
+}
+
+/// Errors from mining.
+#[derive(Debug, thiserror::Error)]
+pub enum HnmError {
+    /// The solver failed.
+    #[error("SVM: {0}")]
+    Svm(#[from] SvmError),
+    /// The detector failed on a negative image.
+    #[error("negative image {index}: {source}")]
+    Detect {
+        /// Which image.
+        index: usize,
+        /// Why.
+        source: DetectError,
+    },
+    /// The input cannot be trained on.
+    #[error("{0}")]
+    Input(String),
+}
+
+fn iou(a: &[f32; 4], b: &[f32; 4]) -> f32 {
+    let iw = (a[0] + a[2]).min(b[0] + b[2]) - a[0].max(b[0]);
+    let ih = (a[1] + a[3]).min(b[1] + b[3]) - a[1].max(b[1]);
+    if iw <= 0.0 || ih <= 0.0 {
+        return 0.0;
+    }
+    let i = iw * ih;
+    i / (a[2] * a[3] + b[2] * b[3] - i)
+}
+
+type Key = (u32, u32, u32, u32); // image, level, row, col
+
+/// The pool of training samples: positives first, then negatives, row-major `n x d`.
+struct Pool {
+    d: usize,
+    x: Vec<f32>,
+    y: Vec<i8>,
+    alpha: Vec<f32>,
+    keys: Vec<Option<Key>>,
+    seen: HashSet<Key>,
+}
+
+impl Pool {
+    fn push(&mut self, f: &[f32], label: i8, key: Option<Key>) {
+        self.x.extend_from_slice(f);
+        self.y.push(label);
+        self.alpha.push(0.0);
+        if let Some(k) = key {
+            self.seen.insert(k);
+        }
+        self.keys.push(key);
+    }
+    fn n(&self) -> usize {
+        self.y.len()
+    }
+    fn negatives(&self) -> usize {
+        self.y.iter().filter(|&&v| v < 0).count()
+    }
+    /// Keeps the samples whose `keep` flag is set, compacting in place.
+    fn retain(&mut self, keep: &[bool]) {
+        let d = self.d;
+        let mut j = 0;
+        for i in 0..self.n() {
+            if keep[i] {
+                if i != j {
+                    self.x.copy_within(i * d..(i + 1) * d, j * d);
+                    self.y[j] = self.y[i];
+                    self.alpha[j] = self.alpha[i];
+                    self.keys[j] = self.keys[i];
+                }
+                j += 1;
+            }
+        }
+        self.x.truncate(j * d);
+        self.y.truncate(j);
+        self.alpha.truncate(j);
+        self.keys.truncate(j);
+    }
+}
+
+fn model_of(g: &ModelGeometry, lambdas: [f32; 3], w: &[f32], bias: f32) -> Result<Model, HnmError> {
+    let packed = PackedModel::pack(g.cells_w(), g.cells_h(), w.len() / (g.cells_w() * g.cells_h()), w, bias).map_err(|e| HnmError::Input(e.to_string()))?;
+    Ok(Model { geometry: g.clone(), lambdas, packed, cascade: None })
+}
+
+/// Random windows of one negative image, avoiding its boxes.
+fn seed_windows(img: &NegImage, index: usize, g: &ModelGeometry, lambdas: [f32; 3], p: &HnmParams, rng: &mut Rng, out: &mut Vec<(Key, Vec<f32>)>) -> Result<(), HnmError> {
+    let cfg = DetectorConfig { min_height: p.min_height, ..DetectorConfig::default() };
+    let dummy = model_of(g, lambdas, &vec![0.0; g.cells_w() * g.cells_h() * 10], 0.0)?;
+    let pp = cfg.pyramid_for(&dummy);
+    let mut pyr = Pyramid::new();
+    pyr.compute(&img.image.view(), &pp).map_err(|e| HnmError::Detect { index, source: e.into() })?;
+    let (cw, ch) = (g.cells_w(), g.cells_h());
+    let levels: Vec<(usize, usize, usize)> = pyr
+        .levels()
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| l.data.width() >= cw && l.data.height() >= ch)
+        .map(|(i, l)| (i, l.data.width() - cw + 1, l.data.height() - ch + 1))
+        .collect();
+    if levels.is_empty() {
+        return Ok(());
+    }
+    let shift_x = (g.window_w - g.object_w) / 2.0 - pp.pad[1] as f64;
+    let shift_y = (g.window_h - g.object_h) / 2.0 - pp.pad[0] as f64;
+    let mut got = 0;
+    for _ in 0..p.seed_windows * 20 {
+        if got == p.seed_windows {
+            break;
+        }
+        let (li, ow, oh) = levels[rng.below(levels.len() as u64) as usize];
+        let (r, c) = (rng.below(oh as u64) as usize, rng.below(ow as u64) as usize);
+        let lvl = &pyr.levels()[li];
+        let bx = [
+            (((c * g.shrink) as f64 + shift_x) / lvl.scale_hw[1]) as f32,
+            (((r * g.shrink) as f64 + shift_y) / lvl.scale_hw[0]) as f32,
+            (g.object_w / lvl.scale) as f32,
+            (g.object_h / lvl.scale) as f32,
+        ];
+        if img.avoid.iter().any(|a| iou(a, &bx) > p.avoid_iou) {
+            continue;
+        }
+        let key = (index as u32, li as u32, r as u32, c as u32);
+        if out.iter().any(|(k, _)| *k == key) {
+            continue;
+        }
+        let mut f = vec![0f32; cw * ch * lvl.data.channels()];
+        if extract_window(&lvl.data.view(), r, c, cw, ch, &mut f) {
+            out.push((key, f));
+            got += 1;
+        }
+    }
+    Ok(())
+}
+
+/// Trains a linear model by hard negative mining. `pos` holds the positives' features
+/// (`n_pos x d`, canonical window order), `negs` the negative images. `warm` starts the solver
+/// from another model's weights (e.g. the generic model, or a neighbouring place's). `log` is
+/// called after every round.
+pub fn train_hnm(
+    pos: &[f32],
+    d: usize,
+    negs: &[NegImage],
+    g: &ModelGeometry,
+    lambdas: [f32; 3],
+    p: &HnmParams,
+    warm: Option<(&[f32], f32)>,
+    log: &(dyn Fn(&RoundLog) + Sync),
+) -> Result<HnmResult, HnmError> {
+    if d != g.cells_w() * g.cells_h() * 10 || pos.len() % d != 0 || pos.is_empty() {
+        return Err(HnmError::Input(format!("positives must be n x {} features", g.cells_w() * g.cells_h() * 10)));
+    }
+    if negs.is_empty() {
+        return Err(HnmError::Input("no negative images".into()));
+    }
+    let n_pos = pos.len() / d;
+    let mut pool = Pool { d, x: Vec::with_capacity(pos.len() + d * p.seed_windows * negs.len()), y: Vec::new(), alpha: Vec::new(), keys: Vec::new(), seen: HashSet::new() };
+    for f in pos.chunks_exact(d) {
+        pool.push(f, 1, None);
+    }
+    // Seed round: random windows.
+    let t0 = Instant::now();
+    let seeds: Vec<Result<Vec<(Key, Vec<f32>)>, HnmError>> = negs
+        .par_iter()
+        .enumerate()
+        .map(|(i, img)| {
+            let mut rng = Rng::new(p.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            let mut out = Vec::new();
+            seed_windows(img, i, g, lambdas, p, &mut rng, &mut out)?;
+            Ok(out)
+        })
+        .collect();
+    for s in seeds {
+        for (k, f) in s? {
+            pool.push(&f, -1, Some(k));
+        }
+    }
+    if pool.negatives() == 0 {
+        return Err(HnmError::Input("no negative window fits in any negative image".into()));
+    }
+    let mut rounds = Vec::new();
+    let first_added = pool.negatives();
+    let (mut w, mut bias, mut round_log) = retrain(&mut pool, p, warm, 0, first_added, 0, t0)?;
+    log(&round_log);
+    rounds.push(round_log);
+    let mut converged = false;
+    for round in 1..=p.max_rounds {
+        let t0 = Instant::now();
+        let model = model_of(g, lambdas, &w, bias)?;
+        let cfg = DetectorConfig { threshold: p.margin, min_height: p.min_height, cpu: p.cpu, ..DetectorConfig::default() };
+        let seen = &pool.seen;
+        let found: Vec<Result<Vec<(Key, f32, Vec<f32>)>, HnmError>> = negs
+            .par_iter()
+            .enumerate()
+            .map_init(Detector::new, |det, (i, img)| {
+                let mut dets = Vec::new();
+                det.detect(&img.image.view(), &model, &cfg, &mut dets).map_err(|e| HnmError::Detect { index: i, source: e })?;
+                let mut hard = Vec::new();
+                for dt in &dets {
+                    if hard.len() == p.per_image {
+                        break;
+                    }
+                    let bx = [dt.x, dt.y, dt.w, dt.h];
+                    if img.avoid.iter().any(|a| iou(a, &bx) > p.avoid_iou) {
+                        continue;
+                    }
+                    let key = (i as u32, dt.level, dt.row, dt.col);
+                    if seen.contains(&key) {
+                        continue;
+                    }
+                    let lvl = &det.pyramid().levels()[dt.level as usize];
+                    let mut f = vec![0f32; d];
+                    if extract_window(&lvl.data.view(), dt.row as usize, dt.col as usize, g.cells_w(), g.cells_h(), &mut f) {
+                        hard.push((key, dt.score, f));
+                    }
+                }
+                Ok(hard)
+            })
+            .collect();
+        let mut new: Vec<(Key, f32, Vec<f32>)> = Vec::new();
+        for f in found {
+            new.extend(f?);
+        }
+        if new.is_empty() {
+            converged = true;
+            break;
+        }
+        let added = new.len();
+        for (k, _, f) in &new {
+            pool.push(f, -1, Some(*k));
+        }
+        // Respect the cap: drop the negatives the current model finds easiest.
+        let mut dropped = 0;
+        let over = pool.negatives().saturating_sub(p.max_negatives);
+        if over > 0 {
+            let mut scored: Vec<(f32, usize)> = (0..pool.n())
+                .filter(|&i| pool.y[i] < 0)
+                .map(|i| {
+                    let x = &pool.x[i * d..(i + 1) * d];
+                    (x.iter().zip(&w).map(|(a, b)| a * b).sum::<f32>() + bias, i)
+                })
+                .collect();
+            scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let mut keep = vec![true; pool.n()];
+            for &(_, i) in scored.iter().take(over) {
+                keep[i] = false;
+            }
+            pool.retain(&keep);
+            dropped = over;
+        }
+        let r = retrain(&mut pool, p, None, round, added, dropped, t0)?;
+        w = r.0;
+        bias = r.1;
+        round_log = r.2;
+        log(&round_log);
+        rounds.push(round_log);
+    }
+    Ok(HnmResult { w, bias, rounds, converged, positives: n_pos })
+}
+
+fn retrain(pool: &mut Pool, p: &HnmParams, warm_w: Option<(&[f32], f32)>, round: usize, added: usize, dropped: usize, t0: Instant) -> Result<(Vec<f32>, f32, RoundLog), HnmError> {
+    let n = pool.n();
+    let problem = Problem::new(&pool.x, n, pool.d, &pool.y).with_bias(1.0);
+    let (np, nn) = problem.class_counts();
+    let params = SvmParams { eps: p.eps, seed: p.seed, ..SvmParams::new(p.loss, p.c) }.balanced(np, nn)?;
+    let warm = match warm_w {
+        Some((w, b)) if round == 0 => WarmStart::Weights { w, bias: b },
+        _ if round == 0 => WarmStart::Cold,
+        _ => WarmStart::Alpha(&pool.alpha),
+    };
+    let m = train(&problem, &params, warm)?;
+    pool.alpha.copy_from_slice(&m.alpha);
+    let log = RoundLog {
+        round,
+        added,
+        dropped,
+        negatives: nn,
+        train_error: 1.0 - m.train_accuracy,
+        objective: m.primal_objective,
+        passes: m.passes,
+        seconds: t0.elapsed().as_secs_f64(),
+    };
+    Ok((m.w, m.bias, log))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn iou_basics() {
+        assert_eq!(iou(&[0.0, 0.0, 10.0, 10.0], &[20.0, 0.0, 5.0, 5.0]), 0.0);
+        assert!((iou(&[0.0, 0.0, 10.0, 10.0], &[0.0, 0.0, 10.0, 10.0]) - 1.0).abs() < 1e-6);
+        assert!((iou(&[0.0, 0.0, 10.0, 10.0], &[5.0, 0.0, 10.0, 10.0]) - 50.0 / 150.0).abs() < 1e-6);
+    }
+}
