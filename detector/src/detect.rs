@@ -197,9 +197,9 @@ impl Detector {
                 (g.object_w / lvl.scale) as f32,
                 (g.object_h / lvl.scale) as f32,
             );
-            let mut push =
+            let push =
                 |out: &mut Vec<Detection>, threshold: &mut f32, r: usize, c: usize, s: f32| {
-                    if s <= *threshold || r % step != 0 || c % step != 0 {
+                    if s <= *threshold || !r.is_multiple_of(step) || !c.is_multiple_of(step) {
                         return;
                     }
                     if out.len() >= cap {

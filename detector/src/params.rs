@@ -74,8 +74,8 @@ impl PyramidParams {
             ..ChnsParams::default()
         };
         let s = g.shrink as f64;
-        let pad_h = (((g.window_h - g.object_h) as f64) / s / 2.0).ceil() as usize * g.shrink;
-        let pad_w = (((g.window_w - g.object_w) as f64) / s / 2.0).ceil() as usize * g.shrink;
+        let pad_h = ((g.window_h - g.object_h) / s / 2.0).ceil() as usize * g.shrink;
+        let pad_w = ((g.window_w - g.object_w) / s / 2.0).ceil() as usize * g.shrink;
         PyramidParams {
             chns,
             n_per_oct: 8,
@@ -161,7 +161,7 @@ impl ModelGeometry {
         if self.object_w > self.window_w || self.object_h > self.window_h {
             return Err("the object box must fit inside the window".into());
         }
-        if self.stride % self.shrink != 0 {
+        if !self.stride.is_multiple_of(self.shrink) {
             return Err("stride must be a multiple of shrink".into());
         }
         Ok(())

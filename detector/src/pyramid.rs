@@ -121,10 +121,14 @@ pub struct Level {
     raw: FeatureMap,
 }
 
+/// What a scale plan depends on: image height and width, scales per octave, octaves up,
+/// minimum size, approximated scales, shrink.
+type PlanKey = (usize, usize, usize, usize, [usize; 2], usize, usize);
+
 /// The scale plan for one image size, cached between frames.
 #[derive(Clone, Debug, Default)]
 struct Plan {
-    key: Option<(usize, usize, usize, usize, [usize; 2], usize, usize)>,
+    key: Option<PlanKey>,
     scales: Vec<f64>,
     hw: Vec<[f64; 2]>,
     real: Vec<usize>,
@@ -217,7 +221,7 @@ impl Pyramid {
         let mut source = vec![0usize; n];
         let mut bounds = vec![0usize];
         for k in 0..real.len().saturating_sub(1) {
-            bounds.push((real[k] + 1 + real[k + 1] + 1) / 2); // 1-based midpoint, floor
+            bounds.push((real[k] + 1 + real[k + 1]).div_ceil(2)); // 1-based midpoint, floor
         }
         bounds.push(n);
         for (k, &r) in real.iter().enumerate() {
@@ -296,7 +300,7 @@ impl Pyramid {
                 "shrink and nPerOct must be positive",
             ));
         }
-        if p.pad[0] % shrink != 0 || p.pad[1] % shrink != 0 {
+        if !p.pad[0].is_multiple_of(shrink) || !p.pad[1].is_multiple_of(shrink) {
             return Err(PyramidError::BadParams("pad must be a multiple of shrink"));
         }
         if let Some(l) = p.lambdas

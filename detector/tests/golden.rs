@@ -58,6 +58,7 @@ impl Golden {
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 /// Compares channels `c0..c0+n` of `ours` to golden channels `g0..g0+n`; returns the worst
 /// absolute error and panics when it exceeds `tol` (absolute, scaled by max(1, |ref|) if `rel`).
 fn compare(
