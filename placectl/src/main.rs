@@ -24,6 +24,8 @@ enum Command {
     Eval(placed_eval::cli::EvalArgs),
     /// Inspect a model file.
     Model(cmd::model::ModelArgs),
+    /// Train models: `train generic` (hard negative mining).
+    Train(cmd::train::TrainArgs),
     /// Benchmarks that print ratios against a baseline run in the same process.
     Bench(cmd::bench::BenchArgs),
 }
@@ -34,6 +36,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(a) => placed_eval::cli::run_and_print(&a),
         Command::Model(a) => cmd::model::run(&a),
         Command::Bench(a) => cmd::bench::run(&a),
+        Command::Train(a) => cmd::train::run(&a),
     }
 }
 

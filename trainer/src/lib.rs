@@ -19,6 +19,7 @@
 //! `f32` matrix and returns plain `f32` weights; it does not know what a feature means.
 #![deny(missing_docs)]
 
+pub mod hnm;
 pub mod kernels;
 pub mod rng;
 pub mod svm;

@@ -3,3 +3,4 @@
 pub mod bench;
 pub mod detect;
 pub mod model;
+pub mod train;

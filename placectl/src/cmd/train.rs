@@ -174,7 +174,7 @@ fn generic(a: &GenericArgs) -> Result<()> {
     bar.set_style(indicatif::ProgressStyle::with_template("{prefix} {bar:30} round {pos}/{len}, elapsed {elapsed}, eta {eta} {msg}").unwrap());
     bar.set_prefix("hnm");
     let log = |r: &RoundLog| {
-        bar.println(format!(
+        bar.suspend(|| eprintln!(
             "round {:2}: +{:5} negatives (-{} dropped) -> {:6}, training error {:.4}, objective {:.2}, {} passes, {:.1}s",
             r.round, r.added, r.dropped, r.negatives, r.train_error, r.objective, r.passes, r.seconds
         ));
