@@ -142,8 +142,8 @@ pub fn frame(width: usize, height: usize, seed: u64, n_people: usize) -> (RgbIma
         for x in 0..width {
             let i = 3 * (y * width + x);
             let n = ((rng.next_u64() & 31) as i16) - 16;
-            for c in 0..3 {
-                img.data[i + c] = (base[c] as i16 + n).clamp(0, 255) as u8;
+            for (px, &b) in img.data[i..i + 3].iter_mut().zip(&base) {
+                *px = (b as i16 + n).clamp(0, 255) as u8;
             }
         }
     }

@@ -45,8 +45,10 @@ pub struct HnmParams {
     pub c: f64,
     /// SVM loss (LIBLINEAR's default `-s 1`, squared hinge).
     pub loss: Loss,
-    /// SVM stopping tolerance.
+    /// SVM stopping tolerance (LIBLINEAR's default for the dual solvers: 0.1).
     pub eps: f64,
+    /// Most solver passes per retraining.
+    pub max_passes: usize,
     /// Most mining rounds after the seed round (the paper: 20).
     pub max_rounds: usize,
     /// Random seed windows per negative image (the paper: 10).
@@ -72,7 +74,8 @@ impl Default for HnmParams {
         HnmParams {
             c: 100.0,
             loss: Loss::SquaredHinge,
-            eps: 0.01,
+            eps: 0.1,
+            max_passes: 1000,
             max_rounds: 20,
             seed_windows: 10,
             per_image: 25,
@@ -103,6 +106,8 @@ pub struct RoundLog {
     pub objective: f64,
     /// Solver passes.
     pub passes: usize,
+    /// Whether the solver met its stopping rule (false: it stopped at `max_passes`).
+    pub svm_converged: bool,
     /// Wall time of the round, seconds.
     pub seconds: f64,
 }
@@ -152,6 +157,10 @@ fn iou(a: &[f32; 4], b: &[f32; 4]) -> f32 {
 }
 
 type Key = (u32, u32, u32, u32); // image, level, row, col
+/// Seed windows of one image.
+type Seeds = Result<Vec<(Key, Vec<f32>)>, HnmError>;
+/// Hard negatives of one image: key, score, features.
+type Found = Result<Vec<(Key, f32, Vec<f32>)>, HnmError>;
 
 /// The pool of training samples: positives first, then negatives, row-major `n x d`.
 struct Pool {
@@ -183,8 +192,8 @@ impl Pool {
     fn retain(&mut self, keep: &[bool]) {
         let d = self.d;
         let mut j = 0;
-        for i in 0..self.n() {
-            if keep[i] {
+        for (i, &k) in keep.iter().enumerate().take(self.n()) {
+            if k {
                 if i != j {
                     self.x.copy_within(i * d..(i + 1) * d, j * d);
                     self.y[j] = self.y[i];
@@ -202,17 +211,44 @@ impl Pool {
 }
 
 fn model_of(g: &ModelGeometry, lambdas: [f32; 3], w: &[f32], bias: f32) -> Result<Model, HnmError> {
-    let packed = PackedModel::pack(g.cells_w(), g.cells_h(), w.len() / (g.cells_w() * g.cells_h()), w, bias).map_err(|e| HnmError::Input(e.to_string()))?;
-    Ok(Model { geometry: g.clone(), lambdas, packed, cascade: None })
+    let packed = PackedModel::pack(
+        g.cells_w(),
+        g.cells_h(),
+        w.len() / (g.cells_w() * g.cells_h()),
+        w,
+        bias,
+    )
+    .map_err(|e| HnmError::Input(e.to_string()))?;
+    Ok(Model {
+        geometry: g.clone(),
+        lambdas,
+        packed,
+        cascade: None,
+    })
 }
 
 /// Random windows of one negative image, avoiding its boxes.
-fn seed_windows(img: &NegImage, index: usize, g: &ModelGeometry, lambdas: [f32; 3], p: &HnmParams, rng: &mut Rng, out: &mut Vec<(Key, Vec<f32>)>) -> Result<(), HnmError> {
-    let cfg = DetectorConfig { min_height: p.min_height, ..DetectorConfig::default() };
+fn seed_windows(
+    img: &NegImage,
+    index: usize,
+    g: &ModelGeometry,
+    lambdas: [f32; 3],
+    p: &HnmParams,
+    rng: &mut Rng,
+    out: &mut Vec<(Key, Vec<f32>)>,
+) -> Result<(), HnmError> {
+    let cfg = DetectorConfig {
+        min_height: p.min_height,
+        ..DetectorConfig::default()
+    };
     let dummy = model_of(g, lambdas, &vec![0.0; g.cells_w() * g.cells_h() * 10], 0.0)?;
     let pp = cfg.pyramid_for(&dummy);
     let mut pyr = Pyramid::new();
-    pyr.compute(&img.image.view(), &pp).map_err(|e| HnmError::Detect { index, source: e.into() })?;
+    pyr.compute(&img.image.view(), &pp)
+        .map_err(|e| HnmError::Detect {
+            index,
+            source: e.into(),
+        })?;
     let (cw, ch) = (g.cells_w(), g.cells_h());
     let levels: Vec<(usize, usize, usize)> = pyr
         .levels()
@@ -256,6 +292,7 @@ fn seed_windows(img: &NegImage, index: usize, g: &ModelGeometry, lambdas: [f32; 
     Ok(())
 }
 
+#[allow(clippy::too_many_arguments)]
 /// Trains a linear model by hard negative mining. `pos` holds the positives' features
 /// (`n_pos x d`, canonical window order), `negs` the negative images. `warm` starts the solver
 /// from another model's weights (e.g. the generic model, or a neighbouring place's). `log` is
@@ -270,20 +307,30 @@ pub fn train_hnm(
     warm: Option<(&[f32], f32)>,
     log: &(dyn Fn(&RoundLog) + Sync),
 ) -> Result<HnmResult, HnmError> {
-    if d != g.cells_w() * g.cells_h() * 10 || pos.len() % d != 0 || pos.is_empty() {
-        return Err(HnmError::Input(format!("positives must be n x {} features", g.cells_w() * g.cells_h() * 10)));
+    if d != g.cells_w() * g.cells_h() * 10 || !pos.len().is_multiple_of(d) || pos.is_empty() {
+        return Err(HnmError::Input(format!(
+            "positives must be n x {} features",
+            g.cells_w() * g.cells_h() * 10
+        )));
     }
     if negs.is_empty() {
         return Err(HnmError::Input("no negative images".into()));
     }
     let n_pos = pos.len() / d;
-    let mut pool = Pool { d, x: Vec::with_capacity(pos.len() + d * p.seed_windows * negs.len()), y: Vec::new(), alpha: Vec::new(), keys: Vec::new(), seen: HashSet::new() };
+    let mut pool = Pool {
+        d,
+        x: Vec::with_capacity(pos.len() + d * p.seed_windows * negs.len()),
+        y: Vec::new(),
+        alpha: Vec::new(),
+        keys: Vec::new(),
+        seen: HashSet::new(),
+    };
     for f in pos.chunks_exact(d) {
         pool.push(f, 1, None);
     }
     // Seed round: random windows.
     let t0 = Instant::now();
-    let seeds: Vec<Result<Vec<(Key, Vec<f32>)>, HnmError>> = negs
+    let seeds: Vec<Seeds> = negs
         .par_iter()
         .enumerate()
         .map(|(i, img)| {
@@ -299,7 +346,9 @@ pub fn train_hnm(
         }
     }
     if pool.negatives() == 0 {
-        return Err(HnmError::Input("no negative window fits in any negative image".into()));
+        return Err(HnmError::Input(
+            "no negative window fits in any negative image".into(),
+        ));
     }
     let mut rounds = Vec::new();
     let first_added = pool.negatives();
@@ -310,14 +359,23 @@ pub fn train_hnm(
     for round in 1..=p.max_rounds {
         let t0 = Instant::now();
         let model = model_of(g, lambdas, &w, bias)?;
-        let cfg = DetectorConfig { threshold: p.margin, min_height: p.min_height, cpu: p.cpu, ..DetectorConfig::default() };
+        let cfg = DetectorConfig {
+            threshold: p.margin,
+            min_height: p.min_height,
+            cpu: p.cpu,
+            ..DetectorConfig::default()
+        };
         let seen = &pool.seen;
-        let found: Vec<Result<Vec<(Key, f32, Vec<f32>)>, HnmError>> = negs
+        let found: Vec<Found> = negs
             .par_iter()
             .enumerate()
             .map_init(Detector::new, |det, (i, img)| {
                 let mut dets = Vec::new();
-                det.detect(&img.image.view(), &model, &cfg, &mut dets).map_err(|e| HnmError::Detect { index: i, source: e })?;
+                det.detect(&img.image.view(), &model, &cfg, &mut dets)
+                    .map_err(|e| HnmError::Detect {
+                        index: i,
+                        source: e,
+                    })?;
                 let mut hard = Vec::new();
                 for dt in &dets {
                     if hard.len() == p.per_image {
@@ -333,7 +391,14 @@ pub fn train_hnm(
                     }
                     let lvl = &det.pyramid().levels()[dt.level as usize];
                     let mut f = vec![0f32; d];
-                    if extract_window(&lvl.data.view(), dt.row as usize, dt.col as usize, g.cells_w(), g.cells_h(), &mut f) {
+                    if extract_window(
+                        &lvl.data.view(),
+                        dt.row as usize,
+                        dt.col as usize,
+                        g.cells_w(),
+                        g.cells_h(),
+                        &mut f,
+                    ) {
                         hard.push((key, dt.score, f));
                     }
                 }
@@ -378,14 +443,34 @@ pub fn train_hnm(
         log(&round_log);
         rounds.push(round_log);
     }
-    Ok(HnmResult { w, bias, rounds, converged, positives: n_pos })
+    Ok(HnmResult {
+        w,
+        bias,
+        rounds,
+        converged,
+        positives: n_pos,
+    })
 }
 
-fn retrain(pool: &mut Pool, p: &HnmParams, warm_w: Option<(&[f32], f32)>, round: usize, added: usize, dropped: usize, t0: Instant) -> Result<(Vec<f32>, f32, RoundLog), HnmError> {
+fn retrain(
+    pool: &mut Pool,
+    p: &HnmParams,
+    warm_w: Option<(&[f32], f32)>,
+    round: usize,
+    added: usize,
+    dropped: usize,
+    t0: Instant,
+) -> Result<(Vec<f32>, f32, RoundLog), HnmError> {
     let n = pool.n();
     let problem = Problem::new(&pool.x, n, pool.d, &pool.y).with_bias(1.0);
     let (np, nn) = problem.class_counts();
-    let params = SvmParams { eps: p.eps, seed: p.seed, ..SvmParams::new(p.loss, p.c) }.balanced(np, nn)?;
+    let params = SvmParams {
+        eps: p.eps,
+        max_iter: p.max_passes,
+        seed: p.seed,
+        ..SvmParams::new(p.loss, p.c)
+    }
+    .balanced(np, nn)?;
     let warm = match warm_w {
         Some((w, b)) if round == 0 => WarmStart::Weights { w, bias: b },
         _ if round == 0 => WarmStart::Cold,
@@ -401,6 +486,7 @@ fn retrain(pool: &mut Pool, p: &HnmParams, warm_w: Option<(&[f32], f32)>, round:
         train_error: 1.0 - m.train_accuracy,
         objective: m.primal_objective,
         passes: m.passes,
+        svm_converged: m.converged,
         seconds: t0.elapsed().as_secs_f64(),
     };
     Ok((m.w, m.bias, log))
@@ -414,6 +500,8 @@ mod tests {
     fn iou_basics() {
         assert_eq!(iou(&[0.0, 0.0, 10.0, 10.0], &[20.0, 0.0, 5.0, 5.0]), 0.0);
         assert!((iou(&[0.0, 0.0, 10.0, 10.0], &[0.0, 0.0, 10.0, 10.0]) - 1.0).abs() < 1e-6);
-        assert!((iou(&[0.0, 0.0, 10.0, 10.0], &[5.0, 0.0, 10.0, 10.0]) - 50.0 / 150.0).abs() < 1e-6);
+        assert!(
+            (iou(&[0.0, 0.0, 10.0, 10.0], &[5.0, 0.0, 10.0, 10.0]) - 50.0 / 150.0).abs() < 1e-6
+        );
     }
 }

@@ -62,6 +62,12 @@ pub struct GenericArgs {
     /// Deterministic seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// SVM stopping tolerance (LIBLINEAR's default 0.1).
+    #[arg(long, default_value_t = 0.1)]
+    eps: f64,
+    /// Most SVM passes per retraining.
+    #[arg(long, default_value_t = 1000)]
+    max_passes: usize,
 }
 
 /// Runs the command.
@@ -80,7 +86,15 @@ fn images_in(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("cannot list {}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| matches!(p.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref(), Some("png" | "jpg" | "jpeg")))
+        .filter(|p| {
+            matches!(
+                p.extension()
+                    .and_then(|e| e.to_str())
+                    .map(str::to_ascii_lowercase)
+                    .as_deref(),
+                Some("png" | "jpg" | "jpeg")
+            )
+        })
         .collect();
     v.sort();
     if v.is_empty() {
@@ -90,7 +104,11 @@ fn images_in(dir: &Path) -> Result<Vec<PathBuf>> {
 }
 
 /// Features of positive crops (in parallel), in file order.
-pub fn positive_features(paths: &[PathBuf], g: &ModelGeometry, p: &PyramidParams) -> Result<Vec<f32>> {
+pub fn positive_features(
+    paths: &[PathBuf],
+    g: &ModelGeometry,
+    p: &PyramidParams,
+) -> Result<Vec<f32>> {
     let d = g.cells_w() * g.cells_h() * p.chns.n_channels();
     let rows: Vec<Result<Vec<f32>>> = paths
         .par_iter()
@@ -99,7 +117,8 @@ pub fn positive_features(paths: &[PathBuf], g: &ModelGeometry, p: &PyramidParams
             |(ws, tmp), path| {
                 let img = RgbImage::open(path)?;
                 let mut f = vec![0f32; d];
-                crop_features(&img.view(), g, p, ws, tmp, &mut f).with_context(|| format!("positive {}", path.display()))?;
+                crop_features(&img.view(), g, p, ws, tmp, &mut f)
+                    .with_context(|| format!("positive {}", path.display()))?;
                 Ok(f)
             },
         )
@@ -139,19 +158,45 @@ pub fn estimate_lambdas(images: &[RgbImage], g: &ModelGeometry) -> [f32; 3] {
 }
 
 fn generic(a: &GenericArgs) -> Result<()> {
-    let pos_dir = a.positives.clone().or_else(|| shared_default("inria-person/train-pos-96x160")).context("no --positives given and ../shared/data/inria-person/train-pos-96x160 not found")?;
-    let neg_dir = a.negatives.clone().or_else(|| shared_default("negatives")).context("no --negatives given and ../shared/data/negatives not found")?;
+    let pos_dir = a
+        .positives
+        .clone()
+        .or_else(|| shared_default("inria-person/train-pos-96x160"))
+        .context(
+            "no --positives given and ../shared/data/inria-person/train-pos-96x160 not found",
+        )?;
+    let neg_dir = a
+        .negatives
+        .clone()
+        .or_else(|| shared_default("negatives"))
+        .context("no --negatives given and ../shared/data/negatives not found")?;
     let g = ModelGeometry::inria();
     let mut pos_paths = images_in(&pos_dir)?;
     if a.max_positives > 0 && a.max_positives < pos_paths.len() {
         // deterministic subset: evenly spaced, offset by the seed
         let n = pos_paths.len();
         let k = a.max_positives;
-        pos_paths = (0..k).map(|i| pos_paths[(i * n / k + a.seed as usize) % n].clone()).collect();
+        pos_paths = (0..k)
+            .map(|i| pos_paths[(i * n / k + a.seed as usize) % n].clone())
+            .collect();
     }
     let neg_paths = images_in(&neg_dir)?;
-    eprintln!("train generic: {} positives from {}, {} negative images from {}", pos_paths.len(), pos_dir.display(), neg_paths.len(), neg_dir.display());
-    let negs: Vec<NegImage> = neg_paths.iter().map(|p| Ok(NegImage { image: RgbImage::open(p)?, avoid: Vec::new() })).collect::<Result<_>>()?;
+    eprintln!(
+        "train generic: {} positives from {}, {} negative images from {}",
+        pos_paths.len(),
+        pos_dir.display(),
+        neg_paths.len(),
+        neg_dir.display()
+    );
+    let negs: Vec<NegImage> = neg_paths
+        .iter()
+        .map(|p| {
+            Ok(NegImage {
+                image: RgbImage::open(p)?,
+                avoid: Vec::new(),
+            })
+        })
+        .collect::<Result<_>>()?;
     let images: Vec<RgbImage> = negs.iter().map(|n| n.image.clone()).collect();
     let lambdas = estimate_lambdas(&images, &g);
     drop(images);
@@ -168,15 +213,30 @@ fn generic(a: &GenericArgs) -> Result<()> {
         max_negatives: a.max_negatives,
         min_height: a.min_height,
         seed: a.seed,
+        eps: a.eps,
+        max_passes: a.max_passes,
         ..HnmParams::default()
     };
     let bar = indicatif::ProgressBar::new(a.rounds as u64 + 1);
-    bar.set_style(indicatif::ProgressStyle::with_template("{prefix} {bar:30} round {pos}/{len}, elapsed {elapsed}, eta {eta} {msg}").unwrap());
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{prefix} {bar:30} round {pos}/{len}, elapsed {elapsed}, eta {eta} {msg}",
+        )
+        .unwrap(),
+    );
     bar.set_prefix("hnm");
     let log = |r: &RoundLog| {
         bar.suspend(|| eprintln!(
-            "round {:2}: +{:5} negatives (-{} dropped) -> {:6}, training error {:.4}, objective {:.2}, {} passes, {:.1}s",
-            r.round, r.added, r.dropped, r.negatives, r.train_error, r.objective, r.passes, r.seconds
+            "round {:2}: +{:5} negatives (-{} dropped) -> {:6}, training error {:.4}, objective {:.2}, {} passes{}, {:.1}s",
+            r.round,
+            r.added,
+            r.dropped,
+            r.negatives,
+            r.train_error,
+            r.objective,
+            r.passes,
+            if r.svm_converged { "" } else { " (pass cap)" },
+            r.seconds
         ));
         bar.inc(1);
     };
@@ -184,23 +244,43 @@ fn generic(a: &GenericArgs) -> Result<()> {
     bar.finish_and_clear();
     let meta = [
         ("kind", "generic".to_string()),
-        ("positives", format!("{} ({})", res.positives, pos_dir.display())),
-        ("negative_images", format!("{} ({})", negs.len(), neg_dir.display())),
+        (
+            "positives",
+            format!("{} ({})", res.positives, pos_dir.display()),
+        ),
+        (
+            "negative_images",
+            format!("{} ({})", negs.len(), neg_dir.display()),
+        ),
         ("c", a.c.to_string()),
         ("seed", a.seed.to_string()),
         ("rounds", (res.rounds.len() - 1).to_string()),
         ("converged", res.converged.to_string()),
-        ("negatives", res.rounds.last().map_or(0, |r| r.negatives).to_string()),
+        (
+            "negatives",
+            res.rounds.last().map_or(0, |r| r.negatives).to_string(),
+        ),
         ("round_log", serde_json::to_string(&res.rounds)?),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
     .collect();
-    let mf = ModelFile { geometry: g, channels: 10, lambdas, weights: res.w, bias: res.bias, meta };
+    let mf = ModelFile {
+        geometry: g,
+        channels: 10,
+        lambdas,
+        weights: res.w,
+        bias: res.bias,
+        meta,
+    };
     mf.write(&a.out)?;
     eprintln!(
         "{} after {} mining rounds; {} negatives; model -> {}",
-        if res.converged { "converged" } else { "hit the round cap" },
+        if res.converged {
+            "converged"
+        } else {
+            "hit the round cap"
+        },
         res.rounds.len() - 1,
         res.rounds.last().map_or(0, |r| r.negatives),
         a.out.display()
