@@ -42,9 +42,9 @@ pub struct Cascade {
 }
 
 impl Cascade {
-    /// Builds a cascade over a model's canonical weights. `stages` must cover the channels
-    /// `0..channels` contiguously, in order; the last stage's threshold is the detection
-    /// threshold's business, so it is ignored.
+    /// Builds a cascade over a model's canonical weights. `stages` are contiguous channel
+    /// ranges that together cover `0..channels` exactly once, in the order they are evaluated;
+    /// the last stage's threshold is the detection threshold's business, so it is ignored.
     pub fn new(
         cells_w: usize,
         cells_h: usize,
@@ -53,15 +53,27 @@ impl Cascade {
         bias: f32,
         stages: Vec<Stage>,
     ) -> Result<Cascade, String> {
-        if stages.is_empty() || stages[0].first != 0 || stages.last().unwrap().end != channels {
-            return Err(
-                "cascade stages must start at channel 0 and end at the last channel".into(),
-            );
+        if stages.is_empty() {
+            return Err("a cascade needs at least one stage".into());
         }
-        for w in stages.windows(2) {
-            if w[0].end != w[1].first {
-                return Err("cascade stages must be contiguous".into());
+        // The stages partition 0..channels, in any order.
+        let mut covered = vec![false; channels];
+        for st in &stages {
+            if st.first >= st.end || st.end > channels {
+                return Err(format!(
+                    "cascade stage {}..{} is empty or beyond {channels} channels",
+                    st.first, st.end
+                ));
             }
+            for c in &mut covered[st.first..st.end] {
+                if *c {
+                    return Err("cascade stages overlap".into());
+                }
+                *c = true;
+            }
+        }
+        if !covered.iter().all(|&c| c) {
+            return Err("cascade stages must cover every channel".into());
         }
         if stages.iter().any(|s| s.first >= s.end || s.reject.is_nan()) {
             return Err("every cascade stage needs at least one channel and a threshold".into());

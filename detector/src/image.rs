@@ -10,12 +10,13 @@ use std::path::Path;
 #[derive(Debug, thiserror::Error)]
 pub enum ImageError {
     /// The file could not be read or decoded.
-    #[error("cannot decode image {path}: {source}")]
+    // Shown in the message, not chained, so a `{:#}` report does not print it twice.
+    #[error("cannot decode image {path}: {err}")]
     Decode {
         /// The file.
         path: String,
         /// The decoder's error.
-        source: ::image::ImageError,
+        err: ::image::ImageError,
     },
     /// The image has zero width or height.
     #[error("image has zero size ({width}x{height})")]
@@ -75,9 +76,9 @@ impl RgbImage {
 
     /// Decodes a PNG or JPEG file (any bit depth, grey or colour, with or without alpha).
     pub fn open(path: &Path) -> Result<RgbImage, ImageError> {
-        let err = |source| ImageError::Decode {
+        let err = |err| ImageError::Decode {
             path: path.display().to_string(),
-            source,
+            err,
         };
         let reader = ::image::ImageReader::open(path)
             .map_err(|e| err(::image::ImageError::IoError(e)))?
@@ -89,9 +90,9 @@ impl RgbImage {
 
     /// Decodes an in-memory PNG or JPEG.
     pub fn decode(bytes: &[u8]) -> Result<RgbImage, ImageError> {
-        let img = ::image::load_from_memory(bytes).map_err(|source| ImageError::Decode {
+        let img = ::image::load_from_memory(bytes).map_err(|err| ImageError::Decode {
             path: "<memory>".into(),
-            source,
+            err,
         })?;
         Self::from_dynamic(img)
     }

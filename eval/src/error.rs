@@ -6,13 +6,14 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
     /// A file could not be read or written.
-    #[error("{}: {source}", path.display())]
+    // The OS error is shown in the message, not chained as a source, so a `{:#}` report of the
+    // chain does not print it twice.
+    #[error("{}: {err}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// What the operating system said.
-        #[source]
-        source: std::io::Error,
+        err: std::io::Error,
     },
     /// A CSV file has a malformed line. Fix that line (the message says which column and why).
     #[error("{}: line {line}: {message}", path.display())]
@@ -41,10 +42,10 @@ pub enum EvalError {
 }
 
 impl EvalError {
-    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    pub(crate) fn io(path: impl Into<PathBuf>, err: std::io::Error) -> Self {
         EvalError::Io {
             path: path.into(),
-            source,
+            err,
         }
     }
 }

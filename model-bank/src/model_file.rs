@@ -15,6 +15,7 @@
 //! trains, reads and detects with.
 
 use crate::atomic::write_atomic;
+use placed_detector::cascade::{Cascade, Stage};
 use placed_detector::detect::Model;
 use placed_detector::params::ModelGeometry;
 use placed_detector::score::PackedModel;
@@ -33,12 +34,13 @@ const MAX_WEIGHTS: usize = 1 << 24;
 #[derive(Debug, thiserror::Error)]
 pub enum ModelFileError {
     /// The file could not be read or written.
-    #[error("{path}: {source}")]
+    // Shown in the message, not chained, so a `{:#}` report does not print it twice.
+    #[error("{path}: {err}")]
     Io {
         /// The file.
         path: String,
         /// The OS error.
-        source: std::io::Error,
+        err: std::io::Error,
     },
     /// Not a model file.
     #[error("not a placed model file (bad magic); is it a bank or an image?")]
@@ -92,6 +94,7 @@ struct Header {
     lambdas: [f32; 3],
     bias: f32,
     n_weights: u32,
+    cascade: Vec<(u32, u32, f32)>,
     meta: BTreeMap<String, String>,
 }
 
@@ -108,6 +111,9 @@ pub struct ModelFile {
     pub weights: Vec<f32>,
     /// Additive bias.
     pub bias: f32,
+    /// Optional early-rejection stages `(first channel, end channel, reject threshold)`, in
+    /// evaluation order (empty: none), calibrated on the training positives.
+    pub cascade: Vec<(u32, u32, f32)>,
     /// Free-form provenance (training data, seed, rounds, ...).
     pub meta: BTreeMap<String, String>,
 }
@@ -129,6 +135,7 @@ impl ModelFile {
             lambdas: self.lambdas,
             bias: self.bias,
             n_weights: self.weights.len() as u32,
+            cascade: self.cascade.clone(),
             meta: self.meta.clone(),
         };
         self.check()?;
@@ -229,6 +236,7 @@ impl ModelFile {
             lambdas: header.lambdas,
             weights,
             bias: header.bias,
+            cascade: header.cascade,
             meta: header.meta,
         };
         m.check()?;
@@ -248,6 +256,9 @@ impl ModelFile {
                 self.channels
             )));
         }
+        if self.cascade.iter().any(|s| s.2.is_nan()) {
+            return Err(ModelFileError::Header("NaN cascade threshold".into()));
+        }
         if !self.bias.is_finite()
             || !self.weights.iter().all(|w| w.is_finite())
             || !self.lambdas.iter().all(|l| l.is_finite())
@@ -261,9 +272,9 @@ impl ModelFile {
 
     /// Reads and validates a model file.
     pub fn read(path: &Path) -> Result<ModelFile, ModelFileError> {
-        let b = std::fs::read(path).map_err(|source| ModelFileError::Io {
+        let b = std::fs::read(path).map_err(|err| ModelFileError::Io {
             path: path.display().to_string(),
-            source,
+            err,
         })?;
         Self::from_bytes(&b)
     }
@@ -271,9 +282,9 @@ impl ModelFile {
     /// Writes the model atomically.
     pub fn write(&self, path: &Path) -> Result<(), ModelFileError> {
         let b = self.to_bytes()?;
-        write_atomic(path, &b).map_err(|source| ModelFileError::Io {
+        write_atomic(path, &b).map_err(|err| ModelFileError::Io {
             path: path.display().to_string(),
-            source,
+            err,
         })
     }
 
@@ -288,11 +299,33 @@ impl ModelFile {
             self.bias,
         )
         .map_err(|e| ModelFileError::Header(e.to_string()))?;
+        let cascade = if self.cascade.is_empty() {
+            None
+        } else {
+            let stages = self
+                .cascade
+                .iter()
+                .map(|&(first, end, reject)| Stage {
+                    first: first as usize,
+                    end: end as usize,
+                    reject,
+                })
+                .collect();
+            let c = Cascade::new(
+                g.cells_w(),
+                g.cells_h(),
+                self.channels,
+                &self.weights,
+                self.bias,
+                stages,
+            );
+            Some(c.map_err(ModelFileError::Header)?)
+        };
         Ok(Model {
             geometry: g.clone(),
             lambdas: self.lambdas,
             packed,
-            cascade: None,
+            cascade,
         })
     }
 }
@@ -310,6 +343,7 @@ mod tests {
             lambdas: [0.0, 0.1105, 0.1083],
             weights: (0..n).map(|i| (i as f32 * 0.37).sin()).collect(),
             bias: -1.5,
+            cascade: vec![(3, 4, -0.5), (4, 10, 0.0), (0, 3, 0.0)],
             meta: [("trained_on".to_string(), "test".to_string())].into(),
         }
     }

@@ -38,6 +38,7 @@ fn bar_model(path: &Path) {
         lambdas: [0.0, 0.11, 0.11],
         weights: w,
         bias: -1.0,
+        cascade: Vec::new(),
         meta: Default::default(),
     }
     .write(path)

@@ -10,8 +10,10 @@
 //! - [`synth`]: synthetic ACF-like training sets for tests and benchmarks.
 //! - [`rng`]: the small seeded generator the solver shuffles with.
 //!
-//! Later: hard negative mining, the generic model, place definitions and the place models, bank
-//! building.
+//! - [`hnm`]: hard negative mining (seed windows, mining rounds, a capped pool, warm starts).
+//! - [`cascade`]: calibrating a model's early-rejection thresholds on its positives.
+//!
+//! Later: place definitions and the place models, bank building.
 //!
 //! # What it does not own
 //! Features (ACF channels, the pyramid, window layout: `placed-detector`), evaluation (AP, miss
@@ -19,6 +21,7 @@
 //! `f32` matrix and returns plain `f32` weights; it does not know what a feature means.
 #![deny(missing_docs)]
 
+pub mod cascade;
 pub mod hnm;
 pub mod kernels;
 pub mod rng;

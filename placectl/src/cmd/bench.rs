@@ -73,6 +73,9 @@ pub struct DetectBench {
     /// Upscale factor for the HOG peer (PETS people need 1.6 to be seen by a 64x128 HOG window).
     #[arg(long, default_value_t = 1.0)]
     hog_upscale: f64,
+    /// Use the model's early-rejection cascade for the whole-frame timing.
+    #[arg(long)]
+    cascade: bool,
     /// Also write the results as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -329,8 +332,13 @@ fn bench_detect(a: &DetectBench) -> Result<()> {
         threshold,
         min_height: a.min_height,
         cpu: cpu_level(a.cpu.as_deref())?,
+        cascade: a.cascade,
         ..DetectorConfig::default()
     };
+    anyhow::ensure!(
+        !a.cascade || model.cascade.is_some(),
+        "--cascade needs a --model with a calibrated cascade"
+    );
     let tmp = std::env::temp_dir().join(format!("placed-bench-{}", std::process::id()));
     std::fs::create_dir_all(&tmp)?;
     let mut inputs: Vec<(String, RgbImage, PathBuf)> = Vec::new();

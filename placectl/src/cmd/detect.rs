@@ -39,6 +39,9 @@ pub struct DetectArgs {
     /// Scorer instruction set: scalar, avx2 or neon (default: the best this CPU has).
     #[arg(long)]
     pub cpu: Option<String>,
+    /// Use the model's early-rejection cascade (faster; see `train cascade`).
+    #[arg(long)]
+    pub cascade: bool,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -86,8 +89,13 @@ pub fn run(a: &DetectArgs) -> Result<()> {
         nms_overlap: a.nms,
         min_height: a.min_height,
         cpu: cpu_level(a.cpu.as_deref())?,
+        cascade: a.cascade,
         ..DetectorConfig::default()
     };
+    anyhow::ensure!(
+        !a.cascade || model.cascade.is_some(),
+        "--cascade: the model has no cascade (calibrate one with `placectl train cascade`)"
+    );
     anyhow::ensure!(
         a.min_height.is_finite() && a.min_height > 0.0,
         "--min-height must be positive"

@@ -23,6 +23,59 @@ pub struct TrainArgs {
 enum TrainWhat {
     /// The generic model: INRIA-style positives, hard negatives mined from people-free images.
     Generic(GenericArgs),
+    /// (Re)calibrate a trained model's early-rejection cascade on positive crops.
+    Cascade(CascadeArgs),
+}
+
+/// Arguments of `placectl train cascade`.
+#[derive(Args, Debug)]
+pub struct CascadeArgs {
+    /// The trained model.
+    #[arg(long)]
+    model: PathBuf,
+    /// Positive crops; default `../shared/data/inria-person/train-pos-96x160` when it exists.
+    #[arg(long)]
+    positives: Option<PathBuf>,
+    /// Fraction of positives kept at each stage (0 removes the cascade).
+    #[arg(long, default_value_t = 0.995)]
+    keep: f64,
+    /// Output model file (may be the input).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+fn cascade(a: &CascadeArgs) -> Result<()> {
+    let mut m =
+        ModelFile::read(&a.model).with_context(|| format!("reading {}", a.model.display()))?;
+    anyhow::ensure!((0.0..=1.0).contains(&a.keep), "--keep must be in [0, 1]");
+    if a.keep == 0.0 {
+        m.cascade.clear();
+    } else {
+        let pos_dir = a
+            .positives
+            .clone()
+            .or_else(|| shared_default("inria-person/train-pos-96x160"))
+            .context(
+                "no --positives given and ../shared/data/inria-person/train-pos-96x160 not found",
+            )?;
+        let mut pp = PyramidParams::for_model(&m.geometry);
+        pp.lambdas = Some(m.lambdas);
+        let pos = positive_features(&images_in(&pos_dir)?, &m.geometry, &pp)?;
+        let d = m.weights.len();
+        m.cascade = placed_trainer::cascade::calibrate(
+            &pos,
+            d,
+            m.geometry.cells_w() * m.geometry.cells_h(),
+            &m.weights,
+            m.bias,
+            &placed_trainer::cascade::DEFAULT_ORDER,
+            a.keep,
+        );
+    }
+    m.meta.insert("cascade_keep".into(), a.keep.to_string());
+    m.write(&a.out)?;
+    eprintln!("cascade {:?} -> {}", m.cascade, a.out.display());
+    Ok(())
 }
 
 /// Arguments of `placectl train generic`.
@@ -68,12 +121,17 @@ pub struct GenericArgs {
     /// Most SVM passes per retraining.
     #[arg(long, default_value_t = 1000)]
     max_passes: usize,
+    /// Calibrate an early-rejection cascade keeping this fraction of the positives at each
+    /// stage (0 = no cascade). `detect --cascade` uses it.
+    #[arg(long, default_value_t = 0.995)]
+    cascade_keep: f64,
 }
 
 /// Runs the command.
 pub fn run(a: &TrainArgs) -> Result<()> {
     match &a.what {
         TrainWhat::Generic(g) => generic(g),
+        TrainWhat::Cascade(c) => cascade(c),
     }
 }
 
@@ -265,12 +323,26 @@ fn generic(a: &GenericArgs) -> Result<()> {
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
     .collect();
+    let cascade = if a.cascade_keep > 0.0 {
+        placed_trainer::cascade::calibrate(
+            &pos,
+            d,
+            g.cells_w() * g.cells_h(),
+            &res.w,
+            res.bias,
+            &placed_trainer::cascade::DEFAULT_ORDER,
+            a.cascade_keep,
+        )
+    } else {
+        Vec::new()
+    };
     let mf = ModelFile {
         geometry: g,
         channels: 10,
         lambdas,
         weights: res.w,
         bias: res.bias,
+        cascade,
         meta,
     };
     mf.write(&a.out)?;

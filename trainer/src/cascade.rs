@@ -1,0 +1,67 @@
+//! Calibrating a linear model's early-rejection cascade (`placed_detector::cascade`).
+//!
+//! A stage's threshold is set on the training positives: the partial score (bias plus the
+//! channels of this and the earlier stages) below which only `1 - keep` of them fall. So a
+//! positive window survives every stage with probability at least `1 - stages * (1 - keep)`,
+//! while most negative windows, which score low on the first channels too, are rejected after
+//! the first, cheap stage. What that costs in AP is measured on test data, not assumed here.
+
+/// The default evaluation order for ACF's ten channels: gradient magnitude (one channel, a
+/// tenth of the work), then the six orientation histograms, then colour.
+pub const DEFAULT_ORDER: [(usize, usize); 3] = [(3, 4), (4, 10), (0, 3)];
+
+/// Thresholds for `order` (contiguous channel ranges partitioning the model's channels) from
+/// the positives `pos` (`n x d`, canonical `[channel][cell row][cell column]`), keeping the
+/// fraction `keep` of them at each stage. Returns `(first, end, reject)` per stage; the last
+/// stage's threshold is `-inf` (the detection threshold decides there).
+pub fn calibrate(
+    pos: &[f32],
+    d: usize,
+    cells: usize,
+    w: &[f32],
+    bias: f32,
+    order: &[(usize, usize)],
+    keep: f64,
+) -> Vec<(u32, u32, f32)> {
+    let n = pos.len() / d.max(1);
+    let mut partial = vec![bias as f64; n];
+    let mut out = Vec::with_capacity(order.len());
+    for (k, &(a, b)) in order.iter().enumerate() {
+        for (i, x) in pos.chunks_exact(d).enumerate() {
+            let r = a * cells..b * cells;
+            partial[i] += x[r.clone()]
+                .iter()
+                .zip(&w[r])
+                .map(|(p, q)| (*p as f64) * (*q as f64))
+                .sum::<f64>();
+        }
+        let reject = if k + 1 == order.len() || n == 0 {
+            f32::NEG_INFINITY
+        } else {
+            let mut s = partial.clone();
+            s.sort_by(f64::total_cmp);
+            let q = ((1.0 - keep).clamp(0.0, 1.0) * n as f64).floor() as usize;
+            let v = s[q.min(n - 1)];
+            // Strictly below the kept positive with the lowest partial score.
+            (v - 1e-4 * (1.0 + v.abs())) as f32
+        };
+        out.push((a as u32, b as u32, reject));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keeps_the_requested_fraction() {
+        // 1 cell, 2 channels; partial after channel 0 is x0 * 1.
+        let pos: Vec<f32> = (0..200).flat_map(|i| [i as f32, 0.0]).collect();
+        let st = calibrate(&pos, 2, 1, &[1.0, 1.0], 0.0, &[(0, 1), (1, 2)], 0.95);
+        assert_eq!(st.len(), 2);
+        let kept = (0..200).filter(|&i| i as f32 > st[0].2).count();
+        assert!(kept >= 190 && kept <= 191, "{kept}");
+        assert_eq!(st[1].2, f32::NEG_INFINITY);
+    }
+}
