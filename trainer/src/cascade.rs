@@ -61,7 +61,7 @@ mod tests {
         let st = calibrate(&pos, 2, 1, &[1.0, 1.0], 0.0, &[(0, 1), (1, 2)], 0.95);
         assert_eq!(st.len(), 2);
         let kept = (0..200).filter(|&i| i as f32 > st[0].2).count();
-        assert!(kept >= 190 && kept <= 191, "{kept}");
+        assert!((190..=191).contains(&kept), "{kept}");
         assert_eq!(st[1].2, f32::NEG_INFINITY);
     }
 }
