@@ -34,6 +34,7 @@ pub fn run(a: &ModelArgs) -> Result<()> {
         "bias": m.bias,
         "n_weights": m.weights.len(),
         "weight_l2_norm": norm,
+        "cascade": m.cascade,
         "meta": m.meta,
     });
     println!("{}", serde_json::to_string_pretty(&v)?);

@@ -60,7 +60,8 @@ fn cascade(a: &CascadeArgs) -> Result<()> {
             )?;
         let mut pp = PyramidParams::for_model(&m.geometry);
         pp.lambdas = Some(m.lambdas);
-        let pos = positive_features(&images_in(&pos_dir)?, &m.geometry, &pp)?;
+        let scale = m.geometry.object_h / ModelGeometry::inria().object_h;
+        let pos = positive_features(&images_in(&pos_dir)?, &m.geometry, &pp, scale)?;
         let d = m.weights.len();
         m.cascade = placed_trainer::cascade::calibrate(
             &pos,
@@ -109,12 +110,17 @@ pub struct GenericArgs {
     /// Cap on the negative pool.
     #[arg(long, default_value_t = 30_000)]
     max_negatives: usize,
-    /// Smallest person height (px) mined for in the negative images.
-    #[arg(long, default_value_t = 100.0)]
-    min_height: f64,
+    /// Smallest person height (px) mined for in the negative images (default: the model's
+    /// person height, i.e. no upsampling).
+    #[arg(long)]
+    min_height: Option<f64>,
     /// Deterministic seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Model geometry: `inria` (64x128 window, 100 px person) or `caltech` (32x64 window,
+    /// 50 px person: finds small people without upsampling; positives are downscaled by 2).
+    #[arg(long, default_value = "inria")]
+    geometry: String,
     /// SVM stopping tolerance (LIBLINEAR's default 0.1).
     #[arg(long, default_value_t = 0.1)]
     eps: f64,
@@ -161,11 +167,12 @@ fn images_in(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(v)
 }
 
-/// Features of positive crops (in parallel), in file order.
+/// Features of positive crops (in parallel), in file order, each first resized by `scale`.
 pub fn positive_features(
     paths: &[PathBuf],
     g: &ModelGeometry,
     p: &PyramidParams,
+    scale: f64,
 ) -> Result<Vec<f32>> {
     let d = g.cells_w() * g.cells_h() * p.chns.n_channels();
     let rows: Vec<Result<Vec<f32>>> = paths
@@ -173,7 +180,10 @@ pub fn positive_features(
         .map_init(
             || (ChnsWorkspace::new(), FeatureMap::new()),
             |(ws, tmp), path| {
-                let img = RgbImage::open(path)?;
+                let mut img = RgbImage::open(path)?;
+                if (scale - 1.0).abs() > 1e-9 {
+                    img = resize(&img, scale)?;
+                }
                 let mut f = vec![0f32; d];
                 crop_features(&img.view(), g, p, ws, tmp, &mut f)
                     .with_context(|| format!("positive {}", path.display()))?;
@@ -186,6 +196,27 @@ pub fn positive_features(
         out.extend(r?);
     }
     Ok(out)
+}
+
+/// Resizes an image by `scale` (triangle filter), for positives of a smaller model.
+fn resize(img: &RgbImage, scale: f64) -> Result<RgbImage> {
+    let buf = image::RgbImage::from_raw(img.width as u32, img.height as u32, img.data.clone())
+        .context("image buffer")?;
+    let (w, h) = (
+        ((img.width as f64) * scale).round().max(1.0) as u32,
+        ((img.height as f64) * scale).round().max(1.0) as u32,
+    );
+    let out = image::imageops::resize(&buf, w, h, image::imageops::FilterType::Triangle);
+    Ok(RgbImage::from_raw(w as usize, h as usize, out.into_raw())?)
+}
+
+/// The geometry named on the command line.
+pub fn geometry_named(name: &str) -> Result<ModelGeometry> {
+    match name {
+        "inria" => Ok(ModelGeometry::inria()),
+        "caltech" => Ok(ModelGeometry::caltech()),
+        other => bail!("unknown --geometry {other:?} (inria or caltech)"),
+    }
 }
 
 /// Lambdas estimated from images as `chnsPyramid` estimates them, averaged (`acfTrain` does the
@@ -228,7 +259,9 @@ fn generic(a: &GenericArgs) -> Result<()> {
         .clone()
         .or_else(|| shared_default("negatives"))
         .context("no --negatives given and ../shared/data/negatives not found")?;
-    let g = ModelGeometry::inria();
+    let g = geometry_named(&a.geometry)?;
+    // Positive crops are INRIA's (a 100 px person); a smaller model sees them downscaled.
+    let pos_scale = g.object_h / ModelGeometry::inria().object_h;
     let mut pos_paths = images_in(&pos_dir)?;
     if a.max_positives > 0 && a.max_positives < pos_paths.len() {
         // deterministic subset: evenly spaced, offset by the seed
@@ -261,7 +294,7 @@ fn generic(a: &GenericArgs) -> Result<()> {
     eprintln!("lambdas (estimated from the negative images): {lambdas:?}");
     let mut pp = PyramidParams::for_model(&g);
     pp.lambdas = Some(lambdas);
-    let pos = positive_features(&pos_paths, &g, &pp)?;
+    let pos = positive_features(&pos_paths, &g, &pp, pos_scale)?;
     let d = g.cells_w() * g.cells_h() * 10;
     let params = HnmParams {
         c: a.c,
@@ -269,7 +302,7 @@ fn generic(a: &GenericArgs) -> Result<()> {
         seed_windows: a.seed_windows,
         per_image: a.per_image,
         max_negatives: a.max_negatives,
-        min_height: a.min_height,
+        min_height: a.min_height.unwrap_or(g.object_h),
         seed: a.seed,
         eps: a.eps,
         max_passes: a.max_passes,
@@ -302,6 +335,7 @@ fn generic(a: &GenericArgs) -> Result<()> {
     bar.finish_and_clear();
     let meta = [
         ("kind", "generic".to_string()),
+        ("geometry", a.geometry.clone()),
         (
             "positives",
             format!("{} ({})", res.positives, pos_dir.display()),

@@ -1,0 +1,164 @@
+//! Hard negative mining on small constructed cases: a separable place converges, an
+//! inseparable one reaches the round cap and says so.
+
+use placed_detector::chns::ChnsWorkspace;
+use placed_detector::detect::crop_features;
+use placed_detector::features::FeatureMap;
+use placed_detector::image::RgbImage;
+use placed_detector::params::{ModelGeometry, PyramidParams};
+use placed_trainer::hnm::{HnmParams, NegImage, train_hnm};
+
+/// A dark image with bright upright bars (person-like blobs) whose centres are at `bars`.
+fn scene(w: usize, h: usize, bars: &[(usize, usize)], bar_h: usize, seed: u64) -> RgbImage {
+    let mut s = seed | 1;
+    let mut data = vec![0u8; w * h * 3];
+    for (i, px) in data.iter_mut().enumerate() {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        *px = 40 + (s >> 59) as u8 + (i % 7) as u8;
+    }
+    for &(cx, cy) in bars {
+        let (bw, bh) = (bar_h * 2 / 5, bar_h);
+        for y in cy.saturating_sub(bh / 2)..(cy + bh / 2).min(h) {
+            for x in cx.saturating_sub(bw / 2)..(cx + bw / 2).min(w) {
+                let k = 3 * (y * w + x);
+                data[k..k + 3].copy_from_slice(&[220, 200, 180]);
+            }
+        }
+    }
+    RgbImage::from_raw(w, h, data).unwrap()
+}
+
+fn positives(g: &ModelGeometry, p: &PyramidParams, n: usize) -> Vec<f32> {
+    let d = g.cells_w() * g.cells_h() * 10;
+    let (mut ws, mut tmp) = (ChnsWorkspace::new(), FeatureMap::new());
+    let mut out = vec![0f32; n * d];
+    for i in 0..n {
+        // a 48x80 crop around a 50 px tall bar, jittered a little
+        let img = scene(
+            48,
+            80,
+            &[(24 + i % 3 - 1, 40 + i % 5 - 2)],
+            50,
+            i as u64 + 1,
+        );
+        crop_features(
+            &img.view(),
+            g,
+            p,
+            &mut ws,
+            &mut tmp,
+            &mut out[i * d..(i + 1) * d],
+        )
+        .unwrap();
+    }
+    out
+}
+
+fn params() -> HnmParams {
+    HnmParams {
+        max_rounds: 4,
+        seed_windows: 5,
+        per_image: 10,
+        max_passes: 2000,
+        min_height: 50.0,
+        ..HnmParams::default()
+    }
+}
+
+#[test]
+fn separable_place_converges() {
+    let g = ModelGeometry::caltech();
+    let pp = PyramidParams::for_model(&g);
+    let lambdas = [0.0, 0.15, 0.15];
+    let mut p2 = pp.clone();
+    p2.lambdas = Some(lambdas);
+    let pos = positives(&g, &p2, 40);
+    let negs: Vec<NegImage> = (0..6)
+        .map(|i| NegImage {
+            image: scene(160, 120, &[], 50, 100 + i),
+            avoid: vec![],
+        })
+        .collect();
+    let d = g.cells_w() * g.cells_h() * 10;
+    let res = train_hnm(&pos, d, &negs, &g, lambdas, &params(), None, &|_| {}).unwrap();
+    assert!(res.converged, "rounds: {:?}", res.rounds);
+    assert!(res.rounds.len() <= params().max_rounds + 1);
+    assert_eq!(res.rounds[0].round, 0);
+    assert_eq!(res.positives, 40);
+    assert_eq!(res.rounds.last().unwrap().train_error, 0.0);
+}
+
+#[test]
+fn inseparable_place_hits_the_round_cap() {
+    let g = ModelGeometry::caltech();
+    let lambdas = [0.0, 0.15, 0.15];
+    let mut pp = PyramidParams::for_model(&g);
+    pp.lambdas = Some(lambdas);
+    let pos = positives(&g, &pp, 40);
+    // The negative images are full of the very pattern the positives show, and nothing marks
+    // them as people: mining keeps finding new "hard negatives" identical to positives.
+    let negs: Vec<NegImage> = (0..6)
+        .map(|i| {
+            let bars: Vec<(usize, usize)> = (0..4)
+                .map(|k| (20 + 37 * k + i as usize % 3, 60 + (k * 7) % 5))
+                .collect();
+            NegImage {
+                image: scene(170, 120, &bars, 50, 200 + i),
+                avoid: vec![],
+            }
+        })
+        .collect();
+    let d = g.cells_w() * g.cells_h() * 10;
+    let logged = std::sync::Mutex::new(0usize);
+    let res = train_hnm(&pos, d, &negs, &g, lambdas, &params(), None, &|_| {
+        *logged.lock().unwrap() += 1
+    })
+    .unwrap();
+    assert!(
+        !res.converged,
+        "an inseparable place must not report convergence: {:?}",
+        res.rounds
+    );
+    assert_eq!(res.rounds.len(), params().max_rounds + 1);
+    assert_eq!(*logged.lock().unwrap(), res.rounds.len());
+    assert!(res.rounds.iter().skip(1).all(|r| r.added > 0));
+}
+
+#[test]
+fn bad_input_is_an_error() {
+    let g = ModelGeometry::caltech();
+    let d = g.cells_w() * g.cells_h() * 10;
+    let negs = vec![NegImage {
+        image: scene(100, 100, &[], 50, 1),
+        avoid: vec![],
+    }];
+    assert!(train_hnm(&[], d, &negs, &g, [0.0; 3], &params(), None, &|_| {}).is_err());
+    assert!(
+        train_hnm(
+            &vec![0.0; d],
+            d,
+            &[],
+            &g,
+            [0.0; 3],
+            &params(),
+            None,
+            &|_| {}
+        )
+        .is_err()
+    );
+    assert!(
+        train_hnm(
+            &vec![0.0; d + 1],
+            d + 1,
+            &negs,
+            &g,
+            [0.0; 3],
+            &params(),
+            None,
+            &|_| {}
+        )
+        .is_err()
+    );
+}
