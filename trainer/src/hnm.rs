@@ -16,6 +16,7 @@
 //! exceed it, the negatives the current model scores lowest (the easiest, farthest beyond the
 //! margin, which carry no dual weight) are dropped first.
 
+use crate::primal::{PrimalParams, train_primal};
 use crate::rng::SplitMix64 as Rng;
 use crate::svm::{Loss, Problem, SvmError, SvmParams, WarmStart, train};
 use placed_detector::CpuLevel;
@@ -45,7 +46,8 @@ pub struct HnmParams {
     pub c: f64,
     /// SVM loss (LIBLINEAR's default `-s 1`, squared hinge).
     pub loss: Loss,
-    /// SVM stopping tolerance (LIBLINEAR's default for the dual solvers: 0.1).
+    /// SVM stopping tolerance: for the squared hinge, the primal Newton solver's relative
+    /// gradient tolerance; for the hinge, the dual solver's projected-gradient tolerance.
     pub eps: f64,
     /// Most solver passes per retraining.
     pub max_passes: usize,
@@ -74,7 +76,7 @@ impl Default for HnmParams {
         HnmParams {
             c: 100.0,
             loss: Loss::SquaredHinge,
-            eps: 0.1,
+            eps: 1e-3,
             max_passes: 1000,
             max_rounds: 20,
             seed_windows: 10,
@@ -436,7 +438,7 @@ pub fn train_hnm(
             pool.retain(&keep);
             dropped = over;
         }
-        let r = retrain(&mut pool, p, None, round, added, dropped, t0)?;
+        let r = retrain(&mut pool, p, Some((&w, bias)), round, added, dropped, t0)?;
         w = r.0;
         bias = r.1;
         round_log = r.2;
@@ -452,6 +454,7 @@ pub fn train_hnm(
     })
 }
 
+#[allow(clippy::too_many_arguments)]
 fn retrain(
     pool: &mut Pool,
     p: &HnmParams,
@@ -471,12 +474,22 @@ fn retrain(
         ..SvmParams::new(p.loss, p.c)
     }
     .balanced(np, nn)?;
-    let warm = match warm_w {
-        Some((w, b)) if round == 0 => WarmStart::Weights { w, bias: b },
-        _ if round == 0 => WarmStart::Cold,
-        _ => WarmStart::Alpha(&pool.alpha),
+    let m = if p.loss == Loss::SquaredHinge {
+        // The primal Newton solver converges at C = 100 and warm-starts from weights: the
+        // previous round's model (or the caller's, in the seed round).
+        let pp = PrimalParams {
+            eps: p.eps,
+            ..PrimalParams::default()
+        };
+        train_primal(&problem, &params, &pp, warm_w)?
+    } else {
+        let warm = match warm_w {
+            Some((w, b)) if round == 0 => WarmStart::Weights { w, bias: b },
+            _ if round == 0 => WarmStart::Cold,
+            _ => WarmStart::Alpha(&pool.alpha),
+        };
+        train(&problem, &params, warm)?
     };
-    let m = train(&problem, &params, warm)?;
     pool.alpha.copy_from_slice(&m.alpha);
     let log = RoundLog {
         round,

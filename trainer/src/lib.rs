@@ -10,6 +10,9 @@
 //! - [`synth`]: synthetic ACF-like training sets for tests and benchmarks.
 //! - [`rng`]: the small seeded generator the solver shuffles with.
 //!
+//! - [`primal`]: a primal Newton (conjugate-gradient) solver for the squared hinge, as LIBLINEAR's
+//!   `-s 2`: converges at C = 100 where dual coordinate descent needs tens of thousands of passes,
+//!   and warm-starts from any weights.
 //! - [`hnm`]: hard negative mining (seed windows, mining rounds, a capped pool, warm starts).
 //! - [`cascade`]: calibrating a model's early-rejection thresholds on its positives.
 //!
@@ -24,6 +27,7 @@
 pub mod cascade;
 pub mod hnm;
 pub mod kernels;
+pub mod primal;
 pub mod rng;
 pub mod svm;
 pub mod synth;

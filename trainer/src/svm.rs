@@ -225,6 +225,9 @@ pub enum SvmError {
         /// `C * weight`.
         value: f64,
     },
+    /// The solver does not handle this loss (the primal Newton solver is for the squared hinge).
+    #[error("this solver does not support the {0} loss")]
+    UnsupportedLoss(&'static str),
     /// The stopping tolerance is `<= 0` or not finite.
     #[error("eps = {0}: must be finite and > 0")]
     InvalidEps(f64),

@@ -121,8 +121,8 @@ pub struct GenericArgs {
     /// 50 px person: finds small people without upsampling; positives are downscaled by 2).
     #[arg(long, default_value = "inria")]
     geometry: String,
-    /// SVM stopping tolerance (LIBLINEAR's default 0.1).
-    #[arg(long, default_value_t = 0.1)]
+    /// SVM stopping tolerance (relative gradient norm of the primal Newton solver).
+    #[arg(long, default_value_t = 1e-3)]
     eps: f64,
     /// Most SVM passes per retraining.
     #[arg(long, default_value_t = 1000)]

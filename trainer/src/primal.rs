@@ -1,0 +1,278 @@
+//! A primal Newton solver for the L2-regularised squared-hinge SVM (LIBLINEAR's `-s 2`).
+//!
+//! At the paper's C = 100 the dual coordinate descent of [`crate::svm`] needs tens of thousands
+//! of passes on overlapping classes (LIBLINEAR 2.50 itself falls back to a primal Newton method
+//! when its dual solver reaches its pass cap). This solver minimises
+//! `f(w) = 0.5 |w|^2 + sum_i C_i max(0, 1 - y_i w.x_i)^2` (with the bias feature as one more
+//! coordinate, regularised) by Newton steps: the generalised Hessian
+//! `H = I + 2 sum_{i in I} C_i x_i x_i^T` over the samples inside the margin `I`, each step solved
+//! approximately by conjugate gradients (one pass over `I` per iteration) and followed by a
+//! backtracking line search that costs one pass over the data (the margins along the step are
+//! computed once, then every trial step is O(n)). It stops when the gradient norm falls to
+//! `eps * min(n+, n-) / n` times its norm at the start (LIBLINEAR's primal rule), and starts
+//! from any given weights: the warm start place models need from their neighbour.
+//!
+//! Dense `f32` features, `f64` weights; memory `O(n + d)` beyond the data.
+
+use crate::kernels::Kernels;
+use crate::svm::{Loss, Problem, SvmError, SvmModel, SvmParams};
+
+/// Solver settings.
+#[derive(Clone, Copy, Debug)]
+pub struct PrimalParams {
+    /// Relative gradient tolerance (LIBLINEAR's `-s 2` default: 0.01).
+    pub eps: f64,
+    /// Most Newton iterations.
+    pub max_newton: usize,
+    /// Most conjugate-gradient iterations per Newton step.
+    pub max_cg: usize,
+}
+
+impl Default for PrimalParams {
+    fn default() -> Self {
+        PrimalParams {
+            eps: 0.01,
+            max_newton: 100,
+            max_cg: 250,
+        }
+    }
+}
+
+struct Ctx<'a> {
+    p: &'a Problem<'a>,
+    k: Kernels,
+    c: [f64; 2],
+    b: f64,
+}
+
+impl Ctx<'_> {
+    fn cost(&self, y: i8) -> f64 {
+        self.c[usize::from(y > 0)]
+    }
+    /// `x_i . v` for the first `d` coordinates plus the bias coordinate.
+    fn dot(&self, i: usize, v32: &[f32], vb: f64) -> f64 {
+        self.k.dot(self.p.row(i), v32) + self.b * vb
+    }
+    fn objective(&self, w: &[f64], wb: f64, f: &[f64]) -> f64 {
+        let mut o = 0.5 * (w.iter().map(|v| v * v).sum::<f64>() + wb * wb);
+        for (i, &fi) in f.iter().enumerate() {
+            let m = 1.0 - y(self.p.y[i]) * fi;
+            if m > 0.0 {
+                o += self.cost(self.p.y[i]) * m * m;
+            }
+        }
+        o
+    }
+}
+
+fn y(v: i8) -> f64 {
+    if v > 0 { 1.0 } else { -1.0 }
+}
+
+fn to32(v: &[f64], out: &mut [f32]) {
+    for (o, x) in out.iter_mut().zip(v) {
+        *o = *x as f32;
+    }
+}
+
+/// Trains the squared-hinge SVM in the primal. `params` supplies C, the class weights and the
+/// kernels (its loss must be [`Loss::SquaredHinge`]); `warm` optionally gives starting weights
+/// and bias (the additive term, as in [`SvmModel::bias`]).
+pub fn train_primal(
+    problem: &Problem,
+    params: &SvmParams,
+    pp: &PrimalParams,
+    warm: Option<(&[f32], f32)>,
+) -> Result<SvmModel, SvmError> {
+    let (np, nn) = problem.validate()?;
+    params.validate()?;
+    if params.loss != Loss::SquaredHinge {
+        return Err(SvmError::UnsupportedLoss("hinge"));
+    }
+    if !(pp.eps.is_finite() && pp.eps > 0.0) {
+        return Err(SvmError::InvalidEps(pp.eps));
+    }
+    let (n, d) = (problem.n, problem.d);
+    let ctx = Ctx {
+        p: problem,
+        k: params.kernels.or_portable(),
+        c: [params.c_neg(), params.c_pos()],
+        b: problem.bias.map_or(0.0, f64::from),
+    };
+    let mut w = vec![0f64; d];
+    let mut wb = 0f64;
+    if let Some((w0, b0)) = warm {
+        if w0.len() != d {
+            return Err(SvmError::Length {
+                what: "warm-start weights",
+                expected: d,
+                got: w0.len(),
+            });
+        }
+        for (a, &v) in w.iter_mut().zip(w0) {
+            *a = f64::from(v);
+        }
+        if ctx.b != 0.0 {
+            wb = f64::from(b0) / ctx.b;
+        }
+    }
+    let mut w32 = vec![0f32; d];
+    to32(&w, &mut w32);
+    // margins f_i = w.x_i + wb*B
+    let mut f: Vec<f64> = (0..n).map(|i| ctx.dot(i, &w32, wb)).collect();
+    if let Some(row) = f.iter().position(|v| !v.is_finite()) {
+        return Err(SvmError::FeatureOverflow { row });
+    }
+    let mut passes = 1usize;
+    let (mut g, mut s, mut r, mut pv, mut hp) = (
+        vec![0f64; d],
+        vec![0f64; d],
+        vec![0f64; d],
+        vec![0f64; d],
+        vec![0f64; d],
+    );
+    let (mut g32, mut p32) = (vec![0f32; d], vec![0f32; d]);
+    let mut active: Vec<usize> = Vec::with_capacity(n);
+    let mut u = vec![0f64; n];
+    let tol_scale = pp.eps * (np.min(nn).max(1) as f64) / n as f64;
+    let mut g0_norm = f64::NAN;
+    let mut converged = false;
+    for _newton in 0..pp.max_newton {
+        // gradient
+        active.clear();
+        active.extend((0..n).filter(|&i| y(problem.y[i]) * f[i] < 1.0));
+        g.copy_from_slice(&w);
+        let mut gb = wb;
+        for &i in &active {
+            let coef = 2.0 * ctx.cost(problem.y[i]) * (f[i] - y(problem.y[i]));
+            ctx.k.axpy(coef, problem.row(i), &mut g, &mut g32);
+            gb += coef * ctx.b;
+        }
+        passes += 1;
+        let gnorm = (g.iter().map(|v| v * v).sum::<f64>() + gb * gb).sqrt();
+        if g0_norm.is_nan() {
+            g0_norm = gnorm;
+        }
+        if gnorm <= tol_scale * g0_norm || gnorm == 0.0 {
+            converged = true;
+            break;
+        }
+        // CG on H s = -g
+        s.fill(0.0);
+        let mut sb = 0.0;
+        for (ri, gi) in r.iter_mut().zip(&g) {
+            *ri = -gi;
+        }
+        let mut rb = -gb;
+        pv.copy_from_slice(&r);
+        let mut pb = rb;
+        let mut rr = r.iter().map(|v| v * v).sum::<f64>() + rb * rb;
+        let cg_tol = 0.1 * gnorm;
+        for _ in 0..pp.max_cg {
+            if rr.sqrt() <= cg_tol {
+                break;
+            }
+            // hp = H p
+            to32(&pv, &mut p32);
+            hp.copy_from_slice(&pv);
+            let mut hb = pb;
+            for &i in &active {
+                let xp = ctx.dot(i, &p32, pb);
+                let coef = 2.0 * ctx.cost(problem.y[i]) * xp;
+                ctx.k.axpy(coef, problem.row(i), &mut hp, &mut g32);
+                hb += coef * ctx.b;
+            }
+            passes += 1;
+            let php = pv.iter().zip(&hp).map(|(a, b)| a * b).sum::<f64>() + pb * hb;
+            if php <= 0.0 || !php.is_finite() {
+                break;
+            }
+            let alpha = rr / php;
+            for j in 0..d {
+                s[j] += alpha * pv[j];
+                r[j] -= alpha * hp[j];
+            }
+            sb += alpha * pb;
+            rb -= alpha * hb;
+            let rr_new = r.iter().map(|v| v * v).sum::<f64>() + rb * rb;
+            let beta = rr_new / rr;
+            rr = rr_new;
+            for j in 0..d {
+                pv[j] = r[j] + beta * pv[j];
+            }
+            pb = rb + beta * pb;
+        }
+        // line search along s: margins of the step, then O(n) trials
+        to32(&s, &mut p32);
+        for (i, ui) in u.iter_mut().enumerate() {
+            *ui = ctx.dot(i, &p32, sb);
+        }
+        passes += 1;
+        let f_now = ctx.objective(&w, wb, &f);
+        let gs = g.iter().zip(&s).map(|(a, b)| a * b).sum::<f64>() + gb * sb;
+        if gs >= 0.0 {
+            break; // not a descent direction: numerically at the optimum
+        }
+        let (ww, ws, ss) = (
+            w.iter().map(|v| v * v).sum::<f64>() + wb * wb,
+            w.iter().zip(&s).map(|(a, b)| a * b).sum::<f64>() + wb * sb,
+            s.iter().map(|v| v * v).sum::<f64>() + sb * sb,
+        );
+        let mut t = 1.0;
+        let mut ok = false;
+        for _ in 0..40 {
+            let mut o = 0.5 * (ww + 2.0 * t * ws + t * t * ss);
+            for i in 0..n {
+                let m = 1.0 - y(problem.y[i]) * (f[i] + t * u[i]);
+                if m > 0.0 {
+                    o += ctx.cost(problem.y[i]) * m * m;
+                }
+            }
+            if o <= f_now + 0.01 * t * gs {
+                ok = true;
+                break;
+            }
+            t *= 0.5;
+        }
+        if !ok {
+            break;
+        }
+        for j in 0..d {
+            w[j] += t * s[j];
+        }
+        wb += t * sb;
+        for (fi, ui) in f.iter_mut().zip(&u) {
+            *fi += t * ui;
+        }
+    }
+    to32(&w, &mut w32);
+    // Exact margins for the reported objective and accuracy.
+    let f: Vec<f64> = (0..n)
+        .map(|i| crate::kernels::dot_f64(problem.row(i), &w) + wb * ctx.b)
+        .collect();
+    passes += 1;
+    let objective = ctx.objective(&w, wb, &f);
+    let correct = (0..n)
+        .filter(|&i| (f[i] > 0.0) == (problem.y[i] > 0))
+        .count();
+    let alpha: Vec<f32> = (0..n)
+        .map(|i| (2.0 * ctx.cost(problem.y[i]) * (1.0 - y(problem.y[i]) * f[i]).max(0.0)) as f32)
+        .collect();
+    let sum_a: f64 = alpha.iter().map(|&a| f64::from(a)).sum();
+    let quad: f64 = (0..n)
+        .map(|i| f64::from(alpha[i]).powi(2) / (4.0 * ctx.cost(problem.y[i])))
+        .sum();
+    let dual = sum_a - 0.5 * (w.iter().map(|v| v * v).sum::<f64>() + wb * wb) - quad;
+    Ok(SvmModel {
+        w: w32,
+        bias: (wb * ctx.b) as f32,
+        support_vectors: alpha.iter().filter(|&&a| a > 0.0).count(),
+        alpha,
+        passes,
+        converged,
+        primal_objective: objective,
+        dual_objective: dual,
+        train_accuracy: correct as f64 / n as f64,
+        warm_scale: [1.0, 1.0],
+    })
+}
