@@ -8,6 +8,7 @@ use serde_json::json;
 use crate::csv::{read_dets, read_gt};
 use crate::frames::{FrameRange, FrameSelection};
 use crate::metrics::{DEFAULT_IOU, EvalOptions, evaluate};
+use crate::plot::{Figure, PlotCurve};
 use crate::report::write_report;
 
 /// Arguments of `placectl eval`: score one detection file against ground truth.
@@ -33,6 +34,11 @@ pub struct EvalArgs {
     /// Curve name in the plots' legends (default: the detection file's stem).
     #[arg(long)]
     pub name: Option<String>,
+    /// Other detection files to evaluate the same way and draw on the same figures
+    /// (`compare_pr.png/svg`, `compare_roc.png/svg` in `--plot DIR`), as `NAME=CSV`; their
+    /// summaries go under `"compare"` in the JSON. Repeatable.
+    #[arg(long, value_name = "NAME=CSV")]
+    pub compare: Vec<String>,
 }
 
 /// Runs one evaluation and returns its JSON summary: the [`crate::EvalSummary`] fields plus `gt`,
@@ -60,10 +66,48 @@ pub fn run_cli(args: &EvalArgs) -> anyhow::Result<serde_json::Value> {
         None => Vec::new(),
     };
     let mut v = serde_json::to_value(result.summary())?;
+    let mut others = serde_json::Map::new();
+    let mut files = files;
+    if !args.compare.is_empty() {
+        let main_name = args.name.clone().unwrap_or_else(|| {
+            args.dets
+                .file_stem()
+                .map_or("detections".into(), |s| s.to_string_lossy().into_owned())
+        });
+        let mut curves = vec![(main_name, result)];
+        for spec in &args.compare {
+            let (name, path) = spec
+                .split_once('=')
+                .with_context(|| format!("--compare {spec:?} is not NAME=CSV"))?;
+            let d = read_dets(std::path::Path::new(path))
+                .with_context(|| format!("reading {name} detections"))?;
+            let r = evaluate(&gt, &d, &opts)?;
+            others.insert(name.to_string(), serde_json::to_value(r.summary())?);
+            curves.push((name.to_string(), r));
+        }
+        if let Some(dir) = &args.plot {
+            let mut pr = Figure::pr("precision / recall");
+            let mut roc = Figure::roc("miss rate / FPPI");
+            for (name, r) in &curves {
+                pr.push(PlotCurve::pr(name, r));
+                roc.push(PlotCurve::roc(name, r));
+            }
+            for (fig, stem) in [(&pr, "compare_pr"), (&roc, "compare_roc")] {
+                for ext in ["png", "svg"] {
+                    let path = dir.join(format!("{stem}.{ext}"));
+                    fig.save(&path).context("writing the comparison plots")?;
+                    files.push(path);
+                }
+            }
+        }
+    }
     let obj = v.as_object_mut().expect("summary is an object");
     obj.insert("gt".into(), json!(args.gt));
     obj.insert("dets".into(), json!(args.dets));
     obj.insert("files".into(), json!(files));
+    if !others.is_empty() {
+        obj.insert("compare".into(), serde_json::Value::Object(others));
+    }
     Ok(v)
 }
 

@@ -126,6 +126,41 @@ fn detect_writes_numbered_frames_and_respects_ranges() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(v["ap"].as_f64().is_some(), "{v}");
+    // --compare evaluates another file the same way and draws both on one figure.
+    let plots = d.join("plots");
+    let o = placectl(&[
+        "eval",
+        "--gt",
+        gt.to_str().unwrap(),
+        "--dets",
+        out.to_str().unwrap(),
+        "--compare",
+        &format!("again={}", out.display()),
+        "--plot",
+        plots.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let w: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(w["compare"]["again"]["ap"], v["ap"]);
+    for f in [
+        "compare_pr.png",
+        "compare_pr.svg",
+        "compare_roc.png",
+        "pr.png",
+        "summary.json",
+    ] {
+        assert!(plots.join(f).is_file(), "{f} missing");
+    }
+    let o = placectl(&[
+        "eval",
+        "--gt",
+        gt.to_str().unwrap(),
+        "--dets",
+        out.to_str().unwrap(),
+        "--compare",
+        "no-equals-sign",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
     let o = placectl(&["model", model.to_str().unwrap()]);
     assert!(o.status.success());
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();

@@ -105,6 +105,24 @@ fn ours(kernels: Kernels) {
                 m.support_vectors,
                 mib(proc_status_kb("VmHWM:"))
             );
+            if loss == Loss::SquaredHinge {
+                // The primal Newton solver (LIBLINEAR -s 2) on the same problem.
+                let pp = placed_trainer::primal::PrimalParams {
+                    eps: 1e-3,
+                    ..Default::default()
+                };
+                let t = Instant::now();
+                let m = placed_trainer::primal::train_primal(&problem, &p, &pp, None).unwrap();
+                let secs = t.elapsed().as_secs_f64();
+                println!(
+                    "  {loss:?} primal Newton (-s 2 rule) eps 1e-3: {secs:.2}s, {} passes, converged {}, primal {:.4}, acc {:.4}, peak RSS {}",
+                    m.passes,
+                    m.converged,
+                    m.primal_objective,
+                    m.train_accuracy,
+                    mib(proc_status_kb("VmHWM:"))
+                );
+            }
         }
     }
 }
