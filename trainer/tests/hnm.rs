@@ -162,3 +162,40 @@ fn bad_input_is_an_error() {
         .is_err()
     );
 }
+
+#[test]
+fn mining_is_deterministic_for_a_seed() {
+    let g = ModelGeometry::caltech();
+    let lambdas = [0.0, 0.15, 0.15];
+    let mut pp = PyramidParams::for_model(&g);
+    pp.lambdas = Some(lambdas);
+    let pos = positives(&g, &pp, 30);
+    let negs: Vec<NegImage> = (0..4)
+        .map(|i| NegImage {
+            image: scene(170, 120, &[(40 + 30 * i as usize, 60)], 50, 300 + i),
+            avoid: vec![],
+        })
+        .collect();
+    let d = g.cells_w() * g.cells_h() * 10;
+    let run = |seed| {
+        train_hnm(
+            &pos,
+            d,
+            &negs,
+            &g,
+            lambdas,
+            &HnmParams { seed, ..params() },
+            None,
+            &|_| {},
+        )
+        .unwrap()
+    };
+    let (a, b, c) = (run(7), run(7), run(8));
+    assert_eq!(a.w, b.w);
+    assert_eq!(a.bias, b.bias);
+    assert_eq!(
+        a.rounds.iter().map(|r| r.added).collect::<Vec<_>>(),
+        b.rounds.iter().map(|r| r.added).collect::<Vec<_>>()
+    );
+    assert_ne!(a.w, c.w, "a different seed draws different seed windows");
+}
