@@ -185,7 +185,7 @@ pub fn reflect(i: isize, n: usize) -> usize {
 /// `[1 .. r+1 .. 1] / (r+1)^2` with `r` rounded down to an integer. `r == 0` copies.
 /// `scratch` grows as needed and is reused across calls.
 pub fn conv_tri(src: &[f32], w: usize, h: usize, r: f32, dst: &mut [f32], scratch: &mut Vec<f32>) {
-    conv_tri_dispatch(CpuLevel::detect(), src, w, h, r, dst, scratch)
+    conv_tri_dispatch(CpuLevel::detect(), src, w, h, r, dst, w, scratch)
 }
 
 /// [`conv_tri`] compiled for a given instruction set (bit-identical results).
@@ -198,7 +198,23 @@ pub fn conv_tri_at(
     dst: &mut [f32],
     scratch: &mut Vec<f32>,
 ) {
-    conv_tri_dispatch(level, src, w, h, r, dst, scratch)
+    conv_tri_dispatch(level, src, w, h, r, dst, w, scratch)
+}
+
+/// [`conv_tri`] writing output row `y` at `dst[y * dst_stride..][..w]` (e.g. straight into the
+/// interior of a padded plane); elements between rows are left untouched.
+#[allow(clippy::too_many_arguments)]
+pub fn conv_tri_strided(
+    level: CpuLevel,
+    src: &[f32],
+    w: usize,
+    h: usize,
+    r: f32,
+    dst: &mut [f32],
+    dst_stride: usize,
+    scratch: &mut Vec<f32>,
+) {
+    conv_tri_dispatch(level, src, w, h, r, dst, dst_stride, scratch)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -210,9 +226,10 @@ unsafe fn conv_tri_avx2(
     h: usize,
     r: f32,
     dst: &mut [f32],
+    ds: usize,
     scratch: &mut Vec<f32>,
 ) {
-    conv_tri_impl(src, w, h, r, dst, scratch)
+    conv_tri_impl(src, w, h, r, dst, ds, scratch)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -223,36 +240,46 @@ fn conv_tri_dispatch(
     h: usize,
     r: f32,
     dst: &mut [f32],
+    ds: usize,
     scratch: &mut Vec<f32>,
 ) {
     #[cfg(target_arch = "x86_64")]
     if level == CpuLevel::Avx2Fma && level.is_supported() {
         // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-        return unsafe { conv_tri_avx2(src, w, h, r, dst, scratch) };
+        return unsafe { conv_tri_avx2(src, w, h, r, dst, ds, scratch) };
     }
     let _ = level;
-    conv_tri_impl(src, w, h, r, dst, scratch)
+    conv_tri_impl(src, w, h, r, dst, ds, scratch)
 }
 
 #[inline(always)]
-fn conv_tri_impl(src: &[f32], w: usize, h: usize, r: f32, dst: &mut [f32], scratch: &mut Vec<f32>) {
+fn conv_tri_impl(
+    src: &[f32],
+    w: usize,
+    h: usize,
+    r: f32,
+    dst: &mut [f32],
+    ds: usize,
+    scratch: &mut Vec<f32>,
+) {
     let n = w * h;
-    assert!(src.len() >= n && dst.len() >= n);
     if n == 0 {
         return;
     }
+    assert!(src.len() >= n && ds >= w && dst.len() >= (h - 1) * ds + w);
     if r <= 0.0 {
-        dst[..n].copy_from_slice(&src[..n]);
+        for y in 0..h {
+            dst[y * ds..y * ds + w].copy_from_slice(&src[y * w..y * w + w]);
+        }
         return;
     }
     if r <= 1.0 {
         let p = 12.0 / r / (r + 2.0) - 2.0;
         let nrm = 1.0 / ((p + 2.0) * (p + 2.0));
-        let need = 2 * (w + 2);
-        if scratch.len() < need {
-            scratch.resize(need, 0.0);
+        if scratch.len() < w + 2 {
+            scratch.resize(w + 2, 0.0);
         }
-        let (tmp, _) = scratch.split_at_mut(w + 2);
+        let tmp = &mut scratch[..w + 2];
         for y in 0..h {
             let ym = reflect(y as isize - 1, h);
             let yp = reflect(y as isize + 1, h);
@@ -262,14 +289,19 @@ fn conv_tri_impl(src: &[f32], w: usize, h: usize, r: f32, dst: &mut [f32], scrat
                 &src[yp * w..yp * w + w],
             );
             // tmp[1..=w] = vertical filter; tmp[0] and tmp[w+1] the reflected edges.
-            for x in 0..w {
-                tmp[x + 1] = a[x] + p * b[x] + c[x];
+            for (((t, &a), &b), &c) in tmp[1..=w].iter_mut().zip(a).zip(b).zip(c) {
+                *t = a + p * b + c;
             }
             tmp[0] = tmp[1];
             tmp[w + 1] = tmp[w];
-            let out = &mut dst[y * w..y * w + w];
-            for x in 0..w {
-                out[x] = nrm * (tmp[x] + p * tmp[x + 1] + tmp[x + 2]);
+            let out = &mut dst[y * ds..y * ds + w];
+            for (((o, &l), &m), &r) in out
+                .iter_mut()
+                .zip(&tmp[..w])
+                .zip(&tmp[1..=w])
+                .zip(&tmp[2..])
+            {
+                *o = nrm * (l + p * m + r);
             }
         }
         return;
@@ -287,9 +319,8 @@ fn conv_tri_impl(src: &[f32], w: usize, h: usize, r: f32, dst: &mut [f32], scrat
         for k in 0..=2 * r {
             let wk = (r + 1 - (k as isize - r as isize).unsigned_abs()) as f32;
             let yy = reflect(y as isize + k as isize - r as isize, h);
-            let row = &src[yy * w..yy * w + w];
-            for x in 0..w {
-                tmp[x] += wk * row[x];
+            for (t, &v) in tmp.iter_mut().zip(&src[yy * w..yy * w + w]) {
+                *t += wk * v;
             }
         }
         pad[r..r + w].copy_from_slice(tmp);
@@ -297,13 +328,12 @@ fn conv_tri_impl(src: &[f32], w: usize, h: usize, r: f32, dst: &mut [f32], scrat
             pad[i] = tmp[reflect(i as isize - r as isize, w)];
             pad[r + w + i] = tmp[reflect((w + i) as isize, w)];
         }
-        let out = &mut dst[y * w..y * w + w];
+        let out = &mut dst[y * ds..y * ds + w];
         out.fill(0.0);
         for k in 0..=2 * r {
             let wk = (r + 1 - (k as isize - r as isize).unsigned_abs()) as f32;
-            let seg = &pad[k..k + w];
-            for x in 0..w {
-                out[x] += wk * seg[x];
+            for (o, &v) in out.iter_mut().zip(&pad[k..k + w]) {
+                *o += wk * v;
             }
         }
         for v in out.iter_mut() {

@@ -11,7 +11,9 @@
 //! A [`Pyramid`] keeps every buffer between frames: once it has seen a resolution it computes
 //! further frames of that resolution without allocating.
 
-use crate::chns::{ChnsError, ChnsWorkspace, Resampler, compute_channels, conv_tri, rgb_to_luv};
+use crate::chns::{
+    ChnsError, ChnsWorkspace, Resampler, compute_channels, conv_tri_strided, rgb_to_luv,
+};
 use crate::features::FeatureMap;
 use crate::image::RgbView;
 use crate::params::PyramidParams;
@@ -485,30 +487,46 @@ pub fn smooth_and_pad(
     let (w, h, nc) = (raw.width(), raw.height(), raw.channels());
     let (wp, hp) = (w + 2 * pl, h + 2 * pt);
     out.reshape(wp, hp, nc);
-    if tmp.len() < w * h {
-        tmp.resize(w * h, 0.0);
-    }
+    let _ = tmp;
+    let level = crate::cpu::CpuLevel::detect();
     for c in 0..nc {
-        conv_tri(raw.channel(c), w, h, smooth, &mut tmp[..w * h], scratch);
         let dst = out.channel_mut(c);
+        // Smooth straight into the interior of the padded plane, then fill the border.
+        conv_tri_strided(
+            level,
+            raw.channel(c),
+            w,
+            h,
+            smooth,
+            &mut dst[pt * wp + pl..],
+            wp,
+            scratch,
+        );
         let replicate = c < n_replicate;
-        for yp in 0..hp {
-            let drow = &mut dst[yp * wp..yp * wp + wp];
-            let inside_y = yp >= pt && yp < pt + h;
-            if !inside_y && !replicate {
-                drow.fill(0.0);
-                continue;
-            }
-            let y = (yp as isize - pt as isize).clamp(0, h as isize - 1) as usize;
-            let srow = &tmp[y * w..y * w + w];
-            drow[pl..pl + w].copy_from_slice(srow);
-            if replicate {
-                drow[..pl].fill(srow[0]);
-                drow[pl + w..].fill(srow[w - 1]);
+        for y in pt..pt + h {
+            let row = &mut dst[y * wp..y * wp + wp];
+            let (l, r) = if replicate {
+                (row[pl], row[pl + w - 1])
             } else {
-                drow[..pl].fill(0.0);
-                drow[pl + w..].fill(0.0);
+                (0.0, 0.0)
+            };
+            row[..pl].fill(l);
+            row[pl + w..].fill(r);
+        }
+        if replicate {
+            let (above, rest) = dst.split_at_mut(pt * wp);
+            let first = &rest[..wp];
+            for chunk in above.chunks_exact_mut(wp) {
+                chunk.copy_from_slice(first);
             }
+            let (body, below) = dst.split_at_mut((pt + h) * wp);
+            let last = &body[(pt + h - 1) * wp..];
+            for chunk in below[..pt * wp].chunks_exact_mut(wp) {
+                chunk.copy_from_slice(last);
+            }
+        } else {
+            dst[..pt * wp].fill(0.0);
+            dst[(pt + h) * wp..hp * wp].fill(0.0);
         }
     }
 }
