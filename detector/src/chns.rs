@@ -42,6 +42,32 @@ pub enum ChnsError {
     BadParams(&'static str),
 }
 
+/// Defines `$name(level, args...)`: calls `$imp(args...)` compiled with AVX2+FMA enabled when
+/// `level` asks for it and the CPU has it, and the portable build otherwise. The bodies are the
+/// same Rust code (the compiler vectorises each build for its target), and no FMA contraction
+/// is applied, so every level gives bit-identical results (tested in `tests/simd_twins.rs`).
+macro_rules! multiversion {
+    ($name:ident => $imp:ident ( $($arg:ident : $ty:ty),* $(,)? )) => {
+        #[allow(clippy::too_many_arguments)]
+        fn $name(level: CpuLevel, $($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx2,fma")]
+                #[allow(clippy::too_many_arguments)]
+                unsafe fn avx2($($arg: $ty),*) {
+                    $imp($($arg),*)
+                }
+                if level == CpuLevel::Avx2Fma && level.is_supported() {
+                    // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            let _ = level;
+            $imp($($arg),*)
+        }
+    };
+}
+
 // ---------------------------------------------------------------- colour
 
 struct LuvTables {
@@ -111,29 +137,7 @@ pub fn rgb_to_luv_at(
     rgb_to_luv_dispatch(level, img, width, height, out.as_mut_slice())
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn rgb_to_luv_avx2(img: &RgbView, width: usize, height: usize, data: &mut [f32]) {
-    rgb_to_luv_impl(img, width, height, data)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn rgb_to_luv_dispatch(
-    level: CpuLevel,
-    img: &RgbView,
-    width: usize,
-    height: usize,
-    data: &mut [f32],
-) {
-    #[cfg(target_arch = "x86_64")]
-    if level == CpuLevel::Avx2Fma && level.is_supported() {
-        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-        return unsafe { rgb_to_luv_avx2(img, width, height, data) };
-    }
-    let _ = level;
-    rgb_to_luv_impl(img, width, height, data)
-}
+multiversion!(rgb_to_luv_dispatch => rgb_to_luv_impl(img: &RgbView, width: usize, height: usize, data: &mut [f32]));
 
 #[inline(always)]
 fn rgb_to_luv_impl(img: &RgbView, width: usize, height: usize, data: &mut [f32]) {
@@ -217,40 +221,7 @@ pub fn conv_tri_strided(
     conv_tri_dispatch(level, src, w, h, r, dst, dst_stride, scratch)
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn conv_tri_avx2(
-    src: &[f32],
-    w: usize,
-    h: usize,
-    r: f32,
-    dst: &mut [f32],
-    ds: usize,
-    scratch: &mut Vec<f32>,
-) {
-    conv_tri_impl(src, w, h, r, dst, ds, scratch)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn conv_tri_dispatch(
-    level: CpuLevel,
-    src: &[f32],
-    w: usize,
-    h: usize,
-    r: f32,
-    dst: &mut [f32],
-    ds: usize,
-    scratch: &mut Vec<f32>,
-) {
-    #[cfg(target_arch = "x86_64")]
-    if level == CpuLevel::Avx2Fma && level.is_supported() {
-        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-        return unsafe { conv_tri_avx2(src, w, h, r, dst, ds, scratch) };
-    }
-    let _ = level;
-    conv_tri_impl(src, w, h, r, dst, ds, scratch)
-}
+multiversion!(conv_tri_dispatch => conv_tri_impl(src: &[f32], w: usize, h: usize, r: f32, dst: &mut [f32], ds: usize, scratch: &mut Vec<f32>));
 
 #[inline(always)]
 fn conv_tri_impl(
@@ -406,40 +377,7 @@ pub fn gradient_mag_at(
     gradient_mag_dispatch(level, img, w, h, chans, mag, ori, scratch)
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn gradient_mag_avx2(
-    img: &[f32],
-    w: usize,
-    h: usize,
-    chans: usize,
-    mag: &mut [f32],
-    ori: &mut [f32],
-    scratch: &mut Vec<f32>,
-) {
-    gradient_mag_impl(img, w, h, chans, mag, ori, scratch)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn gradient_mag_dispatch(
-    level: CpuLevel,
-    img: &[f32],
-    w: usize,
-    h: usize,
-    chans: usize,
-    mag: &mut [f32],
-    ori: &mut [f32],
-    scratch: &mut Vec<f32>,
-) {
-    #[cfg(target_arch = "x86_64")]
-    if level == CpuLevel::Avx2Fma && level.is_supported() {
-        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-        return unsafe { gradient_mag_avx2(img, w, h, chans, mag, ori, scratch) };
-    }
-    let _ = level;
-    gradient_mag_impl(img, w, h, chans, mag, ori, scratch)
-}
+multiversion!(gradient_mag_dispatch => gradient_mag_impl(img: &[f32], w: usize, h: usize, chans: usize, mag: &mut [f32], ori: &mut [f32], scratch: &mut Vec<f32>));
 
 #[inline(always)]
 fn gradient_mag_impl(
@@ -597,42 +535,7 @@ pub fn grad_hist_at(
     )
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn grad_hist_avx2(
-    mag: &[f32],
-    ori: &[f32],
-    w: usize,
-    h: usize,
-    bin: usize,
-    n_orients: usize,
-    hist: &mut [f32],
-    scratch: &mut Vec<f32>,
-) {
-    grad_hist_impl(mag, ori, w, h, bin, n_orients, hist, scratch)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn grad_hist_dispatch(
-    level: CpuLevel,
-    mag: &[f32],
-    ori: &[f32],
-    w: usize,
-    h: usize,
-    bin: usize,
-    n_orients: usize,
-    hist: &mut [f32],
-    scratch: &mut Vec<f32>,
-) {
-    #[cfg(target_arch = "x86_64")]
-    if level == CpuLevel::Avx2Fma && level.is_supported() {
-        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-        return unsafe { grad_hist_avx2(mag, ori, w, h, bin, n_orients, hist, scratch) };
-    }
-    let _ = level;
-    grad_hist_impl(mag, ori, w, h, bin, n_orients, hist, scratch)
-}
+multiversion!(grad_hist_dispatch => grad_hist_impl(mag: &[f32], ori: &[f32], w: usize, h: usize, bin: usize, n_orients: usize, hist: &mut [f32], scratch: &mut Vec<f32>));
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
@@ -935,30 +838,7 @@ impl Resampler {
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn resample_avx2(rs: &Resampler, src: &[f32], dst: &mut [f32], norm: f32, row: &mut [f32]) {
-    resample_impl(rs, src, dst, norm, row)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn resample_dispatch(
-    level: CpuLevel,
-    rs: &Resampler,
-    src: &[f32],
-    dst: &mut [f32],
-    norm: f32,
-    row: &mut [f32],
-) {
-    #[cfg(target_arch = "x86_64")]
-    if level == CpuLevel::Avx2Fma && level.is_supported() {
-        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-        return unsafe { resample_avx2(rs, src, dst, norm, row) };
-    }
-    let _ = level;
-    resample_impl(rs, src, dst, norm, row)
-}
+multiversion!(resample_dispatch => resample_impl(rs: &Resampler, src: &[f32], dst: &mut [f32], norm: f32, row: &mut [f32]));
 
 #[inline(always)]
 fn resample_impl(rs: &Resampler, src: &[f32], dst: &mut [f32], norm: f32, row: &mut [f32]) {
