@@ -75,18 +75,23 @@ impl DetectorConfig {
     /// The pyramid this configuration needs for a model: `acfTrain`'s pyramid, with enough
     /// upsampled octaves that an object of `min_height` pixels fills the model's object box.
     pub fn pyramid_for(&self, model: &Model) -> PyramidParams {
-        let mut p = PyramidParams::for_model(&model.geometry);
-        p.lambdas = Some(model.lambdas);
-        let up = (model.geometry.object_h / self.min_height.max(1.0))
-            .log2()
-            .ceil();
-        p.n_oct_up = if up.is_finite() && up > 0.0 {
-            up as usize
-        } else {
-            0
-        };
-        p
+        detection_pyramid(&model.geometry, model.lambdas, self.min_height)
     }
+}
+
+/// The pyramid for detecting with a model of geometry `g`: `acfTrain`'s pyramid with the given
+/// lambdas and enough upsampled octaves that an object of `min_height` pixels fills the
+/// model's object box.
+pub fn detection_pyramid(g: &ModelGeometry, lambdas: [f32; 3], min_height: f64) -> PyramidParams {
+    let mut p = PyramidParams::for_model(g);
+    p.lambdas = Some(lambdas);
+    let up = (g.object_h / min_height.max(1.0)).log2().ceil();
+    p.n_oct_up = if up.is_finite() && up > 0.0 {
+        up as usize
+    } else {
+        0
+    };
+    p
 }
 
 /// Wall time of each stage of the last frame.

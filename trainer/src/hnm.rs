@@ -20,7 +20,7 @@ use crate::primal::{PrimalParams, train_primal};
 use crate::rng::SplitMix64 as Rng;
 use crate::svm::{Loss, Problem, SvmError, SvmParams, WarmStart, train};
 use placed_detector::CpuLevel;
-use placed_detector::detect::{DetectError, Detector, DetectorConfig, Model};
+use placed_detector::detect::{DetectError, Detector, DetectorConfig, Model, detection_pyramid};
 use placed_detector::features::extract_window;
 use placed_detector::image::RgbImage;
 use placed_detector::params::ModelGeometry;
@@ -239,12 +239,7 @@ fn seed_windows(
     rng: &mut Rng,
     out: &mut Vec<(Key, Vec<f32>)>,
 ) -> Result<(), HnmError> {
-    let cfg = DetectorConfig {
-        min_height: p.min_height,
-        ..DetectorConfig::default()
-    };
-    let dummy = model_of(g, lambdas, &vec![0.0; g.cells_w() * g.cells_h() * 10], 0.0)?;
-    let pp = cfg.pyramid_for(&dummy);
+    let pp = detection_pyramid(g, lambdas, p.min_height);
     let mut pyr = Pyramid::new();
     pyr.compute(&img.image.view(), &pp)
         .map_err(|e| HnmError::Detect {
