@@ -7,7 +7,7 @@
 //! | 8 | magic `PLCDMODL` |
 //! | 4 | format version (`1`) |
 //! | 4 | header length `H` |
-//! | H | header, postcard: geometry, lambdas, bias, weight count, free-form metadata |
+//! | H | header, postcard: geometry, lambdas, bias, weight count, cascade stages, free-form metadata |
 //! | 4 n | weights, `f32`, canonical order `[channel][cell row][cell column]` |
 //! | 4 | CRC-32 (IEEE) of everything before it |
 //!
