@@ -24,8 +24,25 @@ pub struct Stage {
     pub first: usize,
     /// One past the last channel.
     pub end: usize,
+    /// First cell row of the window the stage covers.
+    pub row0: usize,
+    /// One past the last cell row (`usize::MAX`: to the window's bottom).
+    pub row1: usize,
     /// Windows whose partial score is at or below this are rejected (`-inf` keeps all).
     pub reject: f32,
+}
+
+impl Stage {
+    /// A stage over channels `first..end` and every cell row.
+    pub fn channels(first: usize, end: usize, reject: f32) -> Stage {
+        Stage {
+            first,
+            end,
+            row0: 0,
+            row1: usize::MAX,
+            reject,
+        }
+    }
 }
 
 /// A staged linear model.
@@ -42,9 +59,10 @@ pub struct Cascade {
 }
 
 impl Cascade {
-    /// Builds a cascade over a model's canonical weights. `stages` are contiguous channel
-    /// ranges that together cover `0..channels` exactly once, in the order they are evaluated;
-    /// the last stage's threshold is the detection threshold's business, so it is ignored.
+    /// Builds a cascade over a model's canonical weights. `stages` are blocks of contiguous
+    /// channels x contiguous cell rows that together cover every (channel, row) of the window
+    /// exactly once, in the order they are evaluated; the last stage's threshold is the
+    /// detection threshold's business, so it is ignored.
     pub fn new(
         cells_w: usize,
         cells_h: usize,
@@ -56,27 +74,34 @@ impl Cascade {
         if stages.is_empty() {
             return Err("a cascade needs at least one stage".into());
         }
-        // The stages partition 0..channels, in any order.
-        let mut covered = vec![false; channels];
+        let mut stages = stages;
+        for st in &mut stages {
+            st.row1 = st.row1.min(cells_h);
+        }
+        // The stages partition channels x rows, in any order.
+        let mut covered = vec![false; channels * cells_h];
         for st in &stages {
-            if st.first >= st.end || st.end > channels {
+            if st.first >= st.end || st.end > channels || st.row0 >= st.row1 {
                 return Err(format!(
-                    "cascade stage {}..{} is empty or beyond {channels} channels",
-                    st.first, st.end
+                    "cascade stage channels {}..{} rows {}..{} is empty or beyond {channels} channels x {cells_h} rows",
+                    st.first, st.end, st.row0, st.row1
                 ));
             }
-            for c in &mut covered[st.first..st.end] {
-                if *c {
-                    return Err("cascade stages overlap".into());
+            if st.reject.is_nan() {
+                return Err("a cascade threshold is NaN".into());
+            }
+            for c in st.first..st.end {
+                for r in st.row0..st.row1 {
+                    let k = c * cells_h + r;
+                    if covered[k] {
+                        return Err("cascade stages overlap".into());
+                    }
+                    covered[k] = true;
                 }
-                *c = true;
             }
         }
         if !covered.iter().all(|&c| c) {
-            return Err("cascade stages must cover every channel".into());
-        }
-        if stages.iter().any(|s| s.first >= s.end || s.reject.is_nan()) {
-            return Err("every cascade stage needs at least one channel and a threshold".into());
+            return Err("cascade stages must cover every channel and row".into());
         }
         let per = cells_w * cells_h;
         if weights.len() != per * channels {
@@ -86,14 +111,15 @@ impl Cascade {
             ));
         }
         let s0 = &stages[0];
-        let first = PackedModel::pack(
-            cells_w,
-            cells_h,
-            s0.end - s0.first,
-            &weights[s0.first * per..s0.end * per],
-            bias,
-        )
-        .map_err(|e| e.to_string())?;
+        let rows = s0.row1 - s0.row0;
+        let mut w0 = Vec::with_capacity((s0.end - s0.first) * rows * cells_w);
+        for c in s0.first..s0.end {
+            w0.extend_from_slice(
+                &weights[c * per + s0.row0 * cells_w..c * per + s0.row1 * cells_w],
+            );
+        }
+        let first = PackedModel::pack(cells_w, rows, s0.end - s0.first, &w0, bias)
+            .map_err(|e| e.to_string())?;
         Ok(Cascade {
             stages,
             first,
@@ -130,25 +156,35 @@ impl Cascade {
             // Let the dense kernel's validation name the problem.
             return score_map(level, view, &self.first, &mut []).map(|_| ());
         }
+        if view.width < self.cells_w || view.height < self.cells_h {
+            return Ok(());
+        }
+        // The full score map's size; the first stage's map (fewer rows) is at least as tall.
+        let (ow, oh) = (
+            view.width - self.cells_w + 1,
+            view.height - self.cells_h + 1,
+        );
         let s0 = &self.stages[0];
         let sub = FeatureView {
-            data: &view.data[s0.first * view.plane..],
+            data: &view.data[s0.first * view.plane + s0.row0 * view.stride..],
             channels: s0.end - s0.first,
+            height: view.height - s0.row0,
             ..*view
         };
-        let Some((ow, oh)) = output_size(&sub, &self.first) else {
+        let Some((sw, sh)) = output_size(&sub, &self.first) else {
             return Ok(());
         };
-        if partial.len() < ow * oh {
-            partial.resize(ow * oh, 0.0);
+        debug_assert!(sw == ow && sh >= oh);
+        if partial.len() < sw * sh {
+            partial.resize(sw * sh, 0.0);
         }
-        score_map(level, &sub, &self.first, &mut partial[..ow * oh])?;
+        score_map(level, &sub, &self.first, &mut partial[..sw * sh])?;
         let last = self.stages.len() - 1;
         let reject0 = if last == 0 { threshold } else { s0.reject };
         let per = self.cells_w * self.cells_h;
         for r in 0..oh {
             for c in 0..ow {
-                let mut s = partial[r * ow + c];
+                let mut s = partial[r * sw + c];
                 if s <= reject0 {
                     continue;
                 }
@@ -156,7 +192,7 @@ impl Cascade {
                 for (k, st) in self.stages.iter().enumerate().skip(1) {
                     for ch in st.first..st.end {
                         let wplane = &self.weights[ch * per..(ch + 1) * per];
-                        for dy in 0..self.cells_h {
+                        for dy in st.row0..st.row1 {
                             let f = &view.data[ch * view.plane + (r + dy) * view.stride + c..]
                                 [..self.cells_w];
                             let w = &wplane[dy * self.cells_w..(dy + 1) * self.cells_w];
@@ -222,21 +258,9 @@ mod tests {
         let mut dense = vec![0f32; ow * oh];
         score_map(CpuLevel::Scalar, &v, &p, &mut dense).unwrap();
         let stages = vec![
-            Stage {
-                first: 0,
-                end: 1,
-                reject: f32::NEG_INFINITY,
-            },
-            Stage {
-                first: 1,
-                end: 3,
-                reject: f32::NEG_INFINITY,
-            },
-            Stage {
-                first: 3,
-                end: 4,
-                reject: 0.0,
-            },
+            Stage::channels(0, 1, f32::NEG_INFINITY),
+            Stage::channels(1, 3, f32::NEG_INFINITY),
+            Stage::channels(3, 4, 0.0),
         ];
         let cas = Cascade::new(5, 7, 4, &w, 0.25, stages).unwrap();
         for level in CpuLevel::supported() {
@@ -255,22 +279,79 @@ mod tests {
     }
 
     #[test]
+    fn row_blocks_equal_dense_scores() {
+        let (m, w, p) = setup();
+        let v = m.view();
+        let (ow, oh) = output_size(&v, &p).unwrap();
+        let mut dense = vec![0f32; ow * oh];
+        score_map(CpuLevel::Scalar, &v, &p, &mut dense).unwrap();
+        let inf = f32::NEG_INFINITY;
+        let stages = vec![
+            Stage {
+                first: 0,
+                end: 4,
+                row0: 2,
+                row1: 5,
+                reject: inf,
+            },
+            Stage {
+                first: 0,
+                end: 2,
+                row0: 0,
+                row1: 2,
+                reject: inf,
+            },
+            Stage {
+                first: 2,
+                end: 4,
+                row0: 0,
+                row1: 2,
+                reject: inf,
+            },
+            Stage {
+                first: 0,
+                end: 4,
+                row0: 5,
+                row1: usize::MAX,
+                reject: 0.0,
+            },
+        ];
+        let cas = Cascade::new(5, 7, 4, &w, 0.25, stages).unwrap();
+        let (mut partial, mut out) = (Vec::new(), Vec::new());
+        cas.score(CpuLevel::detect(), &v, inf, &mut partial, &mut out)
+            .unwrap();
+        assert_eq!(out.len(), ow * oh);
+        for &(c, r, s) in &out {
+            let d = dense[r as usize * ow + c as usize];
+            assert!(
+                (s - d).abs() <= 1e-4 * (1.0 + d.abs()),
+                "({c},{r}) cascade {s} dense {d}"
+            );
+        }
+        let gap = vec![
+            Stage {
+                first: 0,
+                end: 4,
+                row0: 0,
+                row1: 3,
+                reject: inf,
+            },
+            Stage {
+                first: 0,
+                end: 4,
+                row0: 4,
+                row1: 7,
+                reject: inf,
+            },
+        ];
+        assert!(Cascade::new(5, 7, 4, &w, 0.25, gap).is_err());
+    }
+
+    #[test]
     fn rejection_only_removes_windows() {
         let (m, w, _) = setup();
         let v = m.view();
-        let all = Cascade::new(
-            5,
-            7,
-            4,
-            &w,
-            0.25,
-            vec![Stage {
-                first: 0,
-                end: 4,
-                reject: 0.0,
-            }],
-        )
-        .unwrap();
+        let all = Cascade::new(5, 7, 4, &w, 0.25, vec![Stage::channels(0, 4, 0.0)]).unwrap();
         let (mut p, mut a, mut b) = (Vec::new(), Vec::new(), Vec::new());
         all.score(CpuLevel::Scalar, &v, f32::NEG_INFINITY, &mut p, &mut a)
             .unwrap();
@@ -281,18 +362,7 @@ mod tests {
             4,
             &w,
             0.25,
-            vec![
-                Stage {
-                    first: 0,
-                    end: 2,
-                    reject: 0.0,
-                },
-                Stage {
-                    first: 2,
-                    end: 4,
-                    reject: 0.0,
-                },
-            ],
+            vec![Stage::channels(0, 2, 0.0), Stage::channels(2, 4, 0.0)],
         )
         .unwrap();
         let mut partial = p.clone();
@@ -314,18 +384,7 @@ mod tests {
             4,
             &w,
             0.25,
-            vec![
-                Stage {
-                    first: 0,
-                    end: 2,
-                    reject: median,
-                },
-                Stage {
-                    first: 2,
-                    end: 4,
-                    reject: 0.0,
-                },
-            ],
+            vec![Stage::channels(0, 2, median), Stage::channels(2, 4, 0.0)],
         )
         .unwrap();
         some.score(CpuLevel::Scalar, &v, 0.0, &mut p, &mut b)
@@ -337,6 +396,7 @@ mod tests {
                     .any(|y| y.0 == x.0 && y.1 == x.1 && (y.2 - x.2).abs() < 1e-4)
             );
         }
+        assert!(Cascade::new(5, 7, 4, &w, 0.25, vec![Stage::channels(1, 4, 0.0)]).is_err());
         assert!(
             Cascade::new(
                 5,
@@ -344,33 +404,7 @@ mod tests {
                 4,
                 &w,
                 0.25,
-                vec![Stage {
-                    first: 1,
-                    end: 4,
-                    reject: 0.0
-                }]
-            )
-            .is_err()
-        );
-        assert!(
-            Cascade::new(
-                5,
-                7,
-                4,
-                &w,
-                0.25,
-                vec![
-                    Stage {
-                        first: 0,
-                        end: 2,
-                        reject: 0.0
-                    },
-                    Stage {
-                        first: 3,
-                        end: 4,
-                        reject: 0.0
-                    }
-                ]
+                vec![Stage::channels(0, 2, 0.0), Stage::channels(3, 4, 0.0)]
             )
             .is_err()
         );

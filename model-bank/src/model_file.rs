@@ -94,7 +94,7 @@ struct Header {
     lambdas: [f32; 3],
     bias: f32,
     n_weights: u32,
-    cascade: Vec<(u32, u32, f32)>,
+    cascade: Vec<(u32, u32, u32, u32, f32)>,
     meta: BTreeMap<String, String>,
 }
 
@@ -111,9 +111,10 @@ pub struct ModelFile {
     pub weights: Vec<f32>,
     /// Additive bias.
     pub bias: f32,
-    /// Optional early-rejection stages `(first channel, end channel, reject threshold)`, in
-    /// evaluation order (empty: none), calibrated on the training positives.
-    pub cascade: Vec<(u32, u32, f32)>,
+    /// Optional early-rejection stages `(first channel, end channel, first row, end row,
+    /// reject threshold)`, in evaluation order (empty: none), calibrated on the training
+    /// positives.
+    pub cascade: Vec<(u32, u32, u32, u32, f32)>,
     /// Free-form provenance (training data, seed, rounds, ...).
     pub meta: BTreeMap<String, String>,
 }
@@ -256,7 +257,7 @@ impl ModelFile {
                 self.channels
             )));
         }
-        if self.cascade.iter().any(|s| s.2.is_nan()) {
+        if self.cascade.iter().any(|s| s.4.is_nan()) {
             return Err(ModelFileError::Header("NaN cascade threshold".into()));
         }
         if !self.bias.is_finite()
@@ -305,9 +306,11 @@ impl ModelFile {
             let stages = self
                 .cascade
                 .iter()
-                .map(|&(first, end, reject)| Stage {
+                .map(|&(first, end, row0, row1, reject)| Stage {
                     first: first as usize,
                     end: end as usize,
+                    row0: row0 as usize,
+                    row1: row1 as usize,
                     reject,
                 })
                 .collect();
@@ -343,7 +346,11 @@ mod tests {
             lambdas: [0.0, 0.1105, 0.1083],
             weights: (0..n).map(|i| (i as f32 * 0.37).sin()).collect(),
             bias: -1.5,
-            cascade: vec![(3, 4, -0.5), (4, 10, 0.0), (0, 3, 0.0)],
+            cascade: vec![
+                (0, 10, 4, 12, -0.5),
+                (0, 10, 0, 4, 0.0),
+                (0, 10, 12, 16, 0.0),
+            ],
             meta: [("trained_on".to_string(), "test".to_string())].into(),
         }
     }

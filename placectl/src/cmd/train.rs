@@ -63,15 +63,10 @@ fn cascade(a: &CascadeArgs) -> Result<()> {
         let scale = m.geometry.object_h / ModelGeometry::inria().object_h;
         let pos = positive_features(&images_in(&pos_dir)?, &m.geometry, &pp, scale)?;
         let d = m.weights.len();
-        m.cascade = placed_trainer::cascade::calibrate(
-            &pos,
-            d,
-            m.geometry.cells_w() * m.geometry.cells_h(),
-            &m.weights,
-            m.bias,
-            &placed_trainer::cascade::DEFAULT_ORDER,
-            a.keep,
-        );
+        let (cw, ch) = (m.geometry.cells_w(), m.geometry.cells_h());
+        let order = placed_trainer::cascade::default_order(m.channels, ch);
+        m.cascade =
+            placed_trainer::cascade::calibrate(&pos, d, cw, ch, &m.weights, m.bias, &order, a.keep);
     }
     m.meta.insert("cascade_keep".into(), a.keep.to_string());
     m.write(&a.out)?;
@@ -358,13 +353,15 @@ fn generic(a: &GenericArgs) -> Result<()> {
     .map(|(k, v)| (k.to_string(), v))
     .collect();
     let cascade = if a.cascade_keep > 0.0 {
+        let order = placed_trainer::cascade::default_order(10, g.cells_h());
         placed_trainer::cascade::calibrate(
             &pos,
             d,
-            g.cells_w() * g.cells_h(),
+            g.cells_w(),
+            g.cells_h(),
             &res.w,
             res.bias,
-            &placed_trainer::cascade::DEFAULT_ORDER,
+            &order,
             a.cascade_keep,
         )
     } else {
