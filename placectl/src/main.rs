@@ -24,6 +24,8 @@ enum Command {
     Eval(placed_eval::cli::EvalArgs),
     /// Inspect a model file.
     Model(cmd::model::ModelArgs),
+    /// Route datasets: `dataset synth` (the built-in synthetic route), `dataset info`.
+    Dataset(cmd::dataset::DatasetArgs),
     /// Train models: `train generic` (hard negative mining).
     Train(cmd::train::TrainArgs),
     /// Benchmarks that print ratios against a baseline run in the same process.
@@ -37,6 +39,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Model(a) => cmd::model::run(&a),
         Command::Bench(a) => cmd::bench::run(&a),
         Command::Train(a) => cmd::train::run(&a),
+        Command::Dataset(a) => cmd::dataset::run(&a),
     }
 }
 

@@ -1,6 +1,7 @@
 //! One module per subcommand.
 
 pub mod bench;
+pub mod dataset;
 pub mod detect;
 pub mod model;
 pub mod train;

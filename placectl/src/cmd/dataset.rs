@@ -1,0 +1,99 @@
+//! `placectl dataset synth|info`: generate a synthetic route, summarise a route dataset.
+
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+use placed_dataset::synth::{Synth, SynthConfig};
+use placed_dataset::{LapSpec, Route};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Arguments of `placectl dataset`.
+#[derive(Args, Debug)]
+pub struct DatasetArgs {
+    /// What to do.
+    #[command(subcommand)]
+    pub cmd: DatasetCmd,
+}
+
+/// The `dataset` subcommands.
+#[derive(Subcommand, Debug)]
+pub enum DatasetCmd {
+    /// Write a deterministic two-lap synthetic route in the plain layout.
+    Synth(SynthArgs),
+    /// Print frames per lap, people, box heights and pose availability as JSON.
+    Info(InfoArgs),
+}
+
+/// Arguments of `placectl dataset synth`.
+#[derive(Args, Debug)]
+pub struct SynthArgs {
+    /// Output directory (replaced atomically if it exists).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Seed: the same seed writes identical files.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Frames per lap (two laps).
+    #[arg(long, default_value_t = 300)]
+    pub frames_per_lap: usize,
+    /// Frame width in pixels.
+    #[arg(long, default_value_t = 640)]
+    pub width: u32,
+    /// Frame height in pixels.
+    #[arg(long, default_value_t = 480)]
+    pub height: u32,
+    /// Directory of png/jpg images blended into the facades.
+    #[arg(long)]
+    pub textures: Option<PathBuf>,
+}
+
+/// Arguments of `placectl dataset info`.
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    /// The dataset directory.
+    pub dir: PathBuf,
+    /// Frame ranges per lap, e.g. `1-397,398-795` (required without route.csv).
+    #[arg(long)]
+    pub laps: Option<String>,
+}
+
+/// Runs `placectl dataset`.
+pub fn run(a: &DatasetArgs) -> Result<()> {
+    match &a.cmd {
+        DatasetCmd::Synth(s) => {
+            let cfg = SynthConfig {
+                seed: s.seed,
+                frames_per_lap: s.frames_per_lap,
+                width: s.width,
+                height: s.height,
+                textures: s.textures.clone(),
+                ..SynthConfig::default()
+            };
+            let t0 = Instant::now();
+            let synth = Synth::new(&cfg).context("building the synthetic route")?;
+            let route = synth
+                .write(&s.out)
+                .with_context(|| format!("writing {}", s.out.display()))?;
+            let secs = t0.elapsed().as_secs_f64();
+            let v = serde_json::json!({
+                "out": s.out,
+                "loop_length_m": synth.loop_length_m(),
+                "seconds": secs,
+                "info": route.info(),
+            });
+            println!("{}", serde_json::to_string_pretty(&v)?);
+        }
+        DatasetCmd::Info(i) => {
+            let spec = i
+                .laps
+                .as_deref()
+                .map(LapSpec::parse)
+                .transpose()
+                .context("--laps")?;
+            let route = Route::open(&i.dir, spec.as_ref())
+                .with_context(|| format!("opening dataset {}", i.dir.display()))?;
+            println!("{}", serde_json::to_string_pretty(&route.info())?);
+        }
+    }
+    Ok(())
+}
