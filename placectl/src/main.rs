@@ -24,6 +24,9 @@ enum Command {
     Eval(placed_eval::cli::EvalArgs),
     /// Inspect a model file.
     Model(cmd::model::ModelArgs),
+    /// The whole offline pipeline on built-in synthetic data (no downloads): routes, a generic
+    /// model by hard negative mining, detection and evaluation on the demo route.
+    Demo(cmd::demo::DemoArgs),
     /// Route datasets: `dataset synth` (the built-in synthetic route), `dataset info`.
     Dataset(cmd::dataset::DatasetArgs),
     /// Train models: `train generic` (hard negative mining).
@@ -40,6 +43,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(a) => cmd::bench::run(&a),
         Command::Train(a) => cmd::train::run(&a),
         Command::Dataset(a) => cmd::dataset::run(&a),
+        Command::Demo(a) => cmd::demo::run(&a),
     }
 }
 

@@ -220,3 +220,51 @@ fn bad_inputs_are_clear_errors_with_exit_2() {
     assert_eq!(o.status.code(), Some(2));
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+#[test]
+fn demo_runs_end_to_end_and_its_numbers_match_a_separate_eval() {
+    let d = tmpdir("demo");
+    let out = d.join("demo");
+    let o = placectl(&[
+        "demo",
+        "--out",
+        out.to_str().unwrap(),
+        "--frames-per-lap",
+        "60",
+        "--rounds",
+        "2",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["frames_scored"], 60);
+    let ap = v["accuracy_lap2"]["ap"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&ap));
+    // The emitted detections, evaluated on their own, give the same numbers.
+    let frames: Vec<u64> = std::fs::read_to_string(out.join("route/route.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .filter(|l| l.split(',').nth(1) == Some("2"))
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    let range = format!(
+        "{}-{}",
+        frames.iter().min().unwrap(),
+        frames.iter().max().unwrap()
+    );
+    let o = placectl(&[
+        "eval",
+        "--gt",
+        out.join("route/gt.csv").to_str().unwrap(),
+        "--dets",
+        out.join("dets-generic-lap2.csv").to_str().unwrap(),
+        "--frames",
+        &range,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let e: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(e["ap"].as_f64().unwrap(), ap);
+    assert_eq!(e["lamr"], v["accuracy_lap2"]["lamr"]);
+    assert!(out.join("generic.model").is_file() && out.join("eval-generic-lap2/pr.png").is_file());
+    std::fs::remove_dir_all(&d).unwrap();
+}

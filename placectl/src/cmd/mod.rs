@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod dataset;
+pub mod demo;
 pub mod detect;
 pub mod model;
 pub mod train;

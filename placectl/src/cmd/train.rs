@@ -390,3 +390,79 @@ fn generic(a: &GenericArgs) -> Result<()> {
     );
     Ok(())
 }
+
+/// Positive features cropped from annotated images with the INRIA framing: each box is scaled
+/// so that its height becomes the model's object height, inside a crop 1.5x the window's width
+/// and 1.25x its height (INRIA's 96x160 around 64x128), plus its mirror image. Boxes whose crop
+/// leaves the image are skipped. `crops` lists `(image index, boxes [x, y, w, h])`.
+pub fn positive_features_of(
+    images: &[NegImage],
+    crops: &[(usize, Vec<[f64; 4]>)],
+    g: &ModelGeometry,
+    p: &PyramidParams,
+) -> Result<Vec<f32>> {
+    let d = g.cells_w() * g.cells_h() * p.chns.n_channels();
+    let (cw, ch) = (
+        (g.window_w * 1.5).round() as u32,
+        (g.window_h * 1.25).round() as u32,
+    );
+    let rows: Vec<Result<Vec<f32>>> = crops
+        .par_iter()
+        .map_init(
+            || (ChnsWorkspace::new(), FeatureMap::new()),
+            |(ws, tmp), (k, boxes)| {
+                let img = &images[*k].image;
+                let buf = image::RgbImage::from_raw(
+                    img.width as u32,
+                    img.height as u32,
+                    img.data.clone(),
+                )
+                .context("image buffer")?;
+                let mut out = Vec::new();
+                for b in boxes {
+                    let s = g.object_h / b[3];
+                    let (w0, h0) = (cw as f64 / s, ch as f64 / s);
+                    let (x0, y0) = (b[0] + b[2] / 2.0 - w0 / 2.0, b[1] + b[3] / 2.0 - h0 / 2.0);
+                    if x0 < 0.0
+                        || y0 < 0.0
+                        || x0 + w0 > img.width as f64
+                        || y0 + h0 > img.height as f64
+                    {
+                        continue;
+                    }
+                    let sub = image::imageops::crop_imm(
+                        &buf,
+                        x0 as u32,
+                        y0 as u32,
+                        w0.round().max(1.0) as u32,
+                        h0.round().max(1.0) as u32,
+                    )
+                    .to_image();
+                    let small = image::imageops::resize(
+                        &sub,
+                        cw,
+                        ch,
+                        image::imageops::FilterType::Triangle,
+                    );
+                    for flip in [false, true] {
+                        let v = if flip {
+                            image::imageops::flip_horizontal(&small)
+                        } else {
+                            small.clone()
+                        };
+                        let crop = RgbImage::from_raw(cw as usize, ch as usize, v.into_raw())?;
+                        let mut f = vec![0f32; d];
+                        crop_features(&crop.view(), g, p, ws, tmp, &mut f)?;
+                        out.extend_from_slice(&f);
+                    }
+                }
+                Ok(out)
+            },
+        )
+        .collect();
+    let mut all = Vec::new();
+    for r in rows {
+        all.extend(r?);
+    }
+    Ok(all)
+}
