@@ -481,7 +481,7 @@ pub fn grad_mag_norm(mag: &mut [f32], smooth: &[f32], norm_const: f32) {
 /// Orientation histograms (`gradientHist` with `softBin = 0`): for each `bin x bin` cell of the
 /// tight `w x h` planes `mag`/`ori`, `n_orients` sums of `mag / bin^2`, split linearly between
 /// the two nearest orientation bins. `out` is reshaped to `w/bin x h/bin x n_orients`.
-/// `scratch` holds 3 rows.
+/// `scratch` holds `3 + n_orients` rows.
 #[allow(clippy::too_many_arguments)]
 pub fn grad_hist(
     mag: &[f32],
