@@ -25,8 +25,10 @@
 #![deny(missing_docs)]
 
 pub mod cascade;
+pub mod gist;
 pub mod hnm;
 pub mod kernels;
+pub mod places;
 pub mod primal;
 pub mod rng;
 pub mod svm;
