@@ -29,6 +29,8 @@ enum Command {
     Demo(cmd::demo::DemoArgs),
     /// Route datasets: `dataset synth` (the built-in synthetic route), `dataset info`.
     Dataset(cmd::dataset::DatasetArgs),
+    /// The N nearest frames of the mapping lap to given frames, by time, GIST or MI.
+    Places(cmd::places::PlacesArgs),
     /// Train models: `train generic` (hard negative mining).
     Train(cmd::train::TrainArgs),
     /// Benchmarks that print ratios against a baseline run in the same process.
@@ -44,6 +46,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Train(a) => cmd::train::run(&a),
         Command::Dataset(a) => cmd::dataset::run(&a),
         Command::Demo(a) => cmd::demo::run(&a),
+        Command::Places(a) => cmd::places::run(&a),
     }
 }
 

@@ -268,3 +268,64 @@ fn demo_runs_end_to_end_and_its_numbers_match_a_separate_eval() {
     assert!(out.join("generic.model").is_file() && out.join("eval-generic-lap2/pr.png").is_file());
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+#[test]
+fn places_lists_the_nearest_frames_of_the_mapping_lap() {
+    let d = tmpdir("places");
+    let route = d.join("route");
+    let o = placectl(&[
+        "dataset",
+        "synth",
+        "--out",
+        route.to_str().unwrap(),
+        "--frames-per-lap",
+        "60",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = placectl(&[
+        "places",
+        "--data",
+        route.to_str().unwrap(),
+        "--frames",
+        "10,30",
+        "--n",
+        "3",
+        "--place",
+        "time,mi",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["lap_frames"], 60);
+    for f in ["10", "30"] {
+        let time: Vec<u64> = v["places"][f]["time"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_u64().unwrap())
+            .collect();
+        let n: u64 = f.parse().unwrap();
+        assert_eq!(time, vec![n, n - 1, n + 1], "time place of {f}");
+        let mi = v["places"][f]["mi"].as_array().unwrap();
+        assert_eq!(mi.len(), 3);
+        assert_eq!(mi[0].as_u64(), Some(n));
+    }
+    let o = placectl(&[
+        "places",
+        "--data",
+        route.to_str().unwrap(),
+        "--frames",
+        "100000",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = placectl(&[
+        "places",
+        "--data",
+        route.to_str().unwrap(),
+        "--frames",
+        "10",
+        "--place",
+        "colour",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    std::fs::remove_dir_all(&d).unwrap();
+}

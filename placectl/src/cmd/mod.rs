@@ -5,4 +5,5 @@ pub mod dataset;
 pub mod demo;
 pub mod detect;
 pub mod model;
+pub mod places;
 pub mod train;
