@@ -1,4 +1,4 @@
-//! Model storage for `placed`: the single-model file today, the place-model bank next.
+//! Model storage for `placed`: the single-model file and the place-model bank.
 //!
 //! # What this crate owns
 //! The on-disk formats that cross from training to detection: reading them with every size,
@@ -12,6 +12,8 @@
 #![deny(missing_docs)]
 
 pub mod atomic;
+pub mod bank;
 pub mod model_file;
 
+pub use bank::{Bank, BankError, BankMeta, PlaceEntry};
 pub use model_file::{ModelFile, ModelFileError};

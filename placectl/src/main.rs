@@ -22,6 +22,8 @@ enum Command {
     Detect(cmd::detect::DetectArgs),
     /// Evaluate detections against ground truth (Dollar's protocol): JSON on stdout.
     Eval(placed_eval::cli::EvalArgs),
+    /// Inspect and verify a model bank.
+    Bank(cmd::bank::BankArgs),
     /// Inspect a model file.
     Model(cmd::model::ModelArgs),
     /// The whole offline pipeline on built-in synthetic data (no downloads): routes, a generic
@@ -42,6 +44,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Detect(a) => cmd::detect::run(&a),
         Command::Eval(a) => placed_eval::cli::run_and_print(&a),
         Command::Model(a) => cmd::model::run(&a),
+        Command::Bank(a) => cmd::bank::run(&a),
         Command::Bench(a) => cmd::bench::run(&a),
         Command::Train(a) => cmd::train::run(&a),
         Command::Dataset(a) => cmd::dataset::run(&a),

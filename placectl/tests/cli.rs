@@ -329,3 +329,73 @@ fn places_lists_the_nearest_frames_of_the_mapping_lap() {
     assert_eq!(o.status.code(), Some(2));
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+#[test]
+fn bank_info_and_verify_catch_corruption() {
+    use placed_model_bank::bank::{BankMeta, PlaceEntry, TrainingSummary, write_bank};
+    let d = tmpdir("bank");
+    let g = ModelGeometry::caltech();
+    let n = g.cells_w() * g.cells_h() * 10;
+    let meta = BankMeta {
+        geometry: [g.window_w, g.window_h, g.object_w, g.object_h],
+        shrink_stride: [4, 4],
+        channels: 10,
+        lambdas: [0.0, 0.15, 0.15],
+        place: "time-n10".into(),
+        fallback_bias: -1.0,
+        fallback_summary: TrainingSummary::default(),
+        fallback_crc: 0,
+    };
+    let places: Vec<(PlaceEntry, Vec<f32>)> = (0..4)
+        .map(|k| {
+            let e = PlaceEntry {
+                frame: 10 + k,
+                lap: 1,
+                t: k as f64,
+                pose: None,
+                appearance: vec![],
+                bias: 0.5,
+                summary: TrainingSummary {
+                    rounds: 2,
+                    converged: k % 2 == 0,
+                    negatives: 50,
+                },
+                crc: 0,
+            };
+            (e, vec![0.01 * k as f32; n])
+        })
+        .collect();
+    let path = d.join("route.bank");
+    write_bank(&path, meta, &vec![0.02; n], &places).unwrap();
+    let o = placectl(&["bank", "info", path.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["models"], 4);
+    assert_eq!(v["converged_models"], 2);
+    assert!(
+        placectl(&["bank", "verify", path.to_str().unwrap()])
+            .status
+            .success()
+    );
+    let bytes = std::fs::read(&path).unwrap();
+    let check = |b: &[u8], needle: &str| {
+        let p = d.join("bad.bank");
+        std::fs::write(&p, b).unwrap();
+        let o = placectl(&["bank", "verify", p.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2));
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(e.contains(needle), "expected {needle:?} in {e}");
+    };
+    let mut flipped = bytes.clone();
+    let last = flipped.len() - 64 * 2; // inside the last weight block's data
+    flipped[last] ^= 0x20;
+    check(&flipped, "checksum");
+    check(&bytes[..bytes.len() / 2], "truncated");
+    let mut v2 = bytes.clone();
+    v2[8] = 2;
+    check(&v2, "version");
+    let mut hdr = bytes.clone();
+    hdr[40] ^= 1;
+    check(&hdr, "checksum");
+    std::fs::remove_dir_all(&d).unwrap();
+}

@@ -1,0 +1,625 @@
+//! The model bank (`.bank`): one immutable file holding a model per map frame of a route, the
+//! place index, and the generic model as the fallback.
+//!
+//! Layout (integers little-endian):
+//!
+//! | bytes | content |
+//! |---|---|
+//! | 8 | magic `PLCDBANK` |
+//! | 4 | format version (`1`) |
+//! | 4 | length `M` of the metadata section |
+//! | 4 | length `I` of the index section |
+//! | 4 | number of models `n` (the place models; the fallback is extra) |
+//! | 4 | weights per model `d` |
+//! | 4 | CRC-32 of the 28 bytes before it and of the metadata and index sections |
+//! | M | metadata, postcard: geometry, channels, lambdas, place definition, fallback's bias and summary |
+//! | I | index, postcard: per place model its map frame, lap, time, pose, appearance descriptor, bias, training summary, block CRC |
+//! | .. | zero padding to a multiple of 64 |
+//! | (n+1) blocks | weight blocks of `d` `f32`s (canonical `[channel][cell row][cell column]`), each padded to a multiple of 64 bytes: the fallback first, then the place models in index order |
+//!
+//! Opening ([`Bank::new`]) checks the magic, the version, every length against the file's size
+//! and the header CRC, and decodes the index: O(size of the index). Weight blocks are checked
+//! lazily, one CRC per block, when a model is first taken ([`Bank::model`]), or all at once by
+//! [`Bank::verify`]. Nothing read from the file is trusted before it is bounds-checked.
+
+use crate::atomic::write_atomic;
+use placed_detector::params::ModelGeometry;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// File magic.
+pub const MAGIC: &[u8; 8] = b"PLCDBANK";
+/// The format version this build reads and writes.
+pub const VERSION: u32 = 1;
+const PREAMBLE: usize = 32;
+const ALIGN: usize = 64;
+const MAX_SECTION: usize = 1 << 30;
+
+/// Errors opening, verifying or writing a bank.
+#[derive(Debug, thiserror::Error)]
+pub enum BankError {
+    /// Not a bank file.
+    #[error("not a placed bank file (bad magic); is it a single model (`.model`)?")]
+    Magic,
+    /// Another format version.
+    #[error(
+        "bank format version {got}, this build reads version {expected}: rebuild the bank with this placectl"
+    )]
+    Version {
+        /// What this build reads.
+        expected: u32,
+        /// What the file says.
+        got: u32,
+    },
+    /// Shorter than its sections say.
+    #[error("bank truncated: its sections need {need} bytes, the file has {have}")]
+    Truncated {
+        /// Bytes needed.
+        need: u64,
+        /// Bytes present.
+        have: u64,
+    },
+    /// The header or index is corrupt.
+    #[error(
+        "bank header checksum mismatch (stored {stored:08x}, computed {computed:08x}): the header or index is corrupt"
+    )]
+    HeaderChecksum {
+        /// Stored CRC.
+        stored: u32,
+        /// Computed CRC.
+        computed: u32,
+    },
+    /// A weight block is corrupt.
+    #[error(
+        "weight block {block} checksum mismatch (stored {stored:08x}, computed {computed:08x}): the bank is corrupt"
+    )]
+    BlockChecksum {
+        /// Block number (0 = the fallback).
+        block: usize,
+        /// Stored CRC.
+        stored: u32,
+        /// Computed CRC.
+        computed: u32,
+    },
+    /// A section does not decode or is inconsistent.
+    #[error("bank {section} invalid: {why}")]
+    Invalid {
+        /// Which section.
+        section: &'static str,
+        /// What is wrong.
+        why: String,
+    },
+    /// No such place model.
+    #[error("the bank has {n} place models; {index} is out of range")]
+    NoSuchModel {
+        /// Requested index.
+        index: usize,
+        /// Models in the bank.
+        n: usize,
+    },
+    /// The file could not be read or written.
+    #[error("{path}: {err}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The OS error.
+        err: std::io::Error,
+    },
+}
+
+/// How a model was trained (from hard negative mining).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrainingSummary {
+    /// Mining rounds run.
+    pub rounds: u32,
+    /// Whether mining converged (false: the round cap was hit).
+    pub converged: bool,
+    /// Negatives in the final pool.
+    pub negatives: u32,
+}
+
+/// A robot pose: metres and radians.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    /// x, metres.
+    pub x: f64,
+    /// y, metres.
+    pub y: f64,
+    /// Heading, radians.
+    pub yaw: f64,
+}
+
+/// One place model's entry in the index.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlaceEntry {
+    /// The map frame the model belongs to.
+    pub frame: u32,
+    /// Its lap.
+    pub lap: u32,
+    /// Its time, seconds.
+    pub t: f64,
+    /// Its pose, when known.
+    pub pose: Option<Pose>,
+    /// Its appearance descriptor (e.g. GIST), possibly empty.
+    pub appearance: Vec<f32>,
+    /// The model's bias.
+    pub bias: f32,
+    /// How it was trained.
+    pub summary: TrainingSummary,
+    /// CRC-32 of its weight block (set by the writer).
+    pub crc: u32,
+}
+
+/// Bank-wide metadata.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BankMeta {
+    /// Window width, height; object width, height (pixels).
+    pub geometry: [f64; 4],
+    /// Cell size and window stride (pixels).
+    pub shrink_stride: [u32; 2],
+    /// Channels per cell.
+    pub channels: u32,
+    /// Pyramid lambdas (colour, magnitude, histograms).
+    pub lambdas: [f32; 3],
+    /// The place definition the models were fitted with, e.g. `time-n10`.
+    pub place: String,
+    /// The fallback (generic) model's bias.
+    pub fallback_bias: f32,
+    /// How the fallback was trained.
+    pub fallback_summary: TrainingSummary,
+    /// CRC-32 of the fallback's weight block (set by the writer).
+    pub fallback_crc: u32,
+}
+
+impl BankMeta {
+    /// The geometry as the engine's type.
+    pub fn model_geometry(&self) -> ModelGeometry {
+        let g = self.geometry;
+        ModelGeometry {
+            window_w: g[0],
+            window_h: g[1],
+            object_w: g[2],
+            object_h: g[3],
+            shrink: self.shrink_stride[0] as usize,
+            stride: self.shrink_stride[1] as usize,
+        }
+    }
+}
+
+fn padded(n: usize) -> usize {
+    n.div_ceil(ALIGN) * ALIGN
+}
+
+fn f32_bytes(w: &[f32]) -> Vec<u8> {
+    w.iter().flat_map(|v| v.to_le_bytes()).collect()
+}
+
+/// Serialises a bank: `fallback` weights, then `(entry, weights)` per place model.
+pub fn write_bank_bytes(
+    mut meta: BankMeta,
+    fallback: &[f32],
+    places: &[(PlaceEntry, Vec<f32>)],
+) -> Result<Vec<u8>, BankError> {
+    let d = fallback.len();
+    let g = meta.model_geometry();
+    g.validate().map_err(|why| BankError::Invalid {
+        section: "metadata",
+        why,
+    })?;
+    if d != g.cells_w() * g.cells_h() * meta.channels as usize || d == 0 {
+        return Err(BankError::Invalid {
+            section: "metadata",
+            why: format!("fallback has {d} weights for the geometry"),
+        });
+    }
+    let mut entries = Vec::with_capacity(places.len());
+    for (i, (e, w)) in places.iter().enumerate() {
+        if w.len() != d {
+            return Err(BankError::Invalid {
+                section: "index",
+                why: format!("place model {i} has {} weights, not {d}", w.len()),
+            });
+        }
+        if !w.iter().all(|v| v.is_finite()) || !e.bias.is_finite() {
+            return Err(BankError::Invalid {
+                section: "index",
+                why: format!("place model {i} has a non-finite weight or bias"),
+            });
+        }
+        let mut e = e.clone();
+        e.crc = crc32fast::hash(&f32_bytes(w));
+        entries.push(e);
+    }
+    meta.fallback_crc = crc32fast::hash(&f32_bytes(fallback));
+    let m = postcard::to_stdvec(&meta).map_err(|e| BankError::Invalid {
+        section: "metadata",
+        why: e.to_string(),
+    })?;
+    let idx = postcard::to_stdvec(&entries).map_err(|e| BankError::Invalid {
+        section: "index",
+        why: e.to_string(),
+    })?;
+    let mut out = Vec::new();
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&VERSION.to_le_bytes());
+    out.extend_from_slice(&(m.len() as u32).to_le_bytes());
+    out.extend_from_slice(&(idx.len() as u32).to_le_bytes());
+    out.extend_from_slice(&(places.len() as u32).to_le_bytes());
+    out.extend_from_slice(&(d as u32).to_le_bytes());
+    let mut h = crc32fast::Hasher::new();
+    h.update(&out);
+    h.update(&m);
+    h.update(&idx);
+    out.extend_from_slice(&h.finalize().to_le_bytes());
+    out.extend_from_slice(&m);
+    out.extend_from_slice(&idx);
+    out.resize(padded(out.len()), 0);
+    let block = padded(d * 4);
+    for w in std::iter::once(fallback).chain(places.iter().map(|p| p.1.as_slice())) {
+        let start = out.len();
+        out.extend_from_slice(&f32_bytes(w));
+        out.resize(start + block, 0);
+    }
+    Ok(out)
+}
+
+/// Writes a bank atomically (temporary file, fsync, rename).
+pub fn write_bank(
+    path: &Path,
+    meta: BankMeta,
+    fallback: &[f32],
+    places: &[(PlaceEntry, Vec<f32>)],
+) -> Result<(), BankError> {
+    let b = write_bank_bytes(meta, fallback, places)?;
+    write_atomic(path, &b).map_err(|err| BankError::Io {
+        path: path.display().to_string(),
+        err,
+    })
+}
+
+/// An opened bank over any byte source (a `Vec<u8>` or a memory map).
+#[derive(Debug)]
+pub struct Bank<D: AsRef<[u8]>> {
+    data: D,
+    meta: BankMeta,
+    entries: Vec<PlaceEntry>,
+    d: usize,
+    blocks_at: usize,
+}
+
+fn u32_at(b: &[u8], at: usize) -> u32 {
+    u32::from_le_bytes(b[at..at + 4].try_into().expect("4 bytes"))
+}
+
+impl<D: AsRef<[u8]>> Bank<D> {
+    /// Opens a bank: checks magic, version, every section length against the size, the header
+    /// CRC, and decodes metadata and index. Weight blocks are checked when used.
+    pub fn new(data: D) -> Result<Bank<D>, BankError> {
+        let b = data.as_ref();
+        let have = b.len() as u64;
+        if b.len() < 8 || &b[..8] != MAGIC {
+            return Err(if b.len() < 8 && MAGIC.starts_with(b) && !b.is_empty() {
+                BankError::Truncated {
+                    need: PREAMBLE as u64,
+                    have,
+                }
+            } else {
+                BankError::Magic
+            });
+        }
+        if b.len() < PREAMBLE {
+            return Err(BankError::Truncated {
+                need: PREAMBLE as u64,
+                have,
+            });
+        }
+        let version = u32_at(b, 8);
+        if version != VERSION {
+            return Err(BankError::Version {
+                expected: VERSION,
+                got: version,
+            });
+        }
+        let (m, i, n, d) = (
+            u32_at(b, 12) as usize,
+            u32_at(b, 16) as usize,
+            u32_at(b, 20) as usize,
+            u32_at(b, 24) as usize,
+        );
+        if m > MAX_SECTION || i > MAX_SECTION || d == 0 || d > (1 << 24) || n > (1 << 24) {
+            return Err(BankError::Invalid {
+                section: "header",
+                why: format!(
+                    "implausible sizes: metadata {m}, index {i}, {n} models of {d} weights"
+                ),
+            });
+        }
+        let sections = PREAMBLE + m + i;
+        let blocks_at = padded(sections);
+        let block = padded(d * 4) as u64;
+        let need = blocks_at as u64 + (n as u64 + 1) * block;
+        if have < need {
+            return Err(BankError::Truncated { need, have });
+        }
+        if have > need {
+            return Err(BankError::Invalid {
+                section: "file",
+                why: format!("{} bytes after the last weight block", have - need),
+            });
+        }
+        let mut h = crc32fast::Hasher::new();
+        h.update(&b[..28]);
+        h.update(&b[PREAMBLE..sections]);
+        let (stored, computed) = (u32_at(b, 28), h.finalize());
+        if stored != computed {
+            return Err(BankError::HeaderChecksum { stored, computed });
+        }
+        let meta: BankMeta =
+            postcard::from_bytes(&b[PREAMBLE..PREAMBLE + m]).map_err(|e| BankError::Invalid {
+                section: "metadata",
+                why: e.to_string(),
+            })?;
+        let entries: Vec<PlaceEntry> =
+            postcard::from_bytes(&b[PREAMBLE + m..sections]).map_err(|e| BankError::Invalid {
+                section: "index",
+                why: e.to_string(),
+            })?;
+        if entries.len() != n {
+            return Err(BankError::Invalid {
+                section: "index",
+                why: format!("{} entries for {n} models", entries.len()),
+            });
+        }
+        let g = meta.model_geometry();
+        g.validate().map_err(|why| BankError::Invalid {
+            section: "metadata",
+            why,
+        })?;
+        if g.cells_w() * g.cells_h() * meta.channels as usize != d {
+            return Err(BankError::Invalid {
+                section: "metadata",
+                why: format!("{d} weights per model do not fit the geometry"),
+            });
+        }
+        Ok(Bank {
+            data,
+            meta,
+            entries,
+            d,
+            blocks_at,
+        })
+    }
+
+    /// Bank-wide metadata.
+    pub fn meta(&self) -> &BankMeta {
+        &self.meta
+    }
+
+    /// The place index.
+    pub fn entries(&self) -> &[PlaceEntry] {
+        &self.entries
+    }
+
+    /// Weights per model.
+    pub fn weights_per_model(&self) -> usize {
+        self.d
+    }
+
+    fn block(&self, k: usize) -> &[u8] {
+        let size = padded(self.d * 4);
+        let at = self.blocks_at + k * size;
+        &self.data.as_ref()[at..at + self.d * 4]
+    }
+
+    fn checked(&self, k: usize) -> Result<Vec<f32>, BankError> {
+        let b = self.block(k);
+        let stored = if k == 0 {
+            self.meta.fallback_crc
+        } else {
+            self.entries[k - 1].crc
+        };
+        let computed = crc32fast::hash(b);
+        if stored != computed {
+            return Err(BankError::BlockChecksum {
+                block: k,
+                stored,
+                computed,
+            });
+        }
+        let w: Vec<f32> = b
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+            .collect();
+        if !w.iter().all(|v| v.is_finite()) {
+            return Err(BankError::Invalid {
+                section: "weights",
+                why: format!("block {k} holds a non-finite weight"),
+            });
+        }
+        Ok(w)
+    }
+
+    /// The fallback (generic) model's weights and bias, checksum verified.
+    pub fn fallback(&self) -> Result<(Vec<f32>, f32), BankError> {
+        Ok((self.checked(0)?, self.meta.fallback_bias))
+    }
+
+    /// Place model `index`'s weights and bias, checksum verified.
+    pub fn model(&self, index: usize) -> Result<(Vec<f32>, f32), BankError> {
+        if index >= self.entries.len() {
+            return Err(BankError::NoSuchModel {
+                index,
+                n: self.entries.len(),
+            });
+        }
+        Ok((self.checked(index + 1)?, self.entries[index].bias))
+    }
+
+    /// Checks every weight block's checksum.
+    pub fn verify(&self) -> Result<(), BankError> {
+        for k in 0..=self.entries.len() {
+            self.checked(k)?;
+        }
+        Ok(())
+    }
+}
+
+impl Bank<Vec<u8>> {
+    /// Reads a bank file into memory and opens it.
+    pub fn read(path: &Path) -> Result<Bank<Vec<u8>>, BankError> {
+        let b = std::fs::read(path).map_err(|err| BankError::Io {
+            path: path.display().to_string(),
+            err,
+        })?;
+        Bank::new(b)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(n: usize) -> Vec<u8> {
+        let g = ModelGeometry::caltech();
+        let d = g.cells_w() * g.cells_h() * 10;
+        let meta = BankMeta {
+            geometry: [g.window_w, g.window_h, g.object_w, g.object_h],
+            shrink_stride: [4, 4],
+            channels: 10,
+            lambdas: [0.0, 0.15, 0.15],
+            place: "time-n10".into(),
+            fallback_bias: -1.0,
+            fallback_summary: TrainingSummary {
+                rounds: 20,
+                converged: false,
+                negatives: 5000,
+            },
+            fallback_crc: 0,
+        };
+        let fallback: Vec<f32> = (0..d).map(|i| (i as f32 * 0.01).sin()).collect();
+        let places: Vec<(PlaceEntry, Vec<f32>)> = (0..n)
+            .map(|k| {
+                let e = PlaceEntry {
+                    frame: k as u32 + 1,
+                    lap: 1,
+                    t: k as f64 * 0.5,
+                    pose: Some(Pose {
+                        x: k as f64,
+                        y: 0.0,
+                        yaw: 0.1,
+                    }),
+                    appearance: vec![k as f32; 8],
+                    bias: k as f32,
+                    summary: TrainingSummary {
+                        rounds: 3,
+                        converged: true,
+                        negatives: 100,
+                    },
+                    crc: 0,
+                };
+                (e, (0..d).map(|i| ((i + k) as f32 * 0.03).cos()).collect())
+            })
+            .collect();
+        write_bank_bytes(meta, &fallback, &places).unwrap()
+    }
+
+    #[test]
+    fn round_trip_and_alignment() {
+        let b = sample(3);
+        let bank = Bank::new(b.as_slice()).unwrap();
+        assert_eq!(bank.entries().len(), 3);
+        assert_eq!(bank.entries()[2].frame, 3);
+        bank.verify().unwrap();
+        let (w, bias) = bank.model(1).unwrap();
+        assert_eq!(bias, 1.0);
+        assert_eq!(w[5], ((5 + 1) as f32 * 0.03).cos());
+        assert_eq!(bank.fallback().unwrap().1, -1.0);
+        assert!(matches!(
+            bank.model(3),
+            Err(BankError::NoSuchModel { index: 3, n: 3 })
+        ));
+        assert_eq!(bank.blocks_at % 64, 0);
+        assert_eq!(b.len() % 64, 0);
+    }
+
+    #[test]
+    fn every_truncation_is_an_error_and_flips_are_caught() {
+        let b = sample(2);
+        for len in 0..b.len() {
+            assert!(Bank::new(&b[..len]).is_err(), "truncated to {len} accepted");
+        }
+        let bank = Bank::new(b.as_slice()).unwrap();
+        let blocks_at = bank.blocks_at;
+        // A flip in the preamble, metadata or index fails at open; in a weight block, at verify.
+        for i in (0..b.len()).step_by(13) {
+            let mut c = b.clone();
+            c[i] ^= 0x04;
+            match Bank::new(c.as_slice()) {
+                Err(_) => assert!(
+                    i < blocks_at,
+                    "flip at {i} in a weight block failed at open"
+                ),
+                Ok(bank) => {
+                    if i >= blocks_at
+                        && (i - blocks_at) % padded(bank.weights_per_model() * 4)
+                            < bank.weights_per_model() * 4
+                    {
+                        assert!(
+                            matches!(bank.verify(), Err(BankError::BlockChecksum { .. })),
+                            "flip at {i} not caught by verify"
+                        );
+                    }
+                }
+            }
+        }
+        let mut v = b.clone();
+        v[8] = 7;
+        assert!(matches!(
+            Bank::new(v.as_slice()),
+            Err(BankError::Version { got: 7, .. })
+        ));
+        assert!(matches!(
+            Bank::new(&b"PLCDMODL and more bytes than a preamble"[..]),
+            Err(BankError::Magic)
+        ));
+        let mut long = b.clone();
+        long.push(0);
+        assert!(Bank::new(long.as_slice()).is_err());
+    }
+
+    #[test]
+    fn writer_rejects_bad_models() {
+        let g = ModelGeometry::caltech();
+        let meta = BankMeta {
+            geometry: [g.window_w, g.window_h, g.object_w, g.object_h],
+            shrink_stride: [4, 4],
+            channels: 10,
+            lambdas: [0.0; 3],
+            place: String::new(),
+            fallback_bias: 0.0,
+            fallback_summary: TrainingSummary::default(),
+            fallback_crc: 0,
+        };
+        assert!(write_bank_bytes(meta.clone(), &[0.0; 3], &[]).is_err());
+        let d = g.cells_w() * g.cells_h() * 10;
+        let e = PlaceEntry {
+            frame: 1,
+            lap: 1,
+            t: 0.0,
+            pose: None,
+            appearance: vec![],
+            bias: 0.0,
+            summary: TrainingSummary::default(),
+            crc: 0,
+        };
+        assert!(
+            write_bank_bytes(
+                meta.clone(),
+                &vec![0.0; d],
+                &[(e.clone(), vec![0.0; d - 1])]
+            )
+            .is_err()
+        );
+        assert!(write_bank_bytes(meta, &vec![0.0; d], &[(e, vec![f32::NAN; d])]).is_err());
+    }
+}

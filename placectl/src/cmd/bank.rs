@@ -1,0 +1,63 @@
+//! `placectl bank info|verify`: inspect and check a model bank. (Building banks comes with the
+//! bank builder.)
+
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+use placed_model_bank::Bank;
+use std::path::PathBuf;
+
+/// Arguments of `placectl bank`.
+#[derive(Args, Debug)]
+pub struct BankArgs {
+    #[command(subcommand)]
+    what: BankWhat,
+}
+
+#[derive(Subcommand, Debug)]
+enum BankWhat {
+    /// Geometry, place definition, number of models and their training summaries, as JSON.
+    Info {
+        /// The bank file.
+        bank: PathBuf,
+    },
+    /// Check every weight block's checksum (opening already checks the header and index).
+    Verify {
+        /// The bank file.
+        bank: PathBuf,
+    },
+}
+
+/// Runs the command.
+pub fn run(a: &BankArgs) -> Result<()> {
+    match &a.what {
+        BankWhat::Info { bank } => {
+            let b = Bank::read(bank).with_context(|| format!("opening {}", bank.display()))?;
+            let m = b.meta();
+            let converged = b.entries().iter().filter(|e| e.summary.converged).count();
+            let v = serde_json::json!({
+                "bank": bank,
+                "models": b.entries().len(),
+                "weights_per_model": b.weights_per_model(),
+                "geometry": { "window": [m.geometry[0], m.geometry[1]], "object": [m.geometry[2], m.geometry[3]], "shrink": m.shrink_stride[0], "stride": m.shrink_stride[1] },
+                "channels": m.channels,
+                "lambdas": m.lambdas,
+                "place": m.place,
+                "fallback": m.fallback_summary,
+                "converged_models": converged,
+                "frames": b.entries().iter().map(|e| e.frame).collect::<Vec<_>>(),
+            });
+            println!("{}", serde_json::to_string_pretty(&v)?);
+        }
+        BankWhat::Verify { bank } => {
+            let b = Bank::read(bank).with_context(|| format!("opening {}", bank.display()))?;
+            b.verify()
+                .with_context(|| format!("verifying {}", bank.display()))?;
+            println!(
+                "{}: ok ({} place models + fallback, every block's checksum verified)",
+                bank.display(),
+                b.entries().len()
+            );
+        }
+    }
+    Ok(())
+}
