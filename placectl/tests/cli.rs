@@ -399,3 +399,144 @@ fn bank_info_and_verify_catch_corruption() {
     check(&hdr, "checksum");
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+#[test]
+fn bank_build_resumes_after_a_kill_and_shards_merge_to_the_same_bank() {
+    let d = tmpdir("build");
+    let route = d.join("route");
+    let demo = d.join("demo");
+    let o = placectl(&[
+        "dataset",
+        "synth",
+        "--out",
+        route.to_str().unwrap(),
+        "--frames-per-lap",
+        "60",
+        "--seed",
+        "3",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // A generic model to warm-start from (the demo's, at a tiny scale).
+    let o = placectl(&[
+        "demo",
+        "--out",
+        demo.to_str().unwrap(),
+        "--frames-per-lap",
+        "60",
+        "--rounds",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let generic = demo.join("generic.model");
+    let build = |out: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "bank",
+            "build",
+            "--data",
+            route.to_str().unwrap(),
+            "--n",
+            "3",
+            "--rounds",
+            "2",
+            "--generic",
+            generic.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = placectl(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    // Uninterrupted.
+    let whole = d.join("whole.bank");
+    build(&whole, &[]);
+    let reference = std::fs::read(&whole).unwrap();
+    assert!(
+        placectl(&["bank", "verify", whole.to_str().unwrap()])
+            .status
+            .success()
+    );
+    // Killed midway, then run again: the finished models are kept, the rest built.
+    let killed = d.join("killed.bank");
+    let work = d.join("killed.bank.work");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_placectl"))
+        .args([
+            "bank",
+            "build",
+            "--data",
+            route.to_str().unwrap(),
+            "--n",
+            "3",
+            "--rounds",
+            "2",
+            "--generic",
+            generic.to_str().unwrap(),
+            "--out",
+            killed.to_str().unwrap(),
+        ])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    loop {
+        let done = std::fs::read_dir(&work)
+            .map(|r| {
+                r.filter(|e| {
+                    e.as_ref()
+                        .is_ok_and(|e| e.path().extension().is_some_and(|x| x == "model"))
+                })
+                .count()
+            })
+            .unwrap_or(0);
+        if done >= 5 || t0.elapsed().as_secs() > 60 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let kept = std::fs::read_dir(&work).unwrap().count();
+    assert!(
+        kept >= 5,
+        "the build should have finished some models before the kill"
+    );
+    build(&killed, &[]);
+    assert_eq!(
+        std::fs::read(&killed).unwrap(),
+        reference,
+        "resumed build differs from an uninterrupted one"
+    );
+    // Two shards in their own folders, merged.
+    let s0 = d.join("s0.bank");
+    let s1 = d.join("s1.bank");
+    build(&s0, &["--shard", "0/2"]);
+    build(&s1, &["--shard", "1/2"]);
+    assert!(
+        !s0.exists() && !s1.exists(),
+        "a shard alone must not write a bank"
+    );
+    let merged = d.join("merged.bank");
+    let o = placectl(&[
+        "bank",
+        "merge",
+        "--data",
+        route.to_str().unwrap(),
+        "--generic",
+        generic.to_str().unwrap(),
+        "--place",
+        "time-n3",
+        "--from",
+        d.join("s0.bank.work").to_str().unwrap(),
+        "--from",
+        d.join("s1.bank.work").to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        std::fs::read(&merged).unwrap(),
+        reference,
+        "merged shards differ from a single build"
+    );
+    std::fs::remove_dir_all(&d).unwrap();
+}

@@ -1,5 +1,4 @@
-//! `placectl bank info|verify`: inspect and check a model bank. (Building banks comes with the
-//! bank builder.)
+//! `placectl bank build|merge|info|verify`: build, inspect and check a model bank.
 
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
@@ -15,6 +14,10 @@ pub struct BankArgs {
 
 #[derive(Subcommand, Debug)]
 enum BankWhat {
+    /// Build a bank: one model per map frame, fitted to its place (resumable, shardable).
+    Build(crate::cmd::build::BuildArgs),
+    /// Write the bank from the models of several shards' work folders.
+    Merge(crate::cmd::build::MergeArgs),
     /// Geometry, place definition, number of models and their training summaries, as JSON.
     Info {
         /// The bank file.
@@ -30,6 +33,8 @@ enum BankWhat {
 /// Runs the command.
 pub fn run(a: &BankArgs) -> Result<()> {
     match &a.what {
+        BankWhat::Build(b) => crate::cmd::build::build(b)?,
+        BankWhat::Merge(m) => crate::cmd::build::merge(m)?,
         BankWhat::Info { bank } => {
             let b = Bank::read(bank).with_context(|| format!("opening {}", bank.display()))?;
             let m = b.meta();

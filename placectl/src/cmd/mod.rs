@@ -2,6 +2,7 @@
 
 pub mod bank;
 pub mod bench;
+pub mod build;
 pub mod dataset;
 pub mod demo;
 pub mod detect;

@@ -391,6 +391,9 @@ fn generic(a: &GenericArgs) -> Result<()> {
     Ok(())
 }
 
+/// Boxes `[x, y, w, h]` to crop, per image index.
+pub type NegImageList = Vec<(usize, Vec<[f64; 4]>)>;
+
 /// Positive features cropped from annotated images with the INRIA framing: each box is scaled
 /// so that its height becomes the model's object height, inside a crop 1.5x the window's width
 /// and 1.25x its height (INRIA's 96x160 around 64x128), plus its mirror image. Boxes whose crop

@@ -1,0 +1,343 @@
+//! `placectl bank build` and `bank merge`: one model per map frame of a lap, fitted by hard
+//! negative mining to the frame's place (its N nearest frames of the lap), warm-started from the
+//! generic model, which is also stored as the bank's fallback.
+//!
+//! Work is resumable and shardable: every finished model is written atomically to the work
+//! folder (`<out>.work/frame-<n>.model`) and skipped when the build is run again; `--shard i/k`
+//! builds only the map frames whose position in the lap is `i` modulo `k`, so k machines can
+//! share a lap; `bank merge` (or a build that finds every model present) writes the bank.
+//! Memory is bounded by the frames in flight: one place's images per worker thread.
+
+use crate::cmd::train::{NegImageList, positive_features_of};
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use placed_dataset::{LapSpec, Route, RouteFrame};
+use placed_detector::image::RgbImage;
+use placed_detector::params::PyramidParams;
+use placed_model_bank::ModelFile;
+use placed_model_bank::bank::{BankMeta, PlaceEntry, Pose, TrainingSummary, write_bank};
+use placed_trainer::hnm::{HnmParams, NegImage, train_hnm};
+use placed_trainer::places::{
+    DescriptorParams, PlaceKind, PlaceSize, map_frames_from_paths, try_nearest_frames,
+};
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// Arguments of `placectl bank build`.
+#[derive(Args, Debug)]
+pub struct BuildArgs {
+    /// The route recording.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Lap spec for recordings without route.csv, e.g. `1-397,398-795`.
+    #[arg(long)]
+    pub laps: Option<LapSpec>,
+    /// The mapping lap whose frames get models.
+    #[arg(long, default_value_t = 1)]
+    pub lap: u32,
+    /// Place size: frames per place, or `lap`.
+    #[arg(long, default_value = "10")]
+    pub n: String,
+    /// Place definition: time, gist or mi.
+    #[arg(long, default_value = "time")]
+    pub place: String,
+    /// The generic model: the warm start of every place model and the bank's fallback.
+    #[arg(long)]
+    pub generic: PathBuf,
+    /// Most mining rounds per place model.
+    #[arg(long, default_value_t = 20)]
+    pub rounds: usize,
+    /// Build only the map frames at positions `i` modulo `k` of the lap (`i/k`).
+    #[arg(long)]
+    pub shard: Option<String>,
+    /// Output bank (written once every model of the lap exists in the work folder).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+fn work_dir(out: &Path) -> PathBuf {
+    let mut s = out.as_os_str().to_owned();
+    s.push(".work");
+    PathBuf::from(s)
+}
+
+fn parse_shard(s: Option<&str>) -> Result<(usize, usize)> {
+    let Some(s) = s else { return Ok((0, 1)) };
+    let (i, k) = s
+        .split_once('/')
+        .with_context(|| format!("--shard {s:?} is not i/k"))?;
+    let (i, k): (usize, usize) = (i.trim().parse()?, k.trim().parse()?);
+    anyhow::ensure!(k > 0 && i < k, "--shard {s}: need 0 <= i < k");
+    Ok((i, k))
+}
+
+fn neg_image(route: &Route, f: &RouteFrame) -> Result<NegImage> {
+    let image = RgbImage::open(&f.path)?;
+    let avoid = route
+        .boxes(f.frame)
+        .iter()
+        .map(|b| [b.x as f32, b.y as f32, b.w as f32, b.h as f32])
+        .collect();
+    Ok(NegImage { image, avoid })
+}
+
+/// Builds (this shard of) a bank; writes the bank when the whole lap is done.
+pub fn build(a: &BuildArgs) -> Result<()> {
+    let route = Route::open(&a.data, a.laps.as_ref())
+        .with_context(|| format!("opening {}", a.data.display()))?;
+    let lap = route.frames_of_lap(a.lap);
+    anyhow::ensure!(!lap.is_empty(), "lap {} has no frames", a.lap);
+    let generic = ModelFile::read(&a.generic)
+        .with_context(|| format!("reading the generic model {}", a.generic.display()))?;
+    let g = generic.geometry.clone();
+    let kind = match a.place.as_str() {
+        "time" => PlaceKind::Time,
+        "gist" => PlaceKind::Gist,
+        "mi" => PlaceKind::Mi,
+        other => bail!("unknown --place {other:?} (time, gist, mi)"),
+    };
+    let n = match a.n.as_str() {
+        "lap" => PlaceSize::Lap,
+        s => PlaceSize::N(
+            s.parse()
+                .with_context(|| format!("--n {s:?} is not a number or `lap`"))?,
+        ),
+    };
+    let (shard, shards) = parse_shard(a.shard.as_deref())?;
+    let work = work_dir(&a.out);
+    std::fs::create_dir_all(&work).with_context(|| format!("creating {}", work.display()))?;
+    // Descriptors of the lap (GIST on every frame is the expensive part; only when needed).
+    let times: Vec<f64> = lap.iter().map(|f| f.t).collect();
+    let paths: Vec<PathBuf> = lap.iter().map(|f| f.path.clone()).collect();
+    let dp = match kind {
+        PlaceKind::Time => DescriptorParams {
+            gist: None,
+            mi_size: None,
+            ..DescriptorParams::default()
+        },
+        PlaceKind::Gist => DescriptorParams {
+            mi_size: None,
+            ..DescriptorParams::default()
+        },
+        PlaceKind::Mi => DescriptorParams {
+            gist: None,
+            ..DescriptorParams::default()
+        },
+    };
+    let map = map_frames_from_paths(&times, &paths, &dp)?;
+    // Positives: the people of the mapping lap, cropped with the INRIA framing (and mirrored).
+    let mut pp = PyramidParams::for_model(&g);
+    pp.lambdas = Some(generic.lambdas);
+    let all: Vec<NegImage> = lap
+        .par_iter()
+        .map(|f| neg_image(&route, f))
+        .collect::<Result<_>>()?;
+    let crops: NegImageList = all
+        .iter()
+        .enumerate()
+        .map(|(k, n)| {
+            (
+                k,
+                n.avoid
+                    .iter()
+                    .filter(|b| b[3] >= 60.0)
+                    .map(|b| [b[0] as f64, b[1] as f64, b[2] as f64, b[3] as f64])
+                    .collect::<Vec<_>>(),
+            )
+        })
+        .filter(|(_, b)| !b.is_empty())
+        .collect();
+    let pos = positive_features_of(&all, &crops, &g, &pp)?;
+    let d = generic.weights.len();
+    anyhow::ensure!(
+        !pos.is_empty(),
+        "the mapping lap has no person tall enough to crop as a positive"
+    );
+    let todo: Vec<usize> = (0..lap.len())
+        .filter(|i| {
+            i % shards == shard
+                && !work
+                    .join(format!("frame-{}.model", lap[*i].frame))
+                    .is_file()
+        })
+        .collect();
+    let bar = indicatif::ProgressBar::new(todo.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{prefix} {bar:30} {pos}/{len} models, {per_sec}, eta {eta}",
+        )
+        .unwrap(),
+    );
+    bar.set_prefix("bank");
+    let params = HnmParams {
+        max_rounds: a.rounds,
+        min_height: g.object_h,
+        ..HnmParams::default()
+    };
+    todo.par_iter().try_for_each(|&i| -> Result<()> {
+        let place = try_nearest_frames(kind, &map, i, n)?;
+        let negs: Vec<NegImage> = place
+            .iter()
+            .map(|&j| NegImage {
+                image: all[j].image.clone(),
+                avoid: all[j].avoid.clone(),
+            })
+            .collect();
+        let res = train_hnm(
+            &pos,
+            d,
+            &negs,
+            &g,
+            generic.lambdas,
+            &params,
+            Some((&generic.weights, generic.bias)),
+            &|_| {},
+        )?;
+        let meta = [
+            ("frame".to_string(), lap[i].frame.to_string()),
+            ("rounds".to_string(), (res.rounds.len() - 1).to_string()),
+            ("converged".to_string(), res.converged.to_string()),
+            (
+                "negatives".to_string(),
+                res.rounds.last().map_or(0, |r| r.negatives).to_string(),
+            ),
+        ]
+        .into();
+        let m = ModelFile {
+            geometry: g.clone(),
+            channels: generic.channels,
+            lambdas: generic.lambdas,
+            weights: res.w,
+            bias: res.bias,
+            cascade: Vec::new(),
+            meta,
+        };
+        m.write(&work.join(format!("frame-{}.model", lap[i].frame)))?;
+        bar.inc(1);
+        Ok(())
+    })?;
+    bar.finish_and_clear();
+    let place_name = format!("{}-n{}", a.place, a.n);
+    match merge_lap(&route, a.lap, &work, &generic, &place_name, &a.out)? {
+        Some(k) => eprintln!("bank: {k} place models + fallback -> {}", a.out.display()),
+        None => eprintln!(
+            "bank: shard {shard}/{shards} done; run the other shards, then `placectl bank merge`"
+        ),
+    }
+    Ok(())
+}
+
+/// Writes the bank if every map frame of the lap has its model in `work`; returns how many.
+fn merge_lap(
+    route: &Route,
+    lap_no: u32,
+    work: &Path,
+    generic: &ModelFile,
+    place: &str,
+    out: &Path,
+) -> Result<Option<usize>> {
+    let lap = route.frames_of_lap(lap_no);
+    let mut places = Vec::with_capacity(lap.len());
+    for f in &lap {
+        let p = work.join(format!("frame-{}.model", f.frame));
+        if !p.is_file() {
+            return Ok(None);
+        }
+        let m = ModelFile::read(&p).with_context(|| format!("reading {}", p.display()))?;
+        anyhow::ensure!(
+            m.geometry == generic.geometry && m.weights.len() == generic.weights.len(),
+            "{} does not match the generic model's geometry",
+            p.display()
+        );
+        let get = |k: &str| m.meta.get(k).and_then(|v| v.parse().ok());
+        let summary = TrainingSummary {
+            rounds: get("rounds").unwrap_or(0),
+            converged: m.meta.get("converged").is_some_and(|v| v == "true"),
+            negatives: get("negatives").unwrap_or(0),
+        };
+        let entry = PlaceEntry {
+            frame: f.frame,
+            lap: f.lap,
+            t: f.t,
+            pose: f.pose.map(|p| Pose {
+                x: p.x,
+                y: p.y,
+                yaw: p.yaw,
+            }),
+            appearance: Vec::new(),
+            bias: m.bias,
+            summary,
+            crc: 0,
+        };
+        places.push((entry, m.weights));
+    }
+    let g = &generic.geometry;
+    let meta = BankMeta {
+        geometry: [g.window_w, g.window_h, g.object_w, g.object_h],
+        shrink_stride: [g.shrink as u32, g.stride as u32],
+        channels: generic.channels as u32,
+        lambdas: generic.lambdas,
+        place: place.to_string(),
+        fallback_bias: generic.bias,
+        fallback_summary: TrainingSummary::default(),
+        fallback_crc: 0,
+    };
+    write_bank(out, meta, &generic.weights, &places)?;
+    Ok(Some(places.len()))
+}
+
+/// Arguments of `placectl bank merge`.
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    /// The route recording the shards were built from.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Lap spec for recordings without route.csv.
+    #[arg(long)]
+    pub laps: Option<LapSpec>,
+    /// The mapping lap.
+    #[arg(long, default_value_t = 1)]
+    pub lap: u32,
+    /// The generic model the shards used.
+    #[arg(long)]
+    pub generic: PathBuf,
+    /// Place definition name stored in the bank, e.g. `time-n10`.
+    #[arg(long, default_value = "unknown")]
+    pub place: String,
+    /// Work folders of the shards (default: the output's `.work` folder).
+    #[arg(long = "from")]
+    pub from: Vec<PathBuf>,
+    /// Output bank.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Collects shard work folders into the output's work folder and writes the bank.
+pub fn merge(a: &MergeArgs) -> Result<()> {
+    let route = Route::open(&a.data, a.laps.as_ref())?;
+    let generic = ModelFile::read(&a.generic)?;
+    let work = work_dir(&a.out);
+    std::fs::create_dir_all(&work)?;
+    for dir in &a.from {
+        for e in std::fs::read_dir(dir).with_context(|| format!("listing {}", dir.display()))? {
+            let p = e?.path();
+            if p.extension().is_some_and(|x| x == "model") {
+                let dst = work.join(p.file_name().unwrap());
+                if dst != p {
+                    std::fs::copy(&p, &dst).with_context(|| format!("copying {}", p.display()))?;
+                }
+            }
+        }
+    }
+    match merge_lap(&route, a.lap, &work, &generic, &a.place, &a.out)? {
+        Some(k) => {
+            eprintln!("bank: {k} place models + fallback -> {}", a.out.display());
+            Ok(())
+        }
+        None => bail!(
+            "some map frames of lap {} have no model yet in {}",
+            a.lap,
+            work.display()
+        ),
+    }
+}
