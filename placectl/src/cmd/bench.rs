@@ -35,6 +35,28 @@ pub struct BenchArgs {
 enum BenchWhat {
     /// The detector engine, stage by stage, against the FMA peak, the scalar scorer and OpenCV HOG.
     Detect(DetectBench),
+    /// Bank building speed: models per second for N = 10 and 100, warm vs cold start.
+    Bank(BankBench),
+}
+
+/// Arguments of `placectl bench bank`.
+#[derive(Args, Debug)]
+pub struct BankBench {
+    /// A route recording (default: a built-in synthetic route is rendered).
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Generic model to warm-start from (default: the demo's, trained on the fly).
+    #[arg(long)]
+    generic: Option<PathBuf>,
+    /// Place models built per configuration.
+    #[arg(long, default_value_t = 12)]
+    models: usize,
+    /// Place sizes to time.
+    #[arg(long, value_delimiter = ',', default_value = "10,100")]
+    n: Vec<usize>,
+    /// Mining rounds per model.
+    #[arg(long, default_value_t = 20)]
+    rounds: usize,
 }
 
 /// Arguments of `placectl bench detect`.
@@ -85,6 +107,7 @@ pub struct DetectBench {
 pub fn run(a: &BenchArgs) -> Result<()> {
     match &a.what {
         BenchWhat::Detect(d) => bench_detect(d),
+        BenchWhat::Bank(b) => bench_bank(b),
     }
 }
 
@@ -447,4 +470,81 @@ fn print_report(
             ratio
         );
     }
+}
+
+fn peak_rss_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        })
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+fn bench_bank(a: &BankBench) -> Result<()> {
+    let tmp = std::env::temp_dir().join(format!("placed-bench-bank-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp)?;
+    let data = match &a.data {
+        Some(d) => d.clone(),
+        None => {
+            let d = tmp.join("route");
+            let cfg = placed_dataset::synth::SynthConfig {
+                frames_per_lap: 200,
+                ..Default::default()
+            };
+            placed_dataset::synth::generate(&cfg, &d)?;
+            d
+        }
+    };
+    let generic = match &a.generic {
+        Some(g) => g.clone(),
+        None => {
+            crate::cmd::demo::run_quiet(&tmp.join("demo"), 100, 5, 1)?;
+            tmp.join("demo/generic.model")
+        }
+    };
+    println!(
+        "placectl bench bank: {} models per configuration, up to {} mining rounds, {} threads",
+        a.models,
+        a.rounds,
+        rayon::current_num_threads()
+    );
+    println!();
+    println!("| N | start | models/s | s/model | projected 4,000-frame lap |");
+    println!("|---|---|---|---|---|");
+    for &n in &a.n {
+        for cold in [false, true] {
+            let out = tmp.join(format!("n{n}-{}.bank", if cold { "cold" } else { "warm" }));
+            let args = crate::cmd::build::BuildArgs {
+                data: data.clone(),
+                laps: None,
+                lap: 1,
+                n: n.to_string(),
+                place: "time".into(),
+                generic: generic.clone(),
+                rounds: a.rounds,
+                shard: None,
+                out,
+                limit: Some(a.models),
+                cold,
+            };
+            let t = Instant::now();
+            crate::cmd::build::build(&args)?;
+            let s = t.elapsed().as_secs_f64();
+            let per = s / a.models as f64;
+            println!(
+                "| {n} | {} | {:.2} | {:.2} | {:.1} min |",
+                if cold { "cold" } else { "warm (generic)" },
+                1.0 / per,
+                per,
+                4000.0 * per / 60.0
+            );
+        }
+    }
+    println!();
+    println!("peak RSS {:.0} MiB", peak_rss_mib());
+    let _ = std::fs::remove_dir_all(&tmp);
+    Ok(())
 }

@@ -53,6 +53,12 @@ pub struct BuildArgs {
     /// Output bank (written once every model of the lap exists in the work folder).
     #[arg(long)]
     pub out: PathBuf,
+    /// Build only the first K map frames of the lap (benchmarks; no bank is written).
+    #[arg(long, hide = true)]
+    pub limit: Option<usize>,
+    /// Start each place model cold instead of from the generic model (benchmarks).
+    #[arg(long, hide = true)]
+    pub cold: bool,
 }
 
 fn work_dir(out: &Path) -> PathBuf {
@@ -217,6 +223,9 @@ pub fn build(a: &BuildArgs) -> Result<()> {
         Ok(())
     })?;
     bar.finish_and_clear();
+    if a.limit.is_some() {
+        return Ok(());
+    }
     let place_name = format!("{}-n{}", a.place, a.n);
     match merge_lap(&route, a.lap, &work, &generic, &place_name, &a.out)? {
         Some(k) => eprintln!("bank: {k} place models + fallback -> {}", a.out.display()),

@@ -54,8 +54,30 @@ fn to_csv(rows: &[(u32, Vec<Detection>)]) -> String {
     s
 }
 
-/// Runs the demo.
+/// Runs a small demo into `out` without printing its summary (benchmarks use its model).
+pub fn run_quiet(
+    out: &std::path::Path,
+    frames_per_lap: usize,
+    rounds: usize,
+    seed: u64,
+) -> Result<()> {
+    let a = DemoArgs {
+        out: out.to_path_buf(),
+        frames_per_lap,
+        rounds,
+        seed,
+    };
+    demo(&a).map(|_| ())
+}
+
+/// Runs the demo and prints its summary.
 pub fn run(a: &DemoArgs) -> Result<()> {
+    let summary = demo(a)?;
+    println!("{}", serde_json::to_string_pretty(&summary)?);
+    Ok(())
+}
+
+fn demo(a: &DemoArgs) -> Result<serde_json::Value> {
     let t_all = Instant::now();
     anyhow::ensure!(
         a.frames_per_lap >= 60,
@@ -223,6 +245,5 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         "plots": a.out.join("eval-generic-lap2"),
         "total_seconds": t_all.elapsed().as_secs_f64(),
     });
-    println!("{}", serde_json::to_string_pretty(&summary)?);
-    Ok(())
+    Ok(summary)
 }
