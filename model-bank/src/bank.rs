@@ -172,6 +172,27 @@ pub struct BankMeta {
 }
 
 impl BankMeta {
+    /// Metadata for a bank of models of geometry `g` (the fallback's summary left empty and the
+    /// checksum filled in by the writer).
+    pub fn new(
+        g: &ModelGeometry,
+        channels: u32,
+        lambdas: [f32; 3],
+        place: &str,
+        fallback_bias: f32,
+    ) -> BankMeta {
+        BankMeta {
+            geometry: [g.window_w, g.window_h, g.object_w, g.object_h],
+            shrink_stride: [g.shrink as u32, g.stride as u32],
+            channels,
+            lambdas,
+            place: place.to_string(),
+            fallback_bias,
+            fallback_summary: TrainingSummary::default(),
+            fallback_crc: 0,
+        }
+    }
+
     /// The geometry as the engine's type.
     pub fn model_geometry(&self) -> ModelGeometry {
         let g = self.geometry;

@@ -336,16 +336,7 @@ fn bank_info_and_verify_catch_corruption() {
     let d = tmpdir("bank");
     let g = ModelGeometry::caltech();
     let n = g.cells_w() * g.cells_h() * 10;
-    let meta = BankMeta {
-        geometry: [g.window_w, g.window_h, g.object_w, g.object_h],
-        shrink_stride: [4, 4],
-        channels: 10,
-        lambdas: [0.0, 0.15, 0.15],
-        place: "time-n10".into(),
-        fallback_bias: -1.0,
-        fallback_summary: TrainingSummary::default(),
-        fallback_crc: 0,
-    };
+    let meta = BankMeta::new(&g, 10, [0.0, 0.15, 0.15], "time-n10", -1.0);
     let places: Vec<(PlaceEntry, Vec<f32>)> = (0..4)
         .map(|k| {
             let e = PlaceEntry {

@@ -280,17 +280,13 @@ fn merge_lap(
         };
         places.push((entry, m.weights));
     }
-    let g = &generic.geometry;
-    let meta = BankMeta {
-        geometry: [g.window_w, g.window_h, g.object_w, g.object_h],
-        shrink_stride: [g.shrink as u32, g.stride as u32],
-        channels: generic.channels as u32,
-        lambdas: generic.lambdas,
-        place: place.to_string(),
-        fallback_bias: generic.bias,
-        fallback_summary: TrainingSummary::default(),
-        fallback_crc: 0,
-    };
+    let meta = BankMeta::new(
+        &generic.geometry,
+        generic.channels as u32,
+        generic.lambdas,
+        place,
+        generic.bias,
+    );
     write_bank(out, meta, &generic.weights, &places)?;
     Ok(Some(places.len()))
 }

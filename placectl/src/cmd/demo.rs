@@ -41,19 +41,6 @@ pub struct DemoArgs {
     seed: u64,
 }
 
-fn to_csv(rows: &[(u32, Vec<Detection>)]) -> String {
-    let mut s = String::from("frame,x,y,w,h,score\n");
-    for (f, dets) in rows {
-        for d in dets {
-            s.push_str(&format!(
-                "{f},{:.2},{:.2},{:.2},{:.2},{:.5}\n",
-                d.x, d.y, d.w, d.h, d.score
-            ));
-        }
-    }
-    s
-}
-
 /// Runs a small demo into `out` without printing its summary (benchmarks use its model).
 pub fn run_quiet(
     out: &std::path::Path,
@@ -213,9 +200,12 @@ fn demo(a: &DemoArgs) -> Result<serde_json::Value> {
     let detect_s = t.elapsed().as_secs_f64();
     let mut ms: Vec<f64> = rows.iter().map(|r| r.2).collect();
     ms.sort_by(f64::total_cmp);
-    let dets: Vec<(u32, Vec<Detection>)> = rows.into_iter().map(|(f, d, _)| (f, d)).collect();
+    let dets: Vec<(u64, Vec<Detection>)> = rows
+        .into_iter()
+        .map(|(f, d, _)| (u64::from(f), d))
+        .collect();
     let dets_path = a.out.join("dets-generic-lap2.csv");
-    placed_model_bank::atomic::write_atomic(&dets_path, to_csv(&dets).as_bytes())?;
+    crate::cmd::detect::write_dets(&dets_path, &dets)?;
     let (first, last) = (
         lap2.first().map_or(0, |f| f.frame),
         lap2.last().map_or(0, |f| f.frame),
