@@ -1,0 +1,39 @@
+//! The wire contract of `placed`, shared by the daemon, the camera driver, the localiser and
+//! every client.
+//!
+//! Owns: service names ([`ServiceNames`]), the plain-data `#[repr(C)]` payloads ([`wire`]:
+//! frames, localisation events, detections, stats, each with a version, sequence numbers and
+//! CLOCK_MONOTONIC timestamps), and typed publishers/subscribers over iceoryx2 0.10 with
+//! blocking and polling receive ([`ports`]). The same structs are described for C/C++ in
+//! `include/placed.h` and for Python in `python/placed_client.py`; a test checks that the
+//! layouts agree byte for byte.
+//!
+//! Does not own: detection, models, or the daemon's policies (dropping, model choice).
+
+pub mod names;
+pub mod ports;
+pub mod wire;
+
+pub use names::{NameError, ServiceNames};
+pub use ports::{
+    ClientError, FramePublisher, FrameSubscriber, Ipc, Publisher, Received, ReceivedFrame,
+    Subscriber, Transport, limits,
+};
+pub use wire::{
+    DetBox, Detections, FrameError, FrameHeader, Localisation, MAX_BOXES, NO_ID, PixelFormat,
+    Stats, WIRE_VERSION, flags, loc_state, status,
+};
+
+/// CLOCK_MONOTONIC now, in nanoseconds: the clock of every timestamp on the wire (the same in
+/// every process on the machine, unlike `Instant`'s opaque values).
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec; CLOCK_MONOTONIC always exists on Linux.
+    unsafe {
+        libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
+    }
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
