@@ -346,6 +346,11 @@ impl<T: Debug + ZeroCopySend + 'static> Debug for Subscriber<T> {
 pub type Received<T> = Sample<Ipc, T, ()>;
 
 impl<T: Debug + ZeroCopySend + 'static> Subscriber<T> {
+    /// True when a sample is waiting (cheap; does not take it).
+    pub fn has_samples(&self) -> bool {
+        self.subscriber.has_samples().unwrap_or(false)
+    }
+
     /// The next sample if one is waiting (polling; never blocks).
     pub fn try_receive(&self) -> Result<Option<Received<T>>, ClientError> {
         self.subscriber.receive().map_err(err("receiving"))
@@ -445,6 +450,11 @@ impl Debug for FrameSubscriber {
 }
 
 impl FrameSubscriber {
+    /// True when a frame is waiting (cheap; does not take it).
+    pub fn has_samples(&self) -> bool {
+        self.subscriber.has_samples().unwrap_or(false)
+    }
+
     /// The next frame if one is waiting.
     pub fn try_receive(&self) -> Result<Option<ReceivedFrame>, ClientError> {
         self.subscriber.receive().map_err(err("receiving a frame"))

@@ -1,0 +1,22 @@
+//! `placed`, the daemon: scores each camera frame with the model of the place the robot is at
+//! and publishes the boxes over iceoryx2 shared memory.
+//!
+//! Owns: the TOML configuration ([`config`]), the hot path without transport ([`engine`]: the
+//! event queue, model resolution by frame id or pose ([`localise`]), the LRU of packed models
+//! ([`lru`]) with prefetching, fallback, counters and latency histograms), the service loop
+//! ([`service`]: WaitSet or busy-poll, newest-frame-first, stats) and thread placement
+//! ([`runtime`]).
+//!
+//! Does not own: the wire types (`placed-client`), detection (`placed-detector`), the bank file
+//! (`placed-model-bank`).
+
+pub mod config;
+pub mod engine;
+pub mod localise;
+pub mod lru;
+pub mod runtime;
+pub mod service;
+
+pub use config::Config;
+pub use engine::{Counters, Engine, EngineError};
+pub use service::{Daemon, DaemonError};
