@@ -27,10 +27,19 @@ pub struct ClientError {
     pub detail: String,
 }
 
-fn err<E: Debug>(what: impl Into<String>) -> impl FnOnce(E) -> ClientError {
-    let what = what.into();
+/// Maps an iceoryx2 error; allocates only when there is an error (the hot path's receive and
+/// send calls go through this).
+fn err<E: Debug>(what: &'static str) -> impl FnOnce(E) -> ClientError {
     move |e| ClientError {
-        what,
+        what: what.to_string(),
+        detail: format!("{e:?}"),
+    }
+}
+
+/// As [`err`], with a description built only when there is an error.
+fn err_with<E: Debug>(what: impl FnOnce() -> String) -> impl FnOnce(E) -> ClientError {
+    move |e| ClientError {
+        what: what(),
         detail: format!("{e:?}"),
     }
 }
@@ -69,7 +78,7 @@ impl Transport {
     /// A node named `name`. SIGTERM and SIGINT are caught: [`Transport::wait`] and WaitSets
     /// report them instead of the process dying mid-sample.
     pub fn new(name: &str) -> Result<Transport, ClientError> {
-        let node_name = NodeName::new(name).map_err(err(format!("node name {name:?}")))?;
+        let node_name = NodeName::new(name).map_err(err_with(|| format!("node name {name:?}")))?;
         let node = NodeBuilder::new()
             .name(&node_name)
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
@@ -89,7 +98,7 @@ impl Transport {
     }
 
     fn service_name(name: &str) -> Result<ServiceName, ClientError> {
-        ServiceName::new(name).map_err(err(format!("service name {name:?}")))
+        ServiceName::new(name).map_err(err_with(|| format!("service name {name:?}")))
     }
 
     fn event(&self, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, ClientError> {
@@ -100,7 +109,7 @@ impl Transport {
             .max_listeners(limits::MAX_SUBSCRIBERS)
             .max_notifiers(limits::MAX_PUBLISHERS * 2)
             .open_or_create()
-            .map_err(err(format!("opening event service {name:?}")))
+            .map_err(err_with(|| format!("opening event service {name:?}")))
     }
 
     fn fixed<T: Debug + ZeroCopySend + 'static>(
@@ -120,7 +129,7 @@ impl Transport {
             .history_size(history)
             .enable_safe_overflow(true)
             .open_or_create()
-            .map_err(err(format!("opening service {name:?}")))
+            .map_err(err_with(|| format!("opening service {name:?}")))
     }
 
     fn frame_service(
@@ -142,7 +151,7 @@ impl Transport {
             .history_size(0)
             .enable_safe_overflow(true)
             .open_or_create()
-            .map_err(err(format!("opening service {name:?}")))
+            .map_err(err_with(|| format!("opening service {name:?}")))
     }
 
     /// A publisher of fixed-size `T` on `name` (plus its notifier).
@@ -156,12 +165,12 @@ impl Transport {
         let publisher = svc
             .publisher_builder()
             .create()
-            .map_err(err(format!("creating a publisher on {name:?}")))?;
+            .map_err(err_with(|| format!("creating a publisher on {name:?}")))?;
         let notifier = self
             .event(name)?
             .notifier_builder()
             .create()
-            .map_err(err(format!("creating a notifier on {name:?}")))?;
+            .map_err(err_with(|| format!("creating a notifier on {name:?}")))?;
         let _ = publisher.update_connections();
         Ok(Publisher {
             publisher,
@@ -181,12 +190,12 @@ impl Transport {
             .subscriber_builder()
             .buffer_size(buffer)
             .create()
-            .map_err(err(format!("creating a subscriber on {name:?}")))?;
+            .map_err(err_with(|| format!("creating a subscriber on {name:?}")))?;
         let listener = self
             .event(name)?
             .listener_builder()
             .create()
-            .map_err(err(format!("creating a listener on {name:?}")))?;
+            .map_err(err_with(|| format!("creating a listener on {name:?}")))?;
         Ok(Subscriber {
             subscriber,
             listener,
@@ -409,7 +418,7 @@ impl FramePublisher {
         let mut sample = self
             .publisher
             .loan_slice_uninit(len)
-            .map_err(err(format!("loaning a {len}-byte frame")))?;
+            .map_err(err_with(|| format!("loaning a {len}-byte frame")))?;
         *sample.user_header_mut() = *header;
         fill(sample.payload_mut());
         // SAFETY: `fill` is documented to initialise every byte.

@@ -388,12 +388,6 @@ impl Engine {
         out: &mut Detections,
     ) {
         self.counters.frames_in += 1;
-        if let Some(last) = self.last_sequence {
-            if hdr.sequence > last {
-                self.counters.frames_dropped += hdr.sequence - last - 1;
-            }
-        }
-        self.last_sequence = Some(hdr.sequence);
         out.version = WIRE_VERSION;
         out.frame_sequence = hdr.sequence;
         out.frame_timestamp_ns = hdr.timestamp_ns;
@@ -500,10 +494,22 @@ impl Engine {
             .saturating_record(published_ns.saturating_sub(frame_ts_ns).max(1));
     }
 
-    /// Counts frames skipped unscored because a newer one was waiting (their sequence numbers
-    /// are then accounted as dropped when the newer one is processed; this only counts intake).
-    pub fn count_skipped(&mut self, n: u64) {
-        self.counters.frames_in += n;
+    /// Notes the sequence number of every frame taken from shared memory (scored or not):
+    /// a gap means frames lost before the daemon (the driver's queue overflowed), counted as
+    /// dropped. A smaller number means the driver restarted: a new stream, no gap.
+    pub fn note_sequence(&mut self, sequence: u64) {
+        if let Some(last) = self.last_sequence {
+            if sequence > last {
+                self.counters.frames_dropped += sequence - last - 1;
+            }
+        }
+        self.last_sequence = Some(sequence);
+    }
+
+    /// Counts a frame skipped unscored because a newer one was waiting.
+    pub fn count_skipped(&mut self) {
+        self.counters.frames_in += 1;
+        self.counters.frames_dropped += 1;
     }
 
     /// Loads one model the robot is about to need (the newest queued event's place, then the

@@ -80,6 +80,11 @@ impl Daemon {
         Ok(d)
     }
 
+    /// Stats messages published so far.
+    pub fn stats_published(&self) -> u64 {
+        self.stats_seq
+    }
+
     /// The engine (counters, for tests and the final report).
     pub fn engine(&self) -> &Engine {
         &self.engine
@@ -102,17 +107,16 @@ impl Daemon {
             self.engine.on_localisation(&ev);
         }
         let mut newest = None;
-        let mut skipped = 0u64;
         while let Some(f) = self.frames.try_receive()? {
+            self.engine.note_sequence(f.user_header().sequence);
             if newest.replace(f).is_some() {
-                skipped += 1;
+                self.engine.count_skipped();
             }
         }
         // Events that arrived while we drained frames may belong before the newest frame.
         while let Some(ev) = self.loc.try_receive()? {
             self.engine.on_localisation(&ev);
         }
-        self.engine.count_skipped(skipped);
         let did = if let Some(f) = newest {
             let received = placed_client::monotonic_ns();
             let hdr = *f.user_header();

@@ -16,8 +16,14 @@ use std::path::{Path, PathBuf};
 #[derive(Args, Debug)]
 pub struct DetectArgs {
     /// Model file (`.model`).
+    #[arg(long, required_unless_present = "bank", conflicts_with = "bank")]
+    pub model: Option<PathBuf>,
+    /// Take the model from a bank instead (with `--place`): exactly what the daemon scores with.
+    #[arg(long, requires = "place")]
+    pub bank: Option<PathBuf>,
+    /// With `--bank`: the map frame whose place model to use, or `fallback`.
     #[arg(long)]
-    pub model: PathBuf,
+    pub place: Option<String>,
     /// An image file or a directory of PNG/JPEG images.
     #[arg(long)]
     pub images: PathBuf,
@@ -66,6 +72,33 @@ pub fn load_model(path: &Path) -> Result<Model> {
     Ok(m.to_model()?)
 }
 
+/// The model of map frame `place` (or the fallback, `place = "fallback"`) in a bank, as the
+/// daemon loads it.
+pub fn load_bank_model(bank: &Path, place: &str) -> Result<Model> {
+    let b = placed_model_bank::Bank::read(bank)
+        .with_context(|| format!("reading bank {}", bank.display()))?;
+    let meta = b.meta();
+    let packed = if place == "fallback" {
+        b.fallback_packed()?
+    } else {
+        let f: u32 = place
+            .parse()
+            .with_context(|| format!("--place {place:?}: a map frame number or `fallback`"))?;
+        let i = b
+            .entries()
+            .iter()
+            .position(|e| e.frame == f)
+            .with_context(|| format!("the bank has no place model for map frame {f}"))?;
+        b.packed(i)?
+    };
+    Ok(Model {
+        geometry: meta.model_geometry(),
+        lambdas: meta.lambdas,
+        packed,
+        cascade: None,
+    })
+}
+
 /// Writes detections as CSV.
 pub fn write_dets(path: &Path, rows: &[(u64, Vec<Detection>)]) -> Result<()> {
     let mut s = String::from("frame,x,y,w,h,score\n");
@@ -83,7 +116,11 @@ pub fn write_dets(path: &Path, rows: &[(u64, Vec<Detection>)]) -> Result<()> {
 
 /// Runs the command.
 pub fn run(a: &DetectArgs) -> Result<()> {
-    let model = load_model(&a.model)?;
+    let model = match (&a.model, &a.bank, &a.place) {
+        (Some(m), _, _) => load_model(m)?,
+        (None, Some(b), Some(p)) => load_bank_model(b, p)?,
+        _ => anyhow::bail!("give --model, or --bank with --place"),
+    };
     let cfg = DetectorConfig {
         threshold: a.threshold,
         nms_overlap: a.nms,

@@ -1,0 +1,168 @@
+//! Shared fixtures: a bank of random models with poses on a line, frames of noise, and a
+//! daemon on its own namespace, all in this process (real iceoryx2 services).
+
+#![allow(dead_code)]
+
+use placed_client::{FrameHeader, PixelFormat, ServiceNames, Transport};
+use placed_daemon::{Config, Daemon};
+use placed_detector::detect::{Detector, DetectorConfig, Model};
+use placed_detector::image::RgbView;
+use placed_detector::params::ModelGeometry;
+use placed_model_bank::bank::{BankMeta, Pose, PlaceEntry, TrainingSummary, write_bank};
+use std::path::{Path, PathBuf};
+
+pub const W: u32 = 160;
+pub const H: u32 = 128;
+pub const PLACES: u32 = 12;
+
+pub struct Rng(pub u64);
+impl Rng {
+    pub fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+        z ^ (z >> 31)
+    }
+    pub fn f32(&mut self) -> f32 {
+        (self.next() >> 40) as f32 / (1u64 << 24) as f32
+    }
+}
+
+/// Map frames are 100, 101, ... at poses x = 0, 2, 4, ... metres.
+pub fn map_frame(i: u32) -> u64 {
+    100 + i as u64
+}
+
+pub fn make_bank(dir: &Path) -> PathBuf {
+    let g = ModelGeometry::caltech();
+    let n = g.cells_w() * g.cells_h() * 10;
+    let meta = BankMeta::new(&g, 10, [0.0, 0.11, 0.11], "time-n10", -0.5);
+    let mut r = Rng(7);
+    let weights = |r: &mut Rng| -> Vec<f32> { (0..n).map(|_| r.f32() * 0.2 - 0.1).collect() };
+    let places: Vec<(PlaceEntry, Vec<f32>)> = (0..PLACES)
+        .map(|k| {
+            (
+                PlaceEntry {
+                    frame: map_frame(k) as u32,
+                    lap: 1,
+                    t: k as f64,
+                    pose: Some(Pose {
+                        x: 2.0 * k as f64,
+                        y: 0.0,
+                        yaw: 0.0,
+                    }),
+                    appearance: vec![],
+                    bias: 0.1 * k as f32,
+                    summary: TrainingSummary::default(),
+                    crc: 0,
+                },
+                weights(&mut r),
+            )
+        })
+        .collect();
+    let fb = weights(&mut r);
+    let path = dir.join("test.bank");
+    write_bank(&path, meta, &fb, &places).unwrap();
+    path
+}
+
+pub fn config(bank: &Path, ns: &str, extra: &str) -> Config {
+    let text = format!(
+        "[service]\nnamespace = \"{ns}\"\ncamera = \"cam0\"\n[bank]\npath = \"{}\"\n[detector]\nmax_width = {W}\nmax_height = {H}\nmin_height = 50\n{extra}",
+        bank.display()
+    );
+    Config::parse(&text, "test").unwrap()
+}
+
+pub fn noise_frame(seed: u64) -> Vec<u8> {
+    let mut r = Rng(seed);
+    (0..W * H * 3).map(|_| (r.next() >> 56) as u8).collect()
+}
+
+pub struct Rig {
+    pub dir: tempfile::TempDir,
+    pub bank: PathBuf,
+    pub names: ServiceNames,
+    pub daemon: Daemon,
+    pub tr: Transport,
+    pub frames: placed_client::FramePublisher,
+    pub loc: placed_client::Publisher<placed_client::Localisation>,
+    pub dets: placed_client::Subscriber<placed_client::Detections>,
+}
+
+pub fn rig(tag: &str, extra: &str) -> Rig {
+    let dir = tempfile::tempdir().unwrap();
+    let bank = make_bank(dir.path());
+    let ns = format!("placed-dtest-{}-{tag}", std::process::id());
+    let cfg = config(&bank, &ns, extra);
+    let daemon = Daemon::new(&cfg).unwrap();
+    let names = ServiceNames::new(&ns, "cam0").unwrap();
+    let tr = Transport::new("test-peer").unwrap();
+    let frames = tr.frame_publisher(&names, (W * H * 3) as usize).unwrap();
+    let loc = tr.localisation_publisher(&names).unwrap();
+    let dets = tr.detections_subscriber(&names).unwrap();
+    Rig {
+        dir,
+        bank,
+        names,
+        daemon,
+        tr,
+        frames,
+        loc,
+        dets,
+    }
+}
+
+impl Rig {
+    pub fn send_frame(&self, seq: u64, pixels: &[u8]) -> FrameHeader {
+        let mut h = FrameHeader::new(PixelFormat::Rgb8, W, H, seq);
+        h.frame_id = 1000 + seq;
+        self.frames.send(&h, pixels).unwrap();
+        h
+    }
+
+    /// Runs the daemon until it publishes one result and returns it.
+    pub fn result(&mut self) -> placed_client::Detections {
+        for _ in 0..10_000 {
+            self.daemon.poll_once().unwrap();
+            if let Some(d) = self.dets.try_receive().unwrap() {
+                return *d;
+            }
+        }
+        panic!("no result");
+    }
+}
+
+/// Offline detection of `pixels` with bank block `block` (0 = fallback): what `placectl detect
+/// --bank` computes.
+pub fn offline(bank: &Path, block: u32, pixels: &[u8]) -> Vec<(f32, f32, f32, f32, f32)> {
+    let b = placed_model_bank::Bank::read(bank).unwrap();
+    let packed = if block == 0 {
+        b.fallback_packed().unwrap()
+    } else {
+        b.packed(block as usize - 1).unwrap()
+    };
+    let model = Model {
+        geometry: b.meta().model_geometry(),
+        lambdas: b.meta().lambdas,
+        packed,
+        cascade: None,
+    };
+    let cfg = DetectorConfig {
+        min_height: 50.0,
+        ..DetectorConfig::default()
+    };
+    let mut det = Detector::new();
+    let mut out = vec![];
+    let v = RgbView::new(pixels, W as usize, H as usize, W as usize * 3).unwrap();
+    det.detect(&v, &model, &cfg, &mut out).unwrap();
+    out.iter()
+        .take(placed_client::MAX_BOXES)
+        .map(|d| (d.x, d.y, d.w, d.h, d.score))
+        .collect()
+}
+
+pub fn boxes(d: &placed_client::Detections) -> Vec<(f32, f32, f32, f32, f32)> {
+    d.boxes().iter().map(|b| (b.x, b.y, b.w, b.h, b.score)).collect()
+}

@@ -1,0 +1,210 @@
+//! The daemon's documented behaviour, through real iceoryx2 services in one process: model
+//! swaps without tearing, fallback before the first event, lost, unknown places, out-of-order
+//! and malformed events, malformed frames, BGR frames, dropping stale frames.
+
+mod common;
+use common::*;
+use placed_client::{FrameHeader, Localisation, NO_ID, PixelFormat, flags, monotonic_ns, status};
+
+#[test]
+fn every_result_names_one_model_and_matches_it_under_a_storm_of_swaps() {
+    let mut rig = rig("swap", "[models]\nlru_models = 4\nprefetch_ahead = 2\n");
+    let frames: Vec<Vec<u8>> = (0..3).map(noise_frame).collect();
+    // Offline results per (frame, block).
+    let want: Vec<Vec<_>> = (0..3)
+        .map(|f| (0..=PLACES).map(|b| offline(&rig.bank, b, &frames[f])).collect())
+        .collect();
+    let mut r = Rng(99);
+    let mut seq_ev = 0;
+    let mut last_named = None;
+    for seq in 0..60u64 {
+        // 0..5 events before each frame, at random places (some not in the bank).
+        for _ in 0..(r.next() % 6) {
+            let k = (r.next() % (PLACES as u64 + 2)) as u32;
+            let mf = if k < PLACES { map_frame(k) } else { 5000 + k as u64 };
+            rig.loc
+                .send(&Localisation::at_frame(mf, seq_ev, monotonic_ns()))
+                .unwrap();
+            last_named = Some((mf, seq_ev));
+            seq_ev += 1;
+        }
+        let f = (seq % 3) as usize;
+        rig.send_frame(seq, &frames[f]);
+        let d = rig.result();
+        assert_eq!(d.frame_sequence, seq);
+        assert_eq!(d.status, status::OK);
+        let block = d.model_index;
+        // The model is the one the latest event before the frame named.
+        match last_named {
+            None => {
+                assert_eq!(block, 0);
+                assert_ne!(d.flags & flags::NO_EVENT, 0);
+            }
+            Some((mf, s)) => {
+                assert_eq!(d.localisation_sequence, s);
+                if mf >= 5000 {
+                    assert_eq!(block, 0);
+                    assert_ne!(d.flags & flags::UNKNOWN_PLACE, 0);
+                    assert_eq!(d.model_frame, NO_ID);
+                } else {
+                    assert_eq!(d.model_frame, mf);
+                    assert_eq!(block as u64, mf - 99);
+                }
+            }
+        }
+        // ... and its boxes are exactly that model's, offline.
+        assert_eq!(boxes(&d), want[f][block as usize], "frame {seq} block {block}");
+    }
+    let c = rig.daemon.engine().counters();
+    assert!(c.model_swaps > 20, "{c:?}");
+    assert!(c.model_misses > 0 && c.model_hits > 0, "{c:?}");
+    assert_eq!(c.frames_out, 60);
+}
+
+#[test]
+fn fallback_lost_unknown_pose_and_out_of_order() {
+    let mut rig = rig("fallback", "");
+    let px = noise_frame(5);
+    let fb = offline(&rig.bank, 0, &px);
+    // Before any event: fallback.
+    rig.send_frame(0, &px);
+    let d = rig.result();
+    assert_eq!(d.model_index, 0);
+    assert_eq!(d.flags, flags::FALLBACK | flags::NO_EVENT);
+    assert_eq!(d.localisation_sequence, NO_ID);
+    assert_eq!(boxes(&d), fb);
+    // A pose near map frame 3 (x = 6 m).
+    rig.loc
+        .send(&Localisation::at_pose(6.4, 0.3, 0.0, 1, monotonic_ns()))
+        .unwrap();
+    rig.send_frame(1, &px);
+    let d = rig.result();
+    assert_eq!((d.model_frame, d.flags & flags::FALLBACK), (map_frame(3), 0));
+    assert_eq!(boxes(&d), offline(&rig.bank, 4, &px));
+    // Far from every map frame: unknown place, fallback.
+    rig.loc
+        .send(&Localisation::at_pose(500.0, 0.0, 0.0, 2, monotonic_ns()))
+        .unwrap();
+    rig.send_frame(2, &px);
+    let d = rig.result();
+    assert_eq!(d.flags & (flags::FALLBACK | flags::UNKNOWN_PLACE), flags::FALLBACK | flags::UNKNOWN_PLACE);
+    assert_eq!(boxes(&d), fb);
+    // Lost.
+    rig.loc.send(&Localisation::lost(3, monotonic_ns())).unwrap();
+    rig.send_frame(3, &px);
+    let d = rig.result();
+    assert_eq!(d.flags & (flags::FALLBACK | flags::LOST), flags::FALLBACK | flags::LOST);
+    assert_eq!(d.localisation_sequence, 3);
+    // Back on the map, then an event older than that one: ignored.
+    let t = monotonic_ns();
+    rig.loc.send(&Localisation::at_frame(map_frame(5), 4, t)).unwrap();
+    rig.loc
+        .send(&Localisation::at_frame(map_frame(7), 5, t - 1_000_000))
+        .unwrap();
+    rig.send_frame(4, &px);
+    let d = rig.result();
+    assert_eq!(d.model_frame, map_frame(5));
+    assert_eq!(d.localisation_sequence, 4);
+    // Malformed events: wrong version, unknown state, neither frame nor pose.
+    let mut bad = Localisation::at_frame(map_frame(1), 6, monotonic_ns());
+    bad.version = 9;
+    rig.loc.send(&bad).unwrap();
+    let mut bad = Localisation::at_frame(map_frame(1), 7, monotonic_ns());
+    bad.state = 17;
+    rig.loc.send(&bad).unwrap();
+    let mut bad = Localisation::at_frame(NO_ID, 8, monotonic_ns());
+    bad.has_pose = 0;
+    rig.loc.send(&bad).unwrap();
+    rig.send_frame(5, &px);
+    let d = rig.result();
+    assert_eq!(d.model_frame, map_frame(5));
+    let c = *rig.daemon.engine().counters();
+    assert_eq!(c.loc_out_of_order, 1);
+    assert_eq!(c.loc_rejected, 3);
+    assert_eq!(c.loc_unknown, 1);
+    assert_eq!(c.loc_lost, 1);
+    assert_eq!(c.fallback_frames, 3);
+}
+
+#[test]
+fn an_event_stamped_after_a_frame_waits_for_a_later_frame() {
+    let mut rig = rig("future", "");
+    let px = noise_frame(6);
+    let h = FrameHeader::new(PixelFormat::Rgb8, W, H, 0);
+    // The event is stamped 1 s after the frame was captured: it must not apply to it.
+    rig.loc
+        .send(&Localisation::at_frame(map_frame(2), 0, h.timestamp_ns + 1_000_000_000))
+        .unwrap();
+    rig.frames.send(&h, &px).unwrap();
+    let d = rig.result();
+    assert_eq!(d.model_index, 0);
+    let mut h2 = h;
+    h2.sequence = 1;
+    h2.timestamp_ns += 2_000_000_000;
+    rig.frames.send(&h2, &px).unwrap();
+    let d = rig.result();
+    assert_eq!(d.model_frame, map_frame(2));
+}
+
+#[test]
+fn malformed_frames_get_a_rejected_result_and_bgr_frames_match_rgb() {
+    let mut rig = rig("frames", "");
+    let px = noise_frame(8);
+    // Truncated payload.
+    let h = FrameHeader::new(PixelFormat::Rgb8, W, H, 0);
+    rig.frames.send(&h, &px[..px.len() - 1]).unwrap();
+    assert_eq!(rig.result().status, status::REJECTED);
+    // Too large for the configured maximum.
+    let h = FrameHeader::new(PixelFormat::Rgb8, W * 2, H / 2, 1);
+    rig.frames.send(&h, &px).unwrap();
+    assert_eq!(rig.result().status, status::REJECTED);
+    // Unknown pixel format, wrong version.
+    let mut h = FrameHeader::new(PixelFormat::Rgb8, W, H, 2);
+    h.pixel_format = 77;
+    rig.frames.send(&h, &px).unwrap();
+    assert_eq!(rig.result().status, status::REJECTED);
+    let mut h = FrameHeader::new(PixelFormat::Rgb8, W, H, 3);
+    h.version = 0;
+    rig.frames.send(&h, &px).unwrap();
+    assert_eq!(rig.result().status, status::REJECTED);
+    // BGR, with a padded stride.
+    let stride = W as usize * 3 + 16;
+    let mut bgr = vec![0u8; stride * H as usize];
+    for y in 0..H as usize {
+        for x in 0..W as usize {
+            let s = (y * W as usize + x) * 3;
+            let d = y * stride + x * 3;
+            bgr[d] = px[s + 2];
+            bgr[d + 1] = px[s + 1];
+            bgr[d + 2] = px[s];
+        }
+    }
+    let mut h = FrameHeader::new(PixelFormat::Bgr8, W, H, 4);
+    h.stride = stride as u32;
+    rig.frames.send(&h, &bgr).unwrap();
+    let d = rig.result();
+    assert_eq!(d.status, status::OK);
+    assert_eq!(boxes(&d), offline(&rig.bank, 0, &px));
+    assert_eq!(rig.daemon.engine().counters().frames_rejected, 4);
+}
+
+#[test]
+fn when_behind_it_scores_the_newest_frame_and_counts_the_rest() {
+    let mut rig = rig("stale", "");
+    let px = noise_frame(9);
+    for s in 0..3 {
+        rig.send_frame(s, &px);
+    }
+    let d = rig.result();
+    assert_eq!(d.frame_sequence, 2);
+    assert_eq!(d.frames_dropped, 2);
+    rig.send_frame(3, &px);
+    let d = rig.result();
+    assert_eq!(d.frame_sequence, 3);
+    // A gap in the driver's sequence (frames lost before the daemon) counts too.
+    rig.send_frame(10, &px);
+    let d = rig.result();
+    assert_eq!(d.frames_dropped, 8);
+    let c = rig.daemon.engine().counters();
+    assert_eq!((c.frames_in, c.frames_out), (5, 3));
+}
