@@ -1,0 +1,153 @@
+//! Helpers for the end-to-end tests in `tests/`: finding (or building) the `placed` and
+//! `placectl` binaries, running processes with a deadline, reading detection CSVs.
+//!
+//! Owns nothing of the product; it only drives it from outside, as a user would.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// The workspace's target profile directory (where `placed` and `placectl` are built).
+pub fn bin_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    // target/<profile>/deps/<test> -> target/<profile>
+    exe.parent().and_then(Path::parent).expect("target dir").to_path_buf()
+}
+
+/// Path of workspace binary `name`, building the binaries once if this test run did not.
+pub fn bin(name: &str) -> PathBuf {
+    let dir = bin_dir();
+    let p = dir.join(name);
+    if !p.is_file() {
+        static BUILD: std::sync::Once = std::sync::Once::new();
+        BUILD.call_once(|| {
+            let target = dir.parent().expect("target root");
+            let release = dir.file_name().is_some_and(|n| n == "release");
+            let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+            c.args(["build", "--bins", "-p", "placed-daemon", "-p", "placectl", "--target-dir"])
+                .arg(target)
+                .current_dir(env!("CARGO_MANIFEST_DIR"));
+            if release {
+                c.arg("--release");
+            }
+            let s = c.status().expect("cargo to build the binaries");
+            assert!(s.success(), "building placed and placectl failed");
+        });
+    }
+    assert!(p.is_file(), "{} not found", p.display());
+    p
+}
+
+/// Runs a command to completion; panics with its stderr if it fails.
+pub fn run_ok(cmd: &mut Command) -> Output {
+    let o = cmd.output().expect("spawn");
+    assert!(
+        o.status.success(),
+        "{:?} failed ({}):\n{}",
+        cmd,
+        o.status,
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+/// A child process killed when dropped (a failing test leaves no daemon behind).
+pub struct Proc {
+    /// The process.
+    pub child: Child,
+    /// What it is, for messages.
+    pub name: String,
+}
+
+impl Proc {
+    /// Spawns `cmd` with stdout/stderr to files `<log>.out`/`<log>.err`.
+    pub fn spawn(name: &str, cmd: &mut Command, log: &Path) -> Proc {
+        let out = std::fs::File::create(log.with_extension("out")).unwrap();
+        let err = std::fs::File::create(log.with_extension("err")).unwrap();
+        let child = cmd
+            .stdout(Stdio::from(out))
+            .stderr(Stdio::from(err))
+            .spawn()
+            .unwrap_or_else(|e| panic!("spawning {name}: {e}"));
+        Proc {
+            child,
+            name: name.into(),
+        }
+    }
+
+    /// Sends a signal.
+    pub fn signal(&self, sig: i32) {
+        // SAFETY: plain syscall on our own child's pid.
+        unsafe {
+            libc::kill(self.child.id() as i32, sig);
+        }
+    }
+
+    /// Waits up to `d` for exit; the exit status, or None on timeout.
+    pub fn wait_for(&mut self, d: Duration) -> Option<std::process::ExitStatus> {
+        let t = Instant::now();
+        while t.elapsed() < d {
+            if let Some(s) = self.child.try_wait().unwrap() {
+                return Some(s);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        None
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if self.child.try_wait().ok().flatten().is_none() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// One detection row.
+pub type Row = (f64, f64, f64, f64, f64);
+
+/// Reads `frame,x,y,w,h,score` CSV into frame -> rows (in file order).
+pub fn read_dets(path: &Path) -> BTreeMap<u64, Vec<Row>> {
+    let text = std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
+    let mut m: BTreeMap<u64, Vec<Row>> = BTreeMap::new();
+    for line in text.lines().skip(1).filter(|l| !l.is_empty()) {
+        let v: Vec<&str> = line.split(',').collect();
+        assert_eq!(v.len(), 6, "bad row {line:?} in {}", path.display());
+        let f = |i: usize| v[i].parse::<f64>().unwrap();
+        m.entry(v[0].parse().unwrap())
+            .or_default()
+            .push((f(1), f(2), f(3), f(4), f(5)));
+    }
+    m
+}
+
+/// Reads a CSV with a header into rows of named columns.
+pub fn read_table(path: &Path) -> Vec<BTreeMap<String, String>> {
+    let text = std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
+    let mut lines = text.lines();
+    let head: Vec<String> = lines
+        .next()
+        .unwrap_or_default()
+        .split(',')
+        .map(String::from)
+        .collect();
+    lines
+        .filter(|l| !l.is_empty())
+        .map(|l| head.iter().cloned().zip(l.split(',').map(String::from)).collect())
+        .collect()
+}
+
+/// Whether `python3` can import the iceoryx2 package.
+pub fn python_has_iceoryx2() -> bool {
+    Command::new("python3")
+        .args(["-c", "import iceoryx2"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
