@@ -37,6 +37,11 @@ enum Command {
     Train(cmd::train::TrainArgs),
     /// Benchmarks that print ratios against a baseline run in the same process.
     Bench(cmd::bench::BenchArgs),
+    /// Camera driver and localiser for recorded data: publish a lap's frames and localisation
+    /// events to the daemon over shared memory.
+    Replay(cmd::replay::ReplayArgs),
+    /// A client of the daemon: print, save (CSV) or draw (PNG) the boxes it publishes.
+    Watch(cmd::watch::WatchArgs),
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
@@ -50,6 +55,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Dataset(a) => cmd::dataset::run(&a),
         Command::Demo(a) => cmd::demo::run(&a),
         Command::Places(a) => cmd::places::run(&a),
+        Command::Replay(a) => cmd::replay::run(&a),
+        Command::Watch(a) => cmd::watch::run(&a),
     }
 }
 

@@ -8,4 +8,6 @@ pub mod demo;
 pub mod detect;
 pub mod model;
 pub mod places;
+pub mod replay;
 pub mod train;
+pub mod watch;
