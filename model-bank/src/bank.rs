@@ -6,7 +6,7 @@
 //! | bytes | content |
 //! |---|---|
 //! | 8 | magic `PLCDBANK` |
-//! | 4 | format version (`1`) |
+//! | 4 | format version (`2`) |
 //! | 4 | length `M` of the metadata section |
 //! | 4 | length `I` of the index section |
 //! | 4 | number of models `n` (the place models; the fallback is extra) |
@@ -15,22 +15,35 @@
 //! | M | metadata, postcard: geometry, channels, lambdas, place definition, fallback's bias and summary |
 //! | I | index, postcard: per place model its map frame, lap, time, pose, appearance descriptor, bias, training summary, block CRC |
 //! | .. | zero padding to a multiple of 64 |
-//! | (n+1) blocks | weight blocks of `d` `f32`s (canonical `[channel][cell row][cell column]`), each padded to a multiple of 64 bytes: the fallback first, then the place models in index order |
+//! | (n+1) blocks | weight blocks, 64-byte aligned: the fallback first, then the place models in index order |
+//!
+//! A weight block is exactly the scorer's packed storage ([`PackedModel`], see
+//! `placed_detector::score`): the `d` weights as little-endian `f32`s in the packed order
+//! `[cell column][channel][cell row]` (`packed[dx * (channels * cells_h) + c * cells_h + dy] =
+//! w[c][dy][dx]`), zero padded to a multiple of 64 bytes. Its CRC-32 covers the whole padded
+//! block. So loading a model ([`Bank::packed`], or [`Bank::packed_into`] into an existing
+//! [`PackedModel`] without allocating) is a checked copy, not a repack.
 //!
 //! Opening ([`Bank::new`]) checks the magic, the version, every length against the file's size
 //! and the header CRC, and decodes the index: O(size of the index). Weight blocks are checked
-//! lazily, one CRC per block, when a model is first taken ([`Bank::model`]), or all at once by
-//! [`Bank::verify`]. Nothing read from the file is trusted before it is bounds-checked.
+//! lazily, every time a model is taken ([`Bank::packed`], [`Bank::model`]...), or all at once by
+//! [`Bank::verify`]: the block's CRC, then its content (every weight finite, the padding zero),
+//! so that even a block whose CRC was forged or written by a faulty writer cannot load as a
+//! wrong model silently. Nothing read from the file is trusted before it is bounds-checked.
+//!
+//! Version history: 1 stored the weights in canonical `[channel][cell row][cell column]`
+//! order (never shipped; rejected as unsupported); 2 stores the packed layout.
 
 use crate::atomic::write_atomic;
 use placed_detector::params::ModelGeometry;
+use placed_detector::score::PackedModel;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// File magic.
 pub const MAGIC: &[u8; 8] = b"PLCDBANK";
 /// The format version this build reads and writes.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 const PREAMBLE: usize = 32;
 const ALIGN: usize = 64;
 const MAX_SECTION: usize = 1 << 30;
@@ -43,7 +56,7 @@ pub enum BankError {
     Magic,
     /// Another format version.
     #[error(
-        "bank format version {got}, this build reads version {expected}: rebuild the bank with this placectl"
+        "unsupported bank format version {got} (this build reads version {expected}): rebuild the bank with this placectl"
     )]
     Version {
         /// What this build reads.
@@ -211,47 +224,102 @@ fn padded(n: usize) -> usize {
     n.div_ceil(ALIGN) * ALIGN
 }
 
-fn f32_bytes(w: &[f32]) -> Vec<u8> {
-    w.iter().flat_map(|v| v.to_le_bytes()).collect()
+/// The weight block of one model: its packed weights as little-endian bytes, zero padded.
+fn block_bytes(p: &PackedModel) -> Vec<u8> {
+    let mut out = Vec::with_capacity(p.padded_bytes());
+    for v in p.packed_weights() {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    out.resize(p.padded_bytes(), 0);
+    out
 }
 
-/// Serialises a bank: `fallback` weights, then `(entry, weights)` per place model.
+/// Serialises a bank: `fallback` weights, then `(entry, weights)` per place model, the weights
+/// in canonical `[channel][cell row][cell column]` order (they are packed here).
 pub fn write_bank_bytes(
-    mut meta: BankMeta,
+    meta: BankMeta,
     fallback: &[f32],
     places: &[(PlaceEntry, Vec<f32>)],
 ) -> Result<Vec<u8>, BankError> {
-    let d = fallback.len();
     let g = meta.model_geometry();
     g.validate().map_err(|why| BankError::Invalid {
         section: "metadata",
         why,
     })?;
-    if d != g.cells_w() * g.cells_h() * meta.channels as usize || d == 0 {
+    let (cw, ch, nc) = (g.cells_w(), g.cells_h(), meta.channels as usize);
+    let d = cw * ch * nc;
+    if fallback.len() != d || d == 0 {
         return Err(BankError::Invalid {
             section: "metadata",
-            why: format!("fallback has {d} weights for the geometry"),
+            why: format!("fallback has {} weights for the geometry", fallback.len()),
         });
     }
-    let mut entries = Vec::with_capacity(places.len());
-    for (i, (e, w)) in places.iter().enumerate() {
+    let pack = |what: String, w: &[f32], bias: f32| {
         if w.len() != d {
             return Err(BankError::Invalid {
                 section: "index",
-                why: format!("place model {i} has {} weights, not {d}", w.len()),
+                why: format!("{what} has {} weights, not {d}", w.len()),
             });
         }
-        if !w.iter().all(|v| v.is_finite()) || !e.bias.is_finite() {
+        PackedModel::pack(cw, ch, nc, w, bias).map_err(|e| BankError::Invalid {
+            section: "index",
+            why: format!("{what}: {e}"),
+        })
+    };
+    let fallback = pack("the fallback".into(), fallback, meta.fallback_bias)?;
+    let mut packed = Vec::with_capacity(places.len());
+    for (i, (e, w)) in places.iter().enumerate() {
+        packed.push((e, pack(format!("place model {i}"), w, e.bias)?));
+    }
+    write_packed_bank_bytes(meta, &fallback, &packed)
+}
+
+/// Serialises a bank from models already packed for the scorer (the fallback, then
+/// `(entry, model)` per place model; each entry's bias is the model's).
+pub fn write_packed_bank_bytes(
+    mut meta: BankMeta,
+    fallback: &PackedModel,
+    places: &[(&PlaceEntry, PackedModel)],
+) -> Result<Vec<u8>, BankError> {
+    let g = meta.model_geometry();
+    g.validate().map_err(|why| BankError::Invalid {
+        section: "metadata",
+        why,
+    })?;
+    let shape = (g.cells_w(), g.cells_h(), meta.channels as usize);
+    let shape_of = |p: &PackedModel| (p.cells_w(), p.cells_h(), p.channels());
+    if shape_of(fallback) != shape {
+        return Err(BankError::Invalid {
+            section: "metadata",
+            why: format!(
+                "the fallback is {:?} cells x channels, the geometry {shape:?}",
+                shape_of(fallback)
+            ),
+        });
+    }
+    let d = fallback.n_weights();
+    let fb = block_bytes(fallback);
+    meta.fallback_crc = crc32fast::hash(&fb);
+    meta.fallback_bias = fallback.bias();
+    let mut entries = Vec::with_capacity(places.len());
+    let mut blocks = vec![fb];
+    for (i, (e, p)) in places.iter().enumerate() {
+        if shape_of(p) != shape {
             return Err(BankError::Invalid {
                 section: "index",
-                why: format!("place model {i} has a non-finite weight or bias"),
+                why: format!(
+                    "place model {i} is {:?} cells x channels, not {shape:?}",
+                    shape_of(p)
+                ),
             });
         }
-        let mut e = e.clone();
-        e.crc = crc32fast::hash(&f32_bytes(w));
+        let b = block_bytes(p);
+        let mut e = (*e).clone();
+        e.crc = crc32fast::hash(&b);
+        e.bias = p.bias();
         entries.push(e);
+        blocks.push(b);
     }
-    meta.fallback_crc = crc32fast::hash(&f32_bytes(fallback));
     let m = postcard::to_stdvec(&meta).map_err(|e| BankError::Invalid {
         section: "metadata",
         why: e.to_string(),
@@ -275,11 +343,10 @@ pub fn write_bank_bytes(
     out.extend_from_slice(&m);
     out.extend_from_slice(&idx);
     out.resize(padded(out.len()), 0);
-    let block = padded(d * 4);
-    for w in std::iter::once(fallback).chain(places.iter().map(|p| p.1.as_slice())) {
-        let start = out.len();
-        out.extend_from_slice(&f32_bytes(w));
-        out.resize(start + block, 0);
+    out.reserve(blocks.len() * padded(d * 4));
+    for b in &blocks {
+        debug_assert_eq!(b.len(), padded(d * 4));
+        out.extend_from_slice(b);
     }
     Ok(out)
 }
@@ -375,6 +442,12 @@ impl<D: AsRef<[u8]>> Bank<D> {
         if stored != computed {
             return Err(BankError::HeaderChecksum { stored, computed });
         }
+        if b[sections..blocks_at].iter().any(|&v| v != 0) {
+            return Err(BankError::Invalid {
+                section: "header",
+                why: "the padding before the weight blocks is not zero".into(),
+            });
+        }
         let meta: BankMeta =
             postcard::from_bytes(&b[PREAMBLE..PREAMBLE + m]).map_err(|e| BankError::Invalid {
                 section: "metadata",
@@ -426,18 +499,24 @@ impl<D: AsRef<[u8]>> Bank<D> {
         self.d
     }
 
-    fn block(&self, k: usize) -> &[u8] {
-        let size = padded(self.d * 4);
-        let at = self.blocks_at + k * size;
-        &self.data.as_ref()[at..at + self.d * 4]
+    /// The model shape `(cells_w, cells_h, channels)` of every block.
+    fn shape(&self) -> (usize, usize, usize) {
+        let g = self.meta.model_geometry();
+        (g.cells_w(), g.cells_h(), self.meta.channels as usize)
     }
 
-    fn checked(&self, k: usize) -> Result<Vec<f32>, BankError> {
-        let b = self.block(k);
-        let stored = if k == 0 {
-            self.meta.fallback_crc
+    /// Block `k` (0 = the fallback) after its checks: the CRC over the whole padded block and
+    /// zero padding. Returns the `d * 4` weight bytes and the bias; the weights themselves are
+    /// checked (finite) by the copy into a [`PackedModel`].
+    fn checked(&self, k: usize) -> Result<(&[u8], f32), BankError> {
+        let size = padded(self.d * 4);
+        let at = self.blocks_at + k * size;
+        // In bounds: `new` checked that the file holds `blocks_at + (n + 1) * size` bytes.
+        let b = &self.data.as_ref()[at..at + size];
+        let (stored, bias) = if k == 0 {
+            (self.meta.fallback_crc, self.meta.fallback_bias)
         } else {
-            self.entries[k - 1].crc
+            (self.entries[k - 1].crc, self.entries[k - 1].bias)
         };
         let computed = crc32fast::hash(b);
         if stored != computed {
@@ -447,39 +526,89 @@ impl<D: AsRef<[u8]>> Bank<D> {
                 computed,
             });
         }
-        let w: Vec<f32> = b
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
-            .collect();
-        if !w.iter().all(|v| v.is_finite()) {
+        let (w, pad) = b.split_at(self.d * 4);
+        if pad.iter().any(|&v| v != 0) {
             return Err(BankError::Invalid {
                 section: "weights",
-                why: format!("block {k} holds a non-finite weight"),
+                why: format!("block {k}'s padding is not zero"),
             });
         }
-        Ok(w)
+        Ok((w, bias))
     }
 
-    /// The fallback (generic) model's weights and bias, checksum verified.
-    pub fn fallback(&self) -> Result<(Vec<f32>, f32), BankError> {
-        Ok((self.checked(0)?, self.meta.fallback_bias))
+    fn invalid_block(k: usize, e: placed_detector::score::ScoreError) -> BankError {
+        BankError::Invalid {
+            section: "weights",
+            why: format!("block {k}: {e}"),
+        }
     }
 
-    /// Place model `index`'s weights and bias, checksum verified.
-    pub fn model(&self, index: usize) -> Result<(Vec<f32>, f32), BankError> {
+    fn packed_block(&self, k: usize) -> Result<PackedModel, BankError> {
+        let (w, bias) = self.checked(k)?;
+        let (cw, ch, nc) = self.shape();
+        PackedModel::from_packed_le_bytes(cw, ch, nc, w, bias).map_err(|e| Self::invalid_block(k, e))
+    }
+
+    fn packed_block_into(&self, k: usize, dst: &mut PackedModel) -> Result<(), BankError> {
+        let (w, bias) = self.checked(k)?;
+        let (cw, ch, nc) = self.shape();
+        dst.assign_packed_le_bytes(cw, ch, nc, w, bias)
+            .map_err(|e| Self::invalid_block(k, e))
+    }
+
+    fn check_index(&self, index: usize) -> Result<usize, BankError> {
         if index >= self.entries.len() {
             return Err(BankError::NoSuchModel {
                 index,
                 n: self.entries.len(),
             });
         }
-        Ok((self.checked(index + 1)?, self.entries[index].bias))
+        Ok(index + 1)
     }
 
-    /// Checks every weight block's checksum.
+    /// Place model `index`, ready for the scorer: its block checked (CRC, finite weights, zero
+    /// padding) and copied as it is, no repacking.
+    pub fn packed(&self, index: usize) -> Result<PackedModel, BankError> {
+        self.packed_block(self.check_index(index)?)
+    }
+
+    /// Place model `index` copied into `dst`, with the same checks as [`Bank::packed`]. Does not
+    /// allocate when `dst` already has the bank's shape (any model from this bank, e.g. an LRU
+    /// slot being reused); on an error `dst` is left unchanged.
+    pub fn packed_into(&self, index: usize, dst: &mut PackedModel) -> Result<(), BankError> {
+        self.packed_block_into(self.check_index(index)?, dst)
+    }
+
+    /// The fallback (generic) model, ready for the scorer (checked as [`Bank::packed`]).
+    pub fn fallback_packed(&self) -> Result<PackedModel, BankError> {
+        self.packed_block(0)
+    }
+
+    /// The fallback copied into `dst` (as [`Bank::packed_into`]: no allocation when `dst`
+    /// has the bank's shape, unchanged on an error).
+    pub fn fallback_packed_into(&self, dst: &mut PackedModel) -> Result<(), BankError> {
+        self.packed_block_into(0, dst)
+    }
+
+    /// The fallback (generic) model's weights (canonical `[channel][cell row][cell column]`
+    /// order, a copy) and bias, checked as [`Bank::packed`].
+    pub fn fallback(&self) -> Result<(Vec<f32>, f32), BankError> {
+        let p = self.fallback_packed()?;
+        Ok((p.weights(), p.bias()))
+    }
+
+    /// Place model `index`'s weights (canonical order, a copy) and bias, checked as
+    /// [`Bank::packed`].
+    pub fn model(&self, index: usize) -> Result<(Vec<f32>, f32), BankError> {
+        let p = self.packed(index)?;
+        Ok((p.weights(), p.bias()))
+    }
+
+    /// Checks every weight block: its checksum and its content (finite weights, zero padding).
     pub fn verify(&self) -> Result<(), BankError> {
-        for k in 0..=self.entries.len() {
-            self.checked(k)?;
+        let mut scratch = self.fallback_packed()?;
+        for k in 1..=self.entries.len() {
+            self.packed_block_into(k, &mut scratch)?;
         }
         Ok(())
     }
@@ -500,8 +629,20 @@ impl Bank<Vec<u8>> {
 mod tests {
     use super::*;
 
+    /// A small geometry whose blocks need padding: 5 x 9 cells x 10 channels = 1,800 bytes.
+    fn odd_geometry() -> ModelGeometry {
+        ModelGeometry {
+            window_w: 20.0,
+            window_h: 36.0,
+            object_w: 12.0,
+            object_h: 30.0,
+            shrink: 4,
+            stride: 4,
+        }
+    }
+
     fn sample(n: usize) -> Vec<u8> {
-        let g = ModelGeometry::caltech();
+        let g = odd_geometry();
         let d = g.cells_w() * g.cells_h() * 10;
         let meta = BankMeta {
             geometry: [g.window_w, g.window_h, g.object_w, g.object_h],
@@ -581,15 +722,12 @@ mod tests {
                     "flip at {i} in a weight block failed at open"
                 ),
                 Ok(bank) => {
-                    if i >= blocks_at
-                        && (i - blocks_at) % padded(bank.weights_per_model() * 4)
-                            < bank.weights_per_model() * 4
-                    {
-                        assert!(
-                            matches!(bank.verify(), Err(BankError::BlockChecksum { .. })),
-                            "flip at {i} not caught by verify"
-                        );
-                    }
+                    // The CRC covers the whole padded block, padding included.
+                    assert!(i >= blocks_at, "flip at {i} before the blocks opened");
+                    assert!(
+                        matches!(bank.verify(), Err(BankError::BlockChecksum { .. })),
+                        "flip at {i} not caught by verify"
+                    );
                 }
             }
         }
@@ -606,6 +744,103 @@ mod tests {
         let mut long = b.clone();
         long.push(0);
         assert!(Bank::new(long.as_slice()).is_err());
+    }
+
+    #[test]
+    fn blocks_hold_the_scorers_packed_layout() {
+        let b = sample(2);
+        let bank = Bank::new(b.as_slice()).unwrap();
+        let g = bank.meta().model_geometry();
+        let (cw, ch) = (g.cells_w(), g.cells_h());
+        for k in 0..2 {
+            let (w, bias) = bank.model(k).unwrap();
+            let want = PackedModel::pack(cw, ch, 10, &w, bias).unwrap();
+            let got = bank.packed(k).unwrap();
+            assert_eq!(got, want);
+            // The block on disk is the packed storage byte for byte, zero padded.
+            let size = padded(bank.weights_per_model() * 4);
+            let at = bank.blocks_at + (k + 1) * size;
+            let block = &b[at..at + size];
+            let mut expect: Vec<u8> = want
+                .packed_weights()
+                .iter()
+                .flat_map(|v| v.to_le_bytes())
+                .collect();
+            expect.resize(size, 0);
+            assert_eq!(block, expect.as_slice());
+        }
+        let mut dst = bank.fallback_packed().unwrap();
+        assert_eq!(dst.bias(), -1.0);
+        bank.packed_into(1, &mut dst).unwrap();
+        assert_eq!(dst, bank.packed(1).unwrap());
+        bank.fallback_packed_into(&mut dst).unwrap();
+        assert_eq!(dst, bank.fallback_packed().unwrap());
+        assert!(matches!(
+            bank.packed_into(2, &mut dst),
+            Err(BankError::NoSuchModel { .. })
+        ));
+    }
+
+    #[test]
+    fn version_1_banks_are_unsupported() {
+        let mut b = sample(1);
+        b[8..12].copy_from_slice(&1u32.to_le_bytes());
+        let e = Bank::new(b.as_slice()).unwrap_err();
+        assert!(matches!(e, BankError::Version { got: 1, expected: 2 }));
+        assert!(e.to_string().contains("unsupported bank format version 1"), "{e}");
+    }
+
+    /// A block corrupted and given a matching CRC (a faulty writer, or a forged file) is still
+    /// refused: non-finite weights and non-zero padding are caught by the content checks, and
+    /// the destination of `packed_into` is left as it was.
+    #[test]
+    fn crc_valid_but_corrupt_blocks_are_refused() {
+        let b = sample(2);
+        let good = Bank::new(b.as_slice()).unwrap();
+        let d = good.weights_per_model();
+        let size = padded(d * 4);
+        let at = good.blocks_at + 2 * size; // place model 1
+        let corrupt = |edit: &dyn Fn(&mut [u8])| {
+            let mut c = b.clone();
+            edit(&mut c[at..at + size]);
+            let crc = crc32fast::hash(&c[at..at + size]);
+            let mut entries = good.entries.clone();
+            entries[1].crc = crc;
+            (c, entries)
+        };
+        let nan = corrupt(&|blk| blk[8..12].copy_from_slice(&f32::NAN.to_le_bytes()));
+        let inf = corrupt(&|blk| blk[0..4].copy_from_slice(&f32::INFINITY.to_le_bytes()));
+        assert!(size > d * 4, "the sample's blocks have padding");
+        {
+            let pad = corrupt(&|blk| blk[size - 1] = 1);
+            let bank = Bank {
+                data: pad.0.as_slice(),
+                meta: good.meta.clone(),
+                entries: pad.1,
+                d,
+                blocks_at: good.blocks_at,
+            };
+            let e = bank.packed(1).unwrap_err();
+            assert!(e.to_string().contains("padding"), "{e}");
+            assert!(bank.verify().is_err());
+        }
+        for (c, entries) in [nan, inf] {
+            let bank = Bank {
+                data: c.as_slice(),
+                meta: good.meta.clone(),
+                entries,
+                d,
+                blocks_at: good.blocks_at,
+            };
+            let e = bank.packed(1).unwrap_err();
+            assert!(e.to_string().contains("not finite"), "{e}");
+            assert!(bank.verify().is_err());
+            assert!(bank.model(1).is_err());
+            let mut dst = bank.packed(0).unwrap();
+            let before = dst.clone();
+            assert!(bank.packed_into(1, &mut dst).is_err());
+            assert_eq!(dst, before, "a refused block changed the destination");
+        }
     }
 
     #[test]

@@ -382,9 +382,12 @@ fn bank_info_and_verify_catch_corruption() {
     flipped[last] ^= 0x20;
     check(&flipped, "checksum");
     check(&bytes[..bytes.len() / 2], "truncated");
-    let mut v2 = bytes.clone();
-    v2[8] = 2;
-    check(&v2, "version");
+    // The old format (v1, canonical-order blocks) and a future one are both refused by name.
+    for v in [1u8, 99] {
+        let mut other = bytes.clone();
+        other[8] = v;
+        check(&other, "version");
+    }
     let mut hdr = bytes.clone();
     hdr[40] ^= 1;
     check(&hdr, "checksum");

@@ -271,6 +271,153 @@ impl PackedModel {
         })
     }
 
+    /// Validates the shape: returns `cells_w * cells_h * channels`.
+    fn checked_len(cells_w: usize, cells_h: usize, channels: usize) -> Result<usize, ScoreError> {
+        if cells_w == 0 || cells_h == 0 || channels == 0 {
+            return Err(ScoreError::ZeroDimension {
+                cells_w,
+                cells_h,
+                channels,
+            });
+        }
+        cells_w
+            .checked_mul(cells_h)
+            .and_then(|n| n.checked_mul(channels))
+            .filter(|n| n.checked_add(BLOCK).is_some())
+            .ok_or(ScoreError::ModelTooLarge {
+                cells_w,
+                cells_h,
+                channels,
+            })
+    }
+
+    /// Checks already-packed weights given as little-endian `f32` bytes (`4 * n_weights`
+    /// bytes, packed order `[dx][c][dy]`, without padding): the length, every weight finite
+    /// (the error's index is the canonical one, as [`PackedModel::pack`] reports) and the bias.
+    fn check_packed_le(
+        cells_w: usize,
+        cells_h: usize,
+        channels: usize,
+        bytes: &[u8],
+        bias: f32,
+    ) -> Result<usize, ScoreError> {
+        let len = Self::checked_len(cells_w, cells_h, channels)?;
+        if bytes.len() != len * 4 {
+            return Err(ScoreError::WeightCount {
+                expected: len,
+                got: bytes.len() / 4,
+            });
+        }
+        // Exponent all ones = NaN or infinity; checked on the raw bits (branch-free, vectorises).
+        let bad = bytes
+            .chunks_exact(4)
+            .fold(false, |acc, c| {
+                acc | (u32::from_le_bytes([c[0], c[1], c[2], c[3]]) & 0x7f80_0000 == 0x7f80_0000)
+            });
+        if bad {
+            let terms = channels * cells_h;
+            let (p, c) = bytes
+                .chunks_exact(4)
+                .enumerate()
+                .find(|(_, c)| !f32::from_le_bytes([c[0], c[1], c[2], c[3]]).is_finite())
+                .expect("a non-finite weight was seen");
+            return Err(ScoreError::NonFiniteWeight {
+                // Packed index p = dx * terms + t is canonical t * cells_w + dx.
+                index: (p % terms) * cells_w + p / terms,
+                value: f32::from_le_bytes([c[0], c[1], c[2], c[3]]),
+            });
+        }
+        if !bias.is_finite() {
+            return Err(ScoreError::NonFiniteBias(bias));
+        }
+        Ok(len)
+    }
+
+    /// Copies validated packed bytes into `storage`, whose padding must already be zero.
+    fn copy_packed_le(storage: &mut [Block], bytes: &[u8]) {
+        #[cfg(target_endian = "little")]
+        {
+            // SAFETY: `Block` is `repr(C)` around `[f32; 16]`, 64 bytes without padding, and
+            // every bit pattern is a valid `f32`, so the blocks may be written as bytes; the
+            // caller sized `storage` to hold at least `bytes.len()` bytes (checked below).
+            let dst = unsafe {
+                std::slice::from_raw_parts_mut(
+                    storage.as_mut_ptr().cast::<u8>(),
+                    storage.len() * std::mem::size_of::<Block>(),
+                )
+            };
+            dst[..bytes.len()].copy_from_slice(bytes);
+        }
+        #[cfg(not(target_endian = "little"))]
+        for (i, c) in bytes.chunks_exact(4).enumerate() {
+            storage[i / BLOCK].0[i % BLOCK] = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+        }
+    }
+
+    /// Builds a model from weights that are already in the packed layout (see the type's doc),
+    /// given as little-endian `f32` bytes: `4 * cells_w * cells_h * channels` of them, without
+    /// the zero padding (e.g. a model bank's weight block). A checked copy, no repacking: the
+    /// same errors as [`PackedModel::pack`] (the index of a non-finite weight is canonical).
+    pub fn from_packed_le_bytes(
+        cells_w: usize,
+        cells_h: usize,
+        channels: usize,
+        bytes: &[u8],
+        bias: f32,
+    ) -> Result<PackedModel, ScoreError> {
+        let len = Self::check_packed_le(cells_w, cells_h, channels, bytes, bias)?;
+        let mut storage = vec![Block([0.0; BLOCK]); len.div_ceil(BLOCK)];
+        Self::copy_packed_le(&mut storage, bytes);
+        Ok(PackedModel {
+            cells_w,
+            cells_h,
+            channels,
+            bias,
+            len,
+            storage,
+        })
+    }
+
+    /// Overwrites this model with packed little-endian weights, as
+    /// [`PackedModel::from_packed_le_bytes`] takes them, reusing the storage: when the shape
+    /// (`cells_w`, `cells_h`, `channels`) is the model's own this never allocates. Everything is
+    /// validated before anything is written, so on an error the model is left unchanged.
+    pub fn assign_packed_le_bytes(
+        &mut self,
+        cells_w: usize,
+        cells_h: usize,
+        channels: usize,
+        bytes: &[u8],
+        bias: f32,
+    ) -> Result<(), ScoreError> {
+        let len = Self::check_packed_le(cells_w, cells_h, channels, bytes, bias)?;
+        if (cells_w, cells_h, channels) != (self.cells_w, self.cells_h, self.channels) {
+            self.storage.clear();
+            self.storage
+                .resize(len.div_ceil(BLOCK), Block([0.0; BLOCK]));
+            self.cells_w = cells_w;
+            self.cells_h = cells_h;
+            self.channels = channels;
+            self.len = len;
+        }
+        Self::copy_packed_le(&mut self.storage, bytes);
+        self.bias = bias;
+        Ok(())
+    }
+
+    /// The weights in the packed layout, `n_weights()` of them (without the zero padding):
+    /// `packed[dx * (channels * cells_h) + c * cells_h + dy] = w[c][dy][dx]`. What a model bank
+    /// stores, so that [`PackedModel::from_packed_le_bytes`] gives this model back.
+    pub fn packed_weights(&self) -> &[f32] {
+        self.as_slice()
+    }
+
+    /// Bytes of packed storage including the zero padding: `n_weights() * 4` rounded up to a
+    /// multiple of 64.
+    pub fn padded_bytes(&self) -> usize {
+        self.storage.len() * std::mem::size_of::<Block>()
+    }
+
     /// Window width in cells.
     pub fn cells_w(&self) -> usize {
         self.cells_w
