@@ -37,3 +37,10 @@ pub fn monotonic_ns() -> u64 {
     }
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
+
+/// Sets iceoryx2's own log level from `IOX2_LOG_LEVEL` (e.g. `Info`), or to errors only: its
+/// start-up warning that no iceoryx2 config file was loaded is noise for our tools (we pass
+/// every setting in code). Call once at the start of a program.
+pub fn quiet_transport_logs() {
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+}

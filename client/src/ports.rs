@@ -101,7 +101,10 @@ impl Transport {
         ServiceName::new(name).map_err(err_with(|| format!("service name {name:?}")))
     }
 
-    fn event(&self, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, ClientError> {
+    fn event(
+        &self,
+        name: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, ClientError> {
         self.node
             .service_builder(&Self::service_name(name)?)
             .event()
@@ -117,8 +120,10 @@ impl Transport {
         name: &str,
         buffer: usize,
         history: usize,
-    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>, ClientError>
-    {
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>,
+        ClientError,
+    > {
         self.node
             .service_builder(&Self::service_name(name)?)
             .publish_subscribe::<T>()

@@ -139,9 +139,10 @@ impl FrameHeader {
         if self.version != WIRE_VERSION {
             return Err(FrameError::Version(self.version));
         }
-        let fmt =
-            PixelFormat::from_code(self.pixel_format).ok_or(FrameError::PixelFormat(self.pixel_format))?;
-        if self.width == 0 || self.height == 0 || self.width > max_width || self.height > max_height {
+        let fmt = PixelFormat::from_code(self.pixel_format)
+            .ok_or(FrameError::PixelFormat(self.pixel_format))?;
+        if self.width == 0 || self.height == 0 || self.width > max_width || self.height > max_height
+        {
             return Err(FrameError::Size {
                 width: self.width,
                 height: self.height,
@@ -416,10 +417,19 @@ mod tests {
         let mut h = FrameHeader::new(PixelFormat::Rgb8, 4, 3, 0);
         assert_eq!(h.payload_len(), 36);
         assert_eq!(h.validate(36, 10, 10), Ok(PixelFormat::Rgb8));
-        assert!(matches!(h.validate(35, 10, 10), Err(FrameError::Truncated { .. })));
-        assert!(matches!(h.validate(36, 3, 10), Err(FrameError::Size { .. })));
+        assert!(matches!(
+            h.validate(35, 10, 10),
+            Err(FrameError::Truncated { .. })
+        ));
+        assert!(matches!(
+            h.validate(36, 3, 10),
+            Err(FrameError::Size { .. })
+        ));
         h.stride = 11;
-        assert!(matches!(h.validate(36, 10, 10), Err(FrameError::Stride { .. })));
+        assert!(matches!(
+            h.validate(36, 10, 10),
+            Err(FrameError::Stride { .. })
+        ));
         h.stride = 16;
         assert_eq!(h.payload_len(), 44);
         assert!(h.validate(44, 10, 10).is_ok());
@@ -430,7 +440,10 @@ mod tests {
         assert_eq!(h.validate(44, 10, 10), Err(FrameError::Version(7)));
         h.version = WIRE_VERSION;
         h.height = 0;
-        assert!(matches!(h.validate(44, 10, 10), Err(FrameError::Size { .. })));
+        assert!(matches!(
+            h.validate(44, 10, 10),
+            Err(FrameError::Size { .. })
+        ));
         // Huge values do not overflow.
         let h = FrameHeader {
             width: 1 << 30,

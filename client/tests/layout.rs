@@ -19,11 +19,100 @@ macro_rules! layout_of {
 
 fn rust_layout() -> Layout {
     let mut m = Layout::new();
-    layout_of!(m, "FrameHeader", FrameHeader, [version, pixel_format, width, height, stride, reserved, sequence, timestamp_ns, frame_id]);
-    layout_of!(m, "Localisation", Localisation, [version, state, sequence, timestamp_ns, map_frame, x, y, yaw, has_pose, confidence]);
+    layout_of!(
+        m,
+        "FrameHeader",
+        FrameHeader,
+        [
+            version,
+            pixel_format,
+            width,
+            height,
+            stride,
+            reserved,
+            sequence,
+            timestamp_ns,
+            frame_id
+        ]
+    );
+    layout_of!(
+        m,
+        "Localisation",
+        Localisation,
+        [
+            version,
+            state,
+            sequence,
+            timestamp_ns,
+            map_frame,
+            x,
+            y,
+            yaw,
+            has_pose,
+            confidence
+        ]
+    );
     layout_of!(m, "DetBox", DetBox, [x, y, w, h, score]);
-    layout_of!(m, "Detections", Detections, [version, status, frame_sequence, frame_timestamp_ns, frame_id, localisation_sequence, model_frame, model_index, flags, received_ns, published_ns, lookup_ns, pyramid_ns, score_ns, nms_ns, frames_dropped, n_boxes, reserved, boxes]);
-    layout_of!(m, "Stats", Stats, [version, lru_models, sequence, timestamp_ns, uptime_ns, frames_in, frames_out, frames_dropped, frames_rejected, loc_events, loc_out_of_order, loc_unknown, loc_lost, loc_rejected, model_hits, model_misses, model_swaps, model_prefetches, model_errors, fallback_frames, daemon_p50_ns, daemon_p99_ns, daemon_max_ns, e2e_p50_ns, e2e_p99_ns, e2e_max_ns, lru_bytes]);
+    layout_of!(
+        m,
+        "Detections",
+        Detections,
+        [
+            version,
+            status,
+            frame_sequence,
+            frame_timestamp_ns,
+            frame_id,
+            localisation_sequence,
+            model_frame,
+            model_index,
+            flags,
+            received_ns,
+            published_ns,
+            lookup_ns,
+            pyramid_ns,
+            score_ns,
+            nms_ns,
+            frames_dropped,
+            n_boxes,
+            reserved,
+            boxes
+        ]
+    );
+    layout_of!(
+        m,
+        "Stats",
+        Stats,
+        [
+            version,
+            lru_models,
+            sequence,
+            timestamp_ns,
+            uptime_ns,
+            frames_in,
+            frames_out,
+            frames_dropped,
+            frames_rejected,
+            loc_events,
+            loc_out_of_order,
+            loc_unknown,
+            loc_lost,
+            loc_rejected,
+            model_hits,
+            model_misses,
+            model_swaps,
+            model_prefetches,
+            model_errors,
+            fallback_frames,
+            daemon_p50_ns,
+            daemon_p99_ns,
+            daemon_max_ns,
+            e2e_p50_ns,
+            e2e_p99_ns,
+            e2e_max_ns,
+            lru_bytes
+        ]
+    );
     m
 }
 
@@ -35,7 +124,10 @@ fn parse(text: &str) -> Layout {
         let v: usize = v.trim().parse().unwrap();
         match k.split_once('.') {
             Some((s, f)) => {
-                m.entry(s.to_string()).or_default().1.insert(f.to_string(), v);
+                m.entry(s.to_string())
+                    .or_default()
+                    .1
+                    .insert(f.to_string(), v);
             }
             None => m.entry(k.to_string()).or_default().0 = v,
         }
@@ -47,7 +139,9 @@ fn parse(text: &str) -> Layout {
 fn c_header_matches_rust() {
     let rust = rust_layout();
     let dir = tempfile::tempdir().unwrap();
-    let mut c = String::from("#include <stdio.h>\n#include <stddef.h>\n#include \"placed.h\"\nint main(void){\n");
+    let mut c = String::from(
+        "#include <stdio.h>\n#include <stddef.h>\n#include \"placed.h\"\nint main(void){\n",
+    );
     for (s, (_, fields)) in &rust {
         c.push_str(&format!("printf(\"{s} %zu\\n\", sizeof(placed_{s}));\n"));
         for f in fields.keys() {
@@ -75,7 +169,11 @@ fn c_header_matches_rust() {
     assert_eq!(parse(&String::from_utf8_lossy(&out.stdout)), rust);
     // And it compiles as C++ too (static_assert branch).
     let cpp = dir.path().join("layout.cpp");
-    std::fs::write(&cpp, "#include \"placed.h\"\nint main(){return sizeof(placed_Detections) > 0 ? 0 : 1;}\n").unwrap();
+    std::fs::write(
+        &cpp,
+        "#include \"placed.h\"\nint main(){return sizeof(placed_Detections) > 0 ? 0 : 1;}\n",
+    )
+    .unwrap();
     let o = Command::new("c++")
         .args(["-std=c++17", "-Wall", "-Werror", "-I"])
         .arg(&inc)

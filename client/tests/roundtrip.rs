@@ -39,13 +39,21 @@ fn fixed_payloads_and_blocking_receive() {
     let publ = a.localisation_publisher(&n).unwrap();
     assert!(sub.try_receive().unwrap().is_none());
     let t0 = std::time::Instant::now();
-    assert!(sub.receive_timeout(Duration::from_millis(50)).unwrap().is_none());
+    assert!(
+        sub.receive_timeout(Duration::from_millis(50))
+            .unwrap()
+            .is_none()
+    );
     assert!(t0.elapsed() >= Duration::from_millis(50));
     for i in 0..5 {
-        publ.send(&Localisation::at_frame(100 + i, i, monotonic_ns())).unwrap();
+        publ.send(&Localisation::at_frame(100 + i, i, monotonic_ns()))
+            .unwrap();
     }
     for i in 0..5 {
-        let s = sub.receive_timeout(Duration::from_secs(1)).unwrap().unwrap();
+        let s = sub
+            .receive_timeout(Duration::from_secs(1))
+            .unwrap()
+            .unwrap();
         assert_eq!(s.map_frame, 100 + i);
         assert_eq!(s.sequence, i);
         assert_eq!(s.version, WIRE_VERSION);
@@ -60,7 +68,10 @@ fn fixed_payloads_and_blocking_receive() {
         d.boxes[1].score = 3.5;
     })
     .unwrap();
-    let d = dsub.receive_timeout(Duration::from_secs(1)).unwrap().unwrap();
+    let d = dsub
+        .receive_timeout(Duration::from_secs(1))
+        .unwrap()
+        .unwrap();
     assert_eq!(d.frame_sequence, 9);
     assert_eq!(d.boxes().len(), 2);
     assert_eq!(d.boxes()[1].score, 3.5);

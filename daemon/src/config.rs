@@ -253,7 +253,8 @@ impl Config {
                 why,
             })
         };
-        if let Err(e) = placed_client::ServiceNames::new(&self.service.namespace, &self.service.camera)
+        if let Err(e) =
+            placed_client::ServiceNames::new(&self.service.namespace, &self.service.camera)
         {
             return bad("service", e.to_string());
         }
@@ -297,7 +298,10 @@ impl Config {
         }
         let l = &self.localisation;
         if !(l.max_pose_distance_m.is_finite() && l.max_pose_distance_m > 0.0) {
-            return bad("localisation.max_pose_distance_m", "must be positive".into());
+            return bad(
+                "localisation.max_pose_distance_m",
+                "must be positive".into(),
+            );
         }
         if l.queue == 0 || l.queue > 4096 {
             return bad("localisation.queue", "must be in 1..=4096".into());
@@ -327,6 +331,26 @@ mod tests {
     }
 
     #[test]
+    fn the_documented_example_is_valid_and_spells_out_the_defaults() {
+        let text = include_str!("../../deploy/placed.toml");
+        let c = Config::parse(text, "deploy/placed.toml").unwrap();
+        let d = DetectorSection::default();
+        assert_eq!(c.detector.threshold, d.threshold);
+        assert_eq!(c.detector.nms_overlap, d.nms_overlap);
+        assert_eq!(c.detector.min_height, d.min_height);
+        assert_eq!(c.detector.max_candidates, d.max_candidates);
+        assert_eq!(c.models.lru_models, ModelsConfig::default().lru_models);
+        assert_eq!(c.models.lru_bytes, ModelsConfig::default().lru_bytes);
+        assert_eq!(
+            c.models.prefetch_ahead,
+            ModelsConfig::default().prefetch_ahead
+        );
+        assert_eq!(c.localisation.queue, LocalisationConfig::default().queue);
+        assert_eq!(c.stats.interval_ms, StatsConfig::default().interval_ms);
+        assert_eq!(c.runtime.wait, WaitMode::Event);
+    }
+
+    #[test]
     fn typos_and_bad_values_are_errors_naming_the_key() {
         let e = Config::parse("[bank]\npath = \"a\"\n[models]\nlru_model = 3\n", "t")
             .unwrap_err()
@@ -336,9 +360,12 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("spin") || e.contains("wait"), "{e}");
-        let e = Config::parse("[bank]\npath = \"a\"\n[models]\nlru_models = 4\nprefetch_ahead = 4\n", "t")
-            .unwrap_err()
-            .to_string();
+        let e = Config::parse(
+            "[bank]\npath = \"a\"\n[models]\nlru_models = 4\nprefetch_ahead = 4\n",
+            "t",
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("prefetch_ahead"), "{e}");
         let e = Config::parse("[bank]\npath = \"a\"\n[detector]\ncpu = \"sse\"\n", "t")
             .unwrap_err()

@@ -199,8 +199,9 @@ impl Engine {
         let cpu = if cfg.detector.cpu == "auto" {
             CpuLevel::detect()
         } else {
-            let l = CpuLevel::parse(&cfg.detector.cpu)
-                .ok_or_else(|| EngineError::Config(format!("detector.cpu {:?}", cfg.detector.cpu)))?;
+            let l = CpuLevel::parse(&cfg.detector.cpu).ok_or_else(|| {
+                EngineError::Config(format!("detector.cpu {:?}", cfg.detector.cpu))
+            })?;
             if !l.is_supported() {
                 return Err(EngineError::Config(format!("this CPU cannot run {l}")));
             }
@@ -276,7 +277,10 @@ impl Engine {
 
     /// The map frame id of bank block `block` (`NO_ID` for the fallback).
     pub fn frame_of_block(&self, block: u32) -> u64 {
-        self.frame_of_block.get(block as usize).copied().unwrap_or(NO_ID)
+        self.frame_of_block
+            .get(block as usize)
+            .copied()
+            .unwrap_or(NO_ID)
     }
 
     /// Takes one localisation event: malformed and out-of-order events are counted and
@@ -358,7 +362,10 @@ impl Engine {
                     Err(e) => {
                         self.counters.model_errors += 1;
                         self.bad[t.block as usize] = true;
-                        tracing::error!(block = t.block, "place model unusable, using the fallback: {e}");
+                        tracing::error!(
+                            block = t.block,
+                            "place model unusable, using the fallback: {e}"
+                        );
                     }
                 }
             }
@@ -451,13 +458,11 @@ impl Engine {
         out.model_frame = self.frame_of_block(block);
         out.localisation_sequence = self.target.loc_seq;
         out.lookup_ns = lookup.as_nanos().min(u32::MAX as u128) as u32;
-        let res = view
-            .map_err(|e| e.to_string())
-            .and_then(|v| {
-                self.detector
-                    .detect(&v, model, &self.dcfg, &mut self.dets)
-                    .map_err(|e| e.to_string())
-            });
+        let res = view.map_err(|e| e.to_string()).and_then(|v| {
+            self.detector
+                .detect(&v, model, &self.dcfg, &mut self.dets)
+                .map_err(|e| e.to_string())
+        });
         match res {
             Ok(t) => {
                 out.status = status::OK;
@@ -590,7 +595,13 @@ impl Engine {
         s.model_prefetches = c.model_prefetches;
         s.model_errors = c.model_errors;
         s.fallback_frames = c.fallback_frames;
-        let q = |h: &Histogram<u64>, p: f64| if h.is_empty() { 0 } else { h.value_at_quantile(p) };
+        let q = |h: &Histogram<u64>, p: f64| {
+            if h.is_empty() {
+                0
+            } else {
+                h.value_at_quantile(p)
+            }
+        };
         s.daemon_p50_ns = q(&self.daemon_ns, 0.5);
         s.daemon_p99_ns = q(&self.daemon_ns, 0.99);
         s.daemon_max_ns = self.daemon_ns.max();

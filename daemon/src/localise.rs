@@ -18,7 +18,9 @@ impl PoseIndex {
         let mut grid: HashMap<(i64, i64), Vec<(f64, f64, u32)>> = HashMap::new();
         for (x, y, b) in points {
             if x.is_finite() && y.is_finite() {
-                grid.entry(Self::key(cell, x, y)).or_default().push((x, y, b));
+                grid.entry(Self::key(cell, x, y))
+                    .or_default()
+                    .push((x, y, b));
             }
         }
         PoseIndex { cell, grid }
@@ -53,9 +55,7 @@ impl PoseIndex {
                 };
                 for &(px, py, b) in v {
                     let d = ((px - x).powi(2) + (py - y).powi(2)).sqrt();
-                    if d <= self.cell
-                        && best.is_none_or(|(bb, bd)| d < bd || (d == bd && b < bb))
-                    {
+                    if d <= self.cell && best.is_none_or(|(bb, bd)| d < bd || (d == bd && b < bb)) {
                         best = Some((b, d));
                     }
                 }
@@ -73,7 +73,9 @@ mod tests {
     fn grid_agrees_with_a_linear_scan() {
         let mut s = 12345u64;
         let mut r = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((s >> 11) as f64 / (1u64 << 53) as f64) * 200.0 - 100.0
         };
         let pts: Vec<(f64, f64, u32)> = (0..500).map(|i| (r(), r(), i + 1)).collect();

@@ -25,6 +25,7 @@ fn main() -> ExitCode {
         )
         .with_writer(std::io::stderr)
         .init();
+    placed_client::quiet_transport_logs();
     let args = Args::parse();
     let cfg = match Config::load(&args.config) {
         Ok(c) => c,

@@ -6,10 +6,12 @@ use crate::config::RuntimeConfig;
 pub fn apply(rt: &RuntimeConfig) -> Result<(), String> {
     if let Some(core) = rt.worker_core {
         let ids = core_affinity::get_core_ids().unwrap_or_default();
-        let id = ids
-            .iter()
-            .find(|c| c.id == core)
-            .ok_or_else(|| format!("runtime.worker_core = {core}: this machine has cores {:?}", ids.iter().map(|c| c.id).collect::<Vec<_>>()))?;
+        let id = ids.iter().find(|c| c.id == core).ok_or_else(|| {
+            format!(
+                "runtime.worker_core = {core}: this machine has cores {:?}",
+                ids.iter().map(|c| c.id).collect::<Vec<_>>()
+            )
+        })?;
         if !core_affinity::set_for_current(*id) {
             return Err(format!("could not pin the worker to core {core}"));
         }

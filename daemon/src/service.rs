@@ -11,6 +11,7 @@ use crate::config::{Config, WaitMode};
 use crate::engine::{Engine, EngineError};
 use iceoryx2::prelude::*;
 use placed_client::{ClientError, ServiceNames, Transport};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// Why the daemon stopped with an error.
@@ -46,7 +47,9 @@ pub struct Daemon {
 
 impl std::fmt::Debug for Daemon {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Daemon").field("engine", &self.engine).finish_non_exhaustive()
+        f.debug_struct("Daemon")
+            .field("engine", &self.engine)
+            .finish_non_exhaustive()
     }
 }
 
@@ -150,15 +153,21 @@ impl Daemon {
     /// Runs until SIGTERM/SIGINT; finishes the frame in flight, publishes final stats, and
     /// releases the services when dropped.
     pub fn run(&mut self) -> Result<(), DaemonError> {
+        self.run_until(&AtomicBool::new(false))
+    }
+
+    /// As [`Daemon::run`], also stopping when `stop` becomes true (checked at least once per
+    /// stats interval): for running the daemon inside another program (the demo, tests).
+    pub fn run_until(&mut self, stop: &AtomicBool) -> Result<(), DaemonError> {
         match self.wait {
-            WaitMode::Event => self.run_event(),
-            WaitMode::Poll => self.run_poll(),
+            WaitMode::Event => self.run_event(stop),
+            WaitMode::Poll => self.run_poll(stop),
         }?;
         self.publish_stats()?;
         Ok(())
     }
 
-    fn run_event(&mut self) -> Result<(), DaemonError> {
+    fn run_event(&mut self, stop: &AtomicBool) -> Result<(), DaemonError> {
         let ws = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
             .create::<placed_client::Ipc>()
@@ -182,6 +191,7 @@ impl Daemon {
             .map_err(|e| DaemonError::WaitSet(format!("{e:?}")))?;
         let mut failure = None;
         ws.wait_and_process(|_| match self.poll_once() {
+            Ok(_) if stop.load(Ordering::Relaxed) => CallbackProgression::Stop,
             Ok(_) => CallbackProgression::Continue,
             Err(e) => {
                 failure = Some(e);
@@ -195,17 +205,15 @@ impl Daemon {
         }
     }
 
-    fn run_poll(&mut self) -> Result<(), DaemonError> {
-        let mut spins = 0u32;
+    fn run_poll(&mut self, stop: &AtomicBool) -> Result<(), DaemonError> {
         loop {
-            if self.poll_once()? {
-                spins = 0;
-            } else {
-                spins = spins.wrapping_add(1);
+            if !self.poll_once()? {
                 std::hint::spin_loop();
             }
             // The signal flag is a relaxed atomic load; check it every round.
-            if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
+            if iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
+                || stop.load(Ordering::Relaxed)
+            {
                 return Ok(());
             }
         }

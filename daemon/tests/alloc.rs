@@ -58,7 +58,10 @@ fn the_hot_path_allocates_only_iceoryx2s_per_loan_state_after_warm_up() {
     let frames: Vec<Vec<u8>> = (0..4).map(|s| noise_frame(s + 20)).collect();
     let mut seq = 0u64;
     let mut run = |rig: &mut Rig, n: usize, count: bool| -> (u64, u64, u64) {
-        let before = (ALLOCS.load(Ordering::Relaxed), OTHER.load(Ordering::Relaxed));
+        let before = (
+            ALLOCS.load(Ordering::Relaxed),
+            OTHER.load(Ordering::Relaxed),
+        );
         let stats_before = rig.daemon.stats_published();
         for i in 0..n {
             // Jump around the route so the LRU (4 slots, 12 places) misses as well as hits.
@@ -90,11 +93,17 @@ fn the_hot_path_allocates_only_iceoryx2s_per_loan_state_after_warm_up() {
     let c0 = *rig.daemon.engine().counters();
     let (n, other, stats) = run(&mut rig, 48, true);
     let c1 = *rig.daemon.engine().counters();
-    assert!(c1.model_misses > c0.model_misses, "the test must exercise misses: {c1:?}");
+    assert!(
+        c1.model_misses > c0.model_misses,
+        "the test must exercise misses: {c1:?}"
+    );
     assert!(c1.model_hits > c0.model_hits, "and hits: {c1:?}");
     assert_eq!(c1.frames_out - c0.frames_out, 48);
     assert!(stats > 0, "the test must exercise stats publishing");
-    assert_eq!(other, 0, "{other} allocations besides iceoryx2's per-loan state");
+    assert_eq!(
+        other, 0,
+        "{other} allocations besides iceoryx2's per-loan state"
+    );
     assert_eq!(
         n,
         48 + stats,

@@ -8,7 +8,7 @@ use placed_daemon::{Config, Daemon};
 use placed_detector::detect::{Detector, DetectorConfig, Model};
 use placed_detector::image::RgbView;
 use placed_detector::params::ModelGeometry;
-use placed_model_bank::bank::{BankMeta, Pose, PlaceEntry, TrainingSummary, write_bank};
+use placed_model_bank::bank::{BankMeta, PlaceEntry, Pose, TrainingSummary, write_bank};
 use std::path::{Path, PathBuf};
 
 pub const W: u32 = 160;
@@ -164,5 +164,8 @@ pub fn offline(bank: &Path, block: u32, pixels: &[u8]) -> Vec<(f32, f32, f32, f3
 }
 
 pub fn boxes(d: &placed_client::Detections) -> Vec<(f32, f32, f32, f32, f32)> {
-    d.boxes().iter().map(|b| (b.x, b.y, b.w, b.h, b.score)).collect()
+    d.boxes()
+        .iter()
+        .map(|b| (b.x, b.y, b.w, b.h, b.score))
+        .collect()
 }

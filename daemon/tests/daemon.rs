@@ -12,7 +12,11 @@ fn every_result_names_one_model_and_matches_it_under_a_storm_of_swaps() {
     let frames: Vec<Vec<u8>> = (0..3).map(noise_frame).collect();
     // Offline results per (frame, block).
     let want: Vec<Vec<_>> = (0..3)
-        .map(|f| (0..=PLACES).map(|b| offline(&rig.bank, b, &frames[f])).collect())
+        .map(|f| {
+            (0..=PLACES)
+                .map(|b| offline(&rig.bank, b, &frames[f]))
+                .collect()
+        })
         .collect();
     let mut r = Rng(99);
     let mut seq_ev = 0;
@@ -21,7 +25,11 @@ fn every_result_names_one_model_and_matches_it_under_a_storm_of_swaps() {
         // 0..5 events before each frame, at random places (some not in the bank).
         for _ in 0..(r.next() % 6) {
             let k = (r.next() % (PLACES as u64 + 2)) as u32;
-            let mf = if k < PLACES { map_frame(k) } else { 5000 + k as u64 };
+            let mf = if k < PLACES {
+                map_frame(k)
+            } else {
+                5000 + k as u64
+            };
             rig.loc
                 .send(&Localisation::at_frame(mf, seq_ev, monotonic_ns()))
                 .unwrap();
@@ -53,7 +61,11 @@ fn every_result_names_one_model_and_matches_it_under_a_storm_of_swaps() {
             }
         }
         // ... and its boxes are exactly that model's, offline.
-        assert_eq!(boxes(&d), want[f][block as usize], "frame {seq} block {block}");
+        assert_eq!(
+            boxes(&d),
+            want[f][block as usize],
+            "frame {seq} block {block}"
+        );
     }
     let c = rig.daemon.engine().counters();
     assert!(c.model_swaps > 20, "{c:?}");
@@ -79,7 +91,10 @@ fn fallback_lost_unknown_pose_and_out_of_order() {
         .unwrap();
     rig.send_frame(1, &px);
     let d = rig.result();
-    assert_eq!((d.model_frame, d.flags & flags::FALLBACK), (map_frame(3), 0));
+    assert_eq!(
+        (d.model_frame, d.flags & flags::FALLBACK),
+        (map_frame(3), 0)
+    );
     assert_eq!(boxes(&d), offline(&rig.bank, 4, &px));
     // Far from every map frame: unknown place, fallback.
     rig.loc
@@ -87,17 +102,27 @@ fn fallback_lost_unknown_pose_and_out_of_order() {
         .unwrap();
     rig.send_frame(2, &px);
     let d = rig.result();
-    assert_eq!(d.flags & (flags::FALLBACK | flags::UNKNOWN_PLACE), flags::FALLBACK | flags::UNKNOWN_PLACE);
+    assert_eq!(
+        d.flags & (flags::FALLBACK | flags::UNKNOWN_PLACE),
+        flags::FALLBACK | flags::UNKNOWN_PLACE
+    );
     assert_eq!(boxes(&d), fb);
     // Lost.
-    rig.loc.send(&Localisation::lost(3, monotonic_ns())).unwrap();
+    rig.loc
+        .send(&Localisation::lost(3, monotonic_ns()))
+        .unwrap();
     rig.send_frame(3, &px);
     let d = rig.result();
-    assert_eq!(d.flags & (flags::FALLBACK | flags::LOST), flags::FALLBACK | flags::LOST);
+    assert_eq!(
+        d.flags & (flags::FALLBACK | flags::LOST),
+        flags::FALLBACK | flags::LOST
+    );
     assert_eq!(d.localisation_sequence, 3);
     // Back on the map, then an event older than that one: ignored.
     let t = monotonic_ns();
-    rig.loc.send(&Localisation::at_frame(map_frame(5), 4, t)).unwrap();
+    rig.loc
+        .send(&Localisation::at_frame(map_frame(5), 4, t))
+        .unwrap();
     rig.loc
         .send(&Localisation::at_frame(map_frame(7), 5, t - 1_000_000))
         .unwrap();
@@ -133,7 +158,11 @@ fn an_event_stamped_after_a_frame_waits_for_a_later_frame() {
     let h = FrameHeader::new(PixelFormat::Rgb8, W, H, 0);
     // The event is stamped 1 s after the frame was captured: it must not apply to it.
     rig.loc
-        .send(&Localisation::at_frame(map_frame(2), 0, h.timestamp_ns + 1_000_000_000))
+        .send(&Localisation::at_frame(
+            map_frame(2),
+            0,
+            h.timestamp_ns + 1_000_000_000,
+        ))
         .unwrap();
     rig.frames.send(&h, &px).unwrap();
     let d = rig.result();

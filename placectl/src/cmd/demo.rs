@@ -6,12 +6,15 @@
 //!    with every person's box avoided.
 //! 3. Detects in lap 2 of the demo route and evaluates against its ground truth (Dollar's
 //!    protocol), writing detections, curves and plots.
-//!
-//! Place models, the bank and the daemon join this demo as their issues land.
+//! 4. Builds the bank of the demo route: one place model per frame of lap 1, fitted to its N
+//!    nearest frames in time, warm-started from the generic model (its fallback).
+//! 5. Runs the daemon on that bank (in this process, on its own service namespace), replays
+//!    lap 2 through it with localisation by map frame, prints the boxes a client receives from
+//!    shared memory, draws them on the frames, and evaluates them like step 3.
 
 use crate::cmd::train::{estimate_lambdas, positive_features_of};
 use anyhow::{Context, Result};
-use clap::Args;
+use clap::{Args, Parser};
 use placed_dataset::Route;
 use placed_dataset::synth::{SynthConfig, generate};
 use placed_detector::detect::{Detector, DetectorConfig};
@@ -39,6 +42,18 @@ pub struct DemoArgs {
     /// Seed of the demo route (the training world uses seed + 1000).
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Frames per place of the demo route's bank.
+    #[arg(long, default_value_t = 10)]
+    place_n: usize,
+    /// Most mining rounds per place model.
+    #[arg(long, default_value_t = 3)]
+    place_rounds: usize,
+    /// Stop after the offline part (no bank, no daemon).
+    #[arg(long)]
+    offline_only: bool,
+    /// Do not print a line per frame received from the daemon.
+    #[arg(long)]
+    quiet: bool,
 }
 
 /// Runs a small demo into `out` without printing its summary (benchmarks use its model).
@@ -53,6 +68,10 @@ pub fn run_quiet(
         frames_per_lap,
         rounds,
         seed,
+        place_n: 10,
+        place_rounds: 3,
+        offline_only: true,
+        quiet: true,
     };
     demo(&a).map(|_| ())
 }
@@ -224,6 +243,11 @@ fn demo(a: &DemoArgs) -> Result<serde_json::Value> {
         compare: Vec::new(),
     };
     let v = placed_eval::cli::run_cli(&eval_args)?;
+    let online = if a.offline_only {
+        serde_json::Value::Null
+    } else {
+        online(a, &route_dir, &model_path, &eval_args)?
+    };
     let summary = serde_json::json!({
         "route": route_dir,
         "frames_scored": lap2.len(),
@@ -233,7 +257,148 @@ fn demo(a: &DemoArgs) -> Result<serde_json::Value> {
         "detect_seconds_all_threads": detect_s,
         "detections": dets_path,
         "plots": a.out.join("eval-generic-lap2"),
+        "daemon": online,
         "total_seconds": t_all.elapsed().as_secs_f64(),
     });
     Ok(summary)
+}
+
+/// Steps 4 and 5: the bank, then the daemon, the replay and a client.
+fn online(
+    a: &DemoArgs,
+    route_dir: &std::path::Path,
+    generic: &std::path::Path,
+    generic_eval: &placed_eval::cli::EvalArgs,
+) -> Result<serde_json::Value> {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    // 4. The bank.
+    let t = Instant::now();
+    let bank = a.out.join("route.bank");
+    let n = a.place_n.to_string();
+    let rounds = a.place_rounds.to_string();
+    #[derive(Parser)]
+    struct Wrap {
+        #[command(flatten)]
+        b: crate::cmd::build::BuildArgs,
+    }
+    let args = Wrap::try_parse_from([
+        "build".as_ref(),
+        "--data".as_ref(),
+        route_dir.as_os_str(),
+        "--lap".as_ref(),
+        "1".as_ref(),
+        "--n".as_ref(),
+        n.as_ref(),
+        "--place".as_ref(),
+        "time".as_ref(),
+        "--rounds".as_ref(),
+        rounds.as_ref(),
+        "--generic".as_ref(),
+        generic.as_os_str(),
+        "--out".as_ref(),
+        bank.as_os_str(),
+    ] as [&std::ffi::OsStr; 15])
+    .map_err(|e| anyhow::anyhow!("{e}"))?
+    .b;
+    crate::cmd::build::build(&args)?;
+    let bank_s = t.elapsed().as_secs_f64();
+    eprintln!(
+        "demo: bank of lap 1 (time places, N = {n}) in {bank_s:.1}s -> {}",
+        bank.display()
+    );
+
+    // 5. The daemon, on a namespace of its own so a demo never meets another.
+    let ns = format!("placed-demo-{}", std::process::id());
+    let cfg_path = a.out.join("placed.toml");
+    let cfg_text = format!(
+        "# Written by `placectl demo`; see deploy/placed.toml for every key.\n[service]\nnamespace = \"{ns}\"\ncamera = \"cam0\"\n\n[bank]\npath = \"route.bank\"\nverify_on_start = true\n\n[detector]\nmax_width = 640\nmax_height = 480\nmin_height = {}\n\n[stats]\ninterval_ms = 100\n",
+        ModelGeometry::caltech().object_h
+    );
+    placed_model_bank::atomic::write_atomic(&cfg_path, cfg_text.as_bytes())?;
+    let cfg = placed_daemon::Config::load(&cfg_path)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let daemon = {
+        let stop = stop.clone();
+        std::thread::Builder::new()
+            .name("placed-worker".into())
+            .spawn(move || -> Result<placed_daemon::Counters> {
+                let mut d = placed_daemon::Daemon::new(&cfg)?;
+                let _ = ready_tx.send(());
+                d.run_until(&stop)?;
+                Ok(*d.engine().counters())
+            })?
+    };
+    if ready_rx
+        .recv_timeout(std::time::Duration::from_secs(30))
+        .is_err()
+    {
+        stop.store(true, Ordering::Relaxed);
+        return match daemon.join() {
+            Ok(Err(e)) => Err(e.context("starting the daemon")),
+            _ => Err(anyhow::anyhow!("the daemon did not start")),
+        };
+    }
+    let lap2 = Route::open(route_dir, None)?.frames_of_lap(2).len() as u64;
+    let watch_args = crate::cmd::watch::WatchArgs {
+        namespace: ns.clone(),
+        camera: "cam0".into(),
+        count: Some(lap2),
+        idle_timeout: 30.0,
+        csv: Some(a.out.join("dets-daemon-lap2.csv")),
+        models: Some(a.out.join("daemon-models-lap2.csv")),
+        overlay: Some(a.out.join("overlay-lap2")),
+        min_score: 0.0,
+        quiet: a.quiet,
+        lines_to_stderr: true,
+    };
+    let watcher = std::thread::spawn(move || crate::cmd::watch::watch(&watch_args));
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let replay_args = crate::cmd::replay::ReplayArgs {
+        data: route_dir.to_path_buf(),
+        laps: None,
+        lap: 2,
+        map_lap: 1,
+        rate: 0.0,
+        lockstep: true,
+        localise: crate::cmd::replay::Localise::Frame,
+        limit: None,
+        namespace: ns,
+        camera: "cam0".into(),
+        wait_daemon: 30.0,
+    };
+    let sent = crate::cmd::replay::replay(&replay_args);
+    let seen = watcher
+        .join()
+        .map_err(|_| anyhow::anyhow!("the client thread panicked"))?;
+    stop.store(true, Ordering::Relaxed);
+    let counters = daemon
+        .join()
+        .map_err(|_| anyhow::anyhow!("the daemon panicked"))??;
+    let sent = sent?;
+    let seen = seen?;
+    let mut ev = generic_eval.clone();
+    ev.dets = a.out.join("dets-daemon-lap2.csv");
+    ev.plot = Some(a.out.join("eval-daemon-lap2"));
+    ev.name = Some(format!("place models (time, N = {n}), via the daemon"));
+    let v = placed_eval::cli::run_cli(&ev)?;
+    Ok(serde_json::json!({
+        "bank": bank,
+        "bank_seconds": bank_s,
+        "config": cfg_path,
+        "frames_sent": sent.frames,
+        "results_received": seen.results,
+        "fallback_results": seen.fallback,
+        "accuracy_lap2_place_models": { "ap": v["ap"], "lamr": v["lamr"], "max_f1": v["max_f1"] },
+        "latency_us_capture_to_client": { "median": seen.e2e_p50_us, "max": seen.e2e_max_us },
+        "daemon_counters": {
+            "frames_in": counters.frames_in, "frames_out": counters.frames_out,
+            "frames_dropped": counters.frames_dropped, "model_hits": counters.model_hits,
+            "model_misses": counters.model_misses, "model_swaps": counters.model_swaps,
+            "model_prefetches": counters.model_prefetches,
+        },
+        "detections": a.out.join("dets-daemon-lap2.csv"),
+        "overlays": a.out.join("overlay-lap2"),
+    }))
 }

@@ -42,6 +42,9 @@ pub struct WatchArgs {
     /// No line per result.
     #[arg(long)]
     pub quiet: bool,
+    /// Print the lines on stderr (when stdout carries something else, e.g. the demo's JSON).
+    #[arg(skip)]
+    pub lines_to_stderr: bool,
 }
 
 /// What a watch saw.
@@ -91,6 +94,38 @@ fn draw(img: &mut image::RgbImage, d: &placed_client::DetBox) {
     }
 }
 
+/// Copies every waiting frame into the ring (the last 16 are kept).
+fn drain_frames(
+    frames: Option<&placed_client::FrameSubscriber>,
+    ring: &mut VecDeque<FrameCopy>,
+) -> Result<()> {
+    if let Some(fs) = frames {
+        while let Some(f) = fs.try_receive()? {
+            let h = *f.user_header();
+            if h.validate(f.payload().len(), 8192, 8192).is_ok() {
+                let (w, hh, st) = (h.width as usize, h.height as usize, h.stride as usize);
+                let mut rgb = Vec::with_capacity(w * hh * 3);
+                for y in 0..hh {
+                    rgb.extend_from_slice(&f.payload()[y * st..y * st + w * 3]);
+                }
+                if h.pixel_format == placed_client::PixelFormat::Bgr8 as u32 {
+                    rgb.chunks_exact_mut(3).for_each(|p| p.swap(0, 2));
+                }
+                ring.push_back(FrameCopy {
+                    sequence: h.sequence,
+                    width: w,
+                    height: hh,
+                    rgb,
+                });
+                if ring.len() > 16 {
+                    ring.pop_front();
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Runs the command.
 pub fn run(a: &WatchArgs) -> Result<()> {
     let s = watch(a)?;
@@ -105,8 +140,7 @@ pub fn watch(a: &WatchArgs) -> Result<WatchSummary> {
     let sub = tr.detections_subscriber(&names)?;
     let frames = match &a.overlay {
         Some(dir) => {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("creating {}", dir.display()))?;
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
             Some(tr.frame_subscriber(&names)?)
         }
         None => None,
@@ -120,8 +154,11 @@ pub fn watch(a: &WatchArgs) -> Result<WatchSummary> {
     let mut e2e = Vec::new();
     let mut last_seq: Option<u64> = None;
     let mut last_result = Instant::now();
-    let out = std::io::stdout();
-    let mut out = out.lock();
+    let mut out: Box<dyn Write> = if a.lines_to_stderr {
+        Box::new(std::io::stderr())
+    } else {
+        Box::new(std::io::stdout().lock())
+    };
     loop {
         if a.count.is_some_and(|c| sum.results >= c) {
             break;
@@ -129,30 +166,7 @@ pub fn watch(a: &WatchArgs) -> Result<WatchSummary> {
         if a.idle_timeout > 0.0 && last_result.elapsed().as_secs_f64() > a.idle_timeout {
             break;
         }
-        if let Some(fs) = &frames {
-            while let Some(f) = fs.try_receive()? {
-                let h = *f.user_header();
-                if h.validate(f.payload().len(), 8192, 8192).is_ok() {
-                    let (w, hh, st) = (h.width as usize, h.height as usize, h.stride as usize);
-                    let mut rgb = Vec::with_capacity(w * hh * 3);
-                    for y in 0..hh {
-                        rgb.extend_from_slice(&f.payload()[y * st..y * st + w * 3]);
-                    }
-                    if h.pixel_format == placed_client::PixelFormat::Bgr8 as u32 {
-                        rgb.chunks_exact_mut(3).for_each(|p| p.swap(0, 2));
-                    }
-                    ring.push_back(FrameCopy {
-                        sequence: h.sequence,
-                        width: w,
-                        height: hh,
-                        rgb,
-                    });
-                    if ring.len() > 16 {
-                        ring.pop_front();
-                    }
-                }
-            }
-        }
+        drain_frames(frames.as_ref(), &mut ring)?;
         let Some(d) = sub.receive_timeout(Duration::from_millis(50))? else {
             if !tr.wait(Duration::ZERO) {
                 break;
@@ -160,6 +174,8 @@ pub fn watch(a: &WatchArgs) -> Result<WatchSummary> {
             continue;
         };
         let d: &Detections = &d;
+        // The frame was published before its result: take it now to draw on it.
+        drain_frames(frames.as_ref(), &mut ring)?;
         let now = placed_client::monotonic_ns();
         last_result = Instant::now();
         sum.results += 1;
