@@ -12,7 +12,10 @@ use std::time::{Duration, Instant};
 pub fn bin_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
     // target/<profile>/deps/<test> -> target/<profile>
-    exe.parent().and_then(Path::parent).expect("target dir").to_path_buf()
+    exe.parent()
+        .and_then(Path::parent)
+        .expect("target dir")
+        .to_path_buf()
 }
 
 /// Path of workspace binary `name`, building the binaries once if this test run did not.
@@ -25,9 +28,17 @@ pub fn bin(name: &str) -> PathBuf {
             let target = dir.parent().expect("target root");
             let release = dir.file_name().is_some_and(|n| n == "release");
             let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
-            c.args(["build", "--bins", "-p", "placed-daemon", "-p", "placectl", "--target-dir"])
-                .arg(target)
-                .current_dir(env!("CARGO_MANIFEST_DIR"));
+            c.args([
+                "build",
+                "--bins",
+                "-p",
+                "placed-daemon",
+                "-p",
+                "placectl",
+                "--target-dir",
+            ])
+            .arg(target)
+            .current_dir(env!("CARGO_MANIFEST_DIR"));
             if release {
                 c.arg("--release");
             }
@@ -111,8 +122,8 @@ pub type Row = (f64, f64, f64, f64, f64);
 
 /// Reads `frame,x,y,w,h,score` CSV into frame -> rows (in file order).
 pub fn read_dets(path: &Path) -> BTreeMap<u64, Vec<Row>> {
-    let text = std::fs::read_to_string(path)
-        .unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
+    let text =
+        std::fs::read_to_string(path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
     let mut m: BTreeMap<u64, Vec<Row>> = BTreeMap::new();
     for line in text.lines().skip(1).filter(|l| !l.is_empty()) {
         let v: Vec<&str> = line.split(',').collect();
@@ -127,8 +138,8 @@ pub fn read_dets(path: &Path) -> BTreeMap<u64, Vec<Row>> {
 
 /// Reads a CSV with a header into rows of named columns.
 pub fn read_table(path: &Path) -> Vec<BTreeMap<String, String>> {
-    let text = std::fs::read_to_string(path)
-        .unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
+    let text =
+        std::fs::read_to_string(path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
     let mut lines = text.lines();
     let head: Vec<String> = lines
         .next()
@@ -138,7 +149,12 @@ pub fn read_table(path: &Path) -> Vec<BTreeMap<String, String>> {
         .collect();
     lines
         .filter(|l| !l.is_empty())
-        .map(|l| head.iter().cloned().zip(l.split(',').map(String::from)).collect())
+        .map(|l| {
+            head.iter()
+                .cloned()
+                .zip(l.split(',').map(String::from))
+                .collect()
+        })
         .collect()
 }
 

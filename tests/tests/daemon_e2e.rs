@@ -19,7 +19,11 @@ fn route_through_the_daemon_equals_offline_detection() {
     let d = tempfile::tempdir().unwrap();
     let dir = d.path();
     // A route and a generic model (the demo at its smallest), then a bank of place models.
-    run_ok(placectl().args(["demo", "--frames-per-lap", "60", "--rounds", "1", "--out"]).arg(dir.join("demo")));
+    run_ok(
+        placectl()
+            .args(["demo", "--frames-per-lap", "60", "--rounds", "1", "--out"])
+            .arg(dir.join("demo")),
+    );
     let route = dir.join("demo/route");
     let bank = dir.join("route.bank");
     run_ok(
@@ -41,7 +45,12 @@ fn route_through_the_daemon_equals_offline_detection() {
     )
     .unwrap();
     // --check-config reads the bank and says so.
-    let o = run_ok(Command::new(bin("placed")).arg("--config").arg(&cfg).arg("--check-config"));
+    let o = run_ok(
+        Command::new(bin("placed"))
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--check-config"),
+    );
     assert!(String::from_utf8_lossy(&o.stdout).contains("60 place models"));
 
     let mut daemon = Proc::spawn(
@@ -53,7 +62,16 @@ fn route_through_the_daemon_equals_offline_detection() {
     let mut watch = Proc::spawn(
         "watch",
         placectl()
-            .args(["watch", "--quiet", "--idle-timeout", "20", "--count", "60", "--namespace", &ns])
+            .args([
+                "watch",
+                "--quiet",
+                "--idle-timeout",
+                "20",
+                "--count",
+                "60",
+                "--namespace",
+                &ns,
+            ])
             .arg("--csv")
             .arg(dir.join("watch.csv"))
             .arg("--models")
@@ -73,7 +91,15 @@ fn route_through_the_daemon_equals_offline_detection() {
             "python client",
             Command::new("python3")
                 .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("../client/python/subscribe.py"))
-                .args(["--quiet", "--idle-timeout", "20", "--count", "60", "--namespace", &ns])
+                .args([
+                    "--quiet",
+                    "--idle-timeout",
+                    "20",
+                    "--count",
+                    "60",
+                    "--namespace",
+                    &ns,
+                ])
                 .arg("--csv")
                 .arg(dir.join("py.csv"))
                 .arg("--models")
@@ -85,14 +111,29 @@ fn route_through_the_daemon_equals_offline_detection() {
     std::thread::sleep(Duration::from_millis(1500));
     let o = run_ok(
         placectl()
-            .args(["replay", "--lap", "2", "--rate", "0", "--lockstep", "--localise", "frame", "--namespace", &ns])
+            .args([
+                "replay",
+                "--lap",
+                "2",
+                "--rate",
+                "0",
+                "--lockstep",
+                "--localise",
+                "frame",
+                "--namespace",
+                &ns,
+            ])
             .arg("--data")
             .arg(&route),
     );
     let sent: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(sent["frames"], 60);
     assert_eq!(sent["results"], 60);
-    assert_eq!(watch.wait_for(Duration::from_secs(30)).map(|s| s.success()), Some(true), "watch");
+    assert_eq!(
+        watch.wait_for(Duration::from_secs(30)).map(|s| s.success()),
+        Some(true),
+        "watch"
+    );
     if let Some(p) = py.as_mut() {
         let s = p.wait_for(Duration::from_secs(30));
         assert_eq!(
@@ -112,10 +153,17 @@ fn route_through_the_daemon_equals_offline_detection() {
     for m in &models {
         let frame: u64 = m["frame"].parse().unwrap();
         let f = r.frame(frame as u32).unwrap();
-        let want = r.nearest_in_lap(1, f.pose.as_ref().unwrap()).unwrap().0.frame;
+        let want = r
+            .nearest_in_lap(1, f.pose.as_ref().unwrap())
+            .unwrap()
+            .0
+            .frame;
         assert_eq!(m["model_frame"], want.to_string(), "frame {frame}");
         assert_eq!(m["status"], "0");
-        by_model.entry(m["model_frame"].clone()).or_default().push(frame);
+        by_model
+            .entry(m["model_frame"].clone())
+            .or_default()
+            .push(frame);
     }
     // Offline, per model, the same frames: identical boxes and scores.
     let mut offline = std::collections::BTreeMap::new();
@@ -124,7 +172,15 @@ fn route_through_the_daemon_equals_offline_detection() {
         let out = dir.join(format!("offline-{model}.csv"));
         run_ok(
             placectl()
-                .args(["detect", "--threads", "1", "--place", model, "--frames", &list.join(",")])
+                .args([
+                    "detect",
+                    "--threads",
+                    "1",
+                    "--place",
+                    model,
+                    "--frames",
+                    &list.join(","),
+                ])
                 .arg("--bank")
                 .arg(&bank)
                 .arg("--images")
@@ -136,30 +192,47 @@ fn route_through_the_daemon_equals_offline_detection() {
     }
     let online = read_dets(&dir.join("watch.csv"));
     assert!(!online.is_empty());
-    assert_eq!(online, offline, "daemon boxes differ from offline detection");
+    assert_eq!(
+        online, offline,
+        "daemon boxes differ from offline detection"
+    );
     if python {
         let py = read_dets(&dir.join("py.csv"));
-        assert_eq!(py.keys().collect::<Vec<_>>(), online.keys().collect::<Vec<_>>());
+        assert_eq!(
+            py.keys().collect::<Vec<_>>(),
+            online.keys().collect::<Vec<_>>()
+        );
         for (f, rows) in &online {
             assert_eq!(rows.len(), py[f].len(), "frame {f}");
             for (a, b) in rows.iter().zip(&py[f]) {
                 let close = |x: f64, y: f64| (x - y).abs() <= 0.011;
                 assert!(
-                    close(a.0, b.0) && close(a.1, b.1) && close(a.2, b.2) && close(a.3, b.3) && (a.4 - b.4).abs() <= 2e-5,
+                    close(a.0, b.0)
+                        && close(a.1, b.1)
+                        && close(a.2, b.2)
+                        && close(a.3, b.3)
+                        && (a.4 - b.4).abs() <= 2e-5,
                     "frame {f}: rust {a:?} python {b:?}"
                 );
             }
         }
         let pym = read_table(&dir.join("py-models.csv"));
         for (a, b) in models.iter().zip(&pym) {
-            assert_eq!((&a["frame"], &a["model_frame"]), (&b["frame"], &b["model_frame"]));
+            assert_eq!(
+                (&a["frame"], &a["model_frame"]),
+                (&b["frame"], &b["model_frame"])
+            );
         }
     }
 
     // SIGTERM: finishes, releases its services, exits 0.
     daemon.signal(libc::SIGTERM);
     let s = daemon.wait_for(Duration::from_secs(10));
-    assert_eq!(s.map(|s| s.success()), Some(true), "placed did not exit cleanly on SIGTERM");
+    assert_eq!(
+        s.map(|s| s.success()),
+        Some(true),
+        "placed did not exit cleanly on SIGTERM"
+    );
     let log = std::fs::read_to_string(dir.join("placed.err")).unwrap();
     assert!(log.contains("stopped"), "{log}");
 }
