@@ -356,3 +356,134 @@ fn tick(v: f64) -> String {
         s.to_string()
     }
 }
+
+/// A generic line chart (e.g. latency percentile spectra and time series): named series of
+/// `(x, y)` points, optional log-scale x, written as PNG.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LineChart {
+    /// Title above the plot.
+    pub title: String,
+    /// X axis label.
+    pub x_label: String,
+    /// Y axis label.
+    pub y_label: String,
+    /// Log-scale x axis (all x must be > 0).
+    pub x_log: bool,
+    /// Series `(label, points)`, drawn in palette colours.
+    pub series: Vec<(String, Vec<(f64, f64)>)>,
+    /// Draw points instead of lines (time series of many samples).
+    pub points: bool,
+}
+
+impl LineChart {
+    /// Writes the chart as a PNG of `w x h` pixels.
+    pub fn save_png(&self, path: impl AsRef<Path>, w: u32, h: u32) -> Result<(), EvalError> {
+        let path = path.as_ref();
+        let err = |message: String| EvalError::Plot {
+            path: path.to_path_buf(),
+            message,
+        };
+        let mut buf = vec![0u8; w as usize * h as usize * 3];
+        {
+            let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+            self.draw(&root).map_err(err)?;
+            root.present().map_err(|e| err(e.to_string()))?;
+        }
+        let img = image::RgbImage::from_raw(w, h, buf)
+            .ok_or_else(|| err("bitmap buffer has the wrong size".into()))?;
+        img.save_with_format(path, image::ImageFormat::Png)
+            .map_err(|e| err(format!("cannot write PNG: {e}")))
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        register_font()?;
+        let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+        root.fill(&WHITE).map_err(e)?;
+        let all = || {
+            self.series
+                .iter()
+                .flat_map(|(_, p)| p.iter())
+                .filter(|p| p.0.is_finite() && p.1.is_finite())
+        };
+        let (mut x0, mut x1, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+        for &(x, y) in all() {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y1 = y1.max(y);
+        }
+        if !x0.is_finite() {
+            (x0, x1, y1) = (1.0, 10.0, 1.0);
+        }
+        if x1 <= x0 {
+            x1 = x0 + 1.0;
+        }
+        let y1 = if y1 > 0.0 { y1 * 1.05 } else { 1.0 };
+        let mut builder = ChartBuilder::on(root);
+        builder
+            .margin(16)
+            .x_label_area_size(48)
+            .y_label_area_size(72);
+        if !self.title.is_empty() {
+            builder.caption(&self.title, (FONT, 20));
+        }
+        macro_rules! body {
+            ($chart:expr) => {{
+                let mut chart = $chart;
+                chart
+                    .configure_mesh()
+                    .x_desc(self.x_label.as_str())
+                    .y_desc(self.y_label.as_str())
+                    .label_style((FONT, 13))
+                    .axis_desc_style((FONT, 15))
+                    .draw()
+                    .map_err(e)?;
+                for (i, (label, pts)) in self.series.iter().enumerate() {
+                    let c = PALETTE[i % PALETTE.len()];
+                    let col = RGBColor(c[0], c[1], c[2]);
+                    let pts: Vec<(f64, f64)> = pts
+                        .iter()
+                        .copied()
+                        .filter(|p| {
+                            p.0.is_finite() && p.1.is_finite() && (!self.x_log || p.0 > 0.0)
+                        })
+                        .collect();
+                    if self.points {
+                        chart
+                            .draw_series(pts.iter().map(|&p| Circle::new(p, 1, col.filled())))
+                            .map_err(e)?
+                            .label(label.as_str())
+                            .legend(move |(x, y)| {
+                                Rectangle::new([(x, y - 3), (x + 14, y + 3)], col.filled())
+                            });
+                    } else {
+                        chart
+                            .draw_series(LineSeries::new(pts, col.stroke_width(2)))
+                            .map_err(e)?
+                            .label(label.as_str())
+                            .legend(move |(x, y)| {
+                                PathElement::new(vec![(x, y), (x + 18, y)], col.stroke_width(2))
+                            });
+                    }
+                }
+                chart
+                    .configure_series_labels()
+                    .position(SeriesLabelPosition::UpperLeft)
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK)
+                    .label_font((FONT, 14))
+                    .draw()
+                    .map_err(e)?;
+            }};
+        }
+        if self.x_log {
+            body!(
+                builder
+                    .build_cartesian_2d((x0.max(1e-9)..x1).log_scale(), 0.0..y1)
+                    .map_err(e)?
+            );
+        } else {
+            body!(builder.build_cartesian_2d(x0..x1, 0.0..y1).map_err(e)?);
+        }
+        Ok(())
+    }
+}

@@ -37,6 +37,8 @@ enum BenchWhat {
     Detect(DetectBench),
     /// Bank building speed: models per second for N = 10 and 100, warm vs cold start.
     Bank(BankBench),
+    /// Latency of the daemon end to end and per stage, against raw iceoryx2 in the same run.
+    Latency(crate::cmd::latency::LatencyArgs),
 }
 
 /// Arguments of `placectl bench bank`.
@@ -108,6 +110,7 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     match &a.what {
         BenchWhat::Detect(d) => bench_detect(d),
         BenchWhat::Bank(b) => bench_bank(b),
+        BenchWhat::Latency(l) => crate::cmd::latency::run(l),
     }
 }
 
