@@ -59,6 +59,21 @@ pub struct BankConfig {
     /// Check every block's checksum at start (otherwise each is checked when first loaded).
     #[serde(default)]
     pub verify_on_start: bool,
+    /// `map` (default): map the file read-only, pages read on demand. `copy`: read it into
+    /// memory at start (immune to the file being truncated in place; costs its size in RAM).
+    #[serde(default)]
+    pub load: BankLoad,
+}
+
+/// How the bank file is brought into memory.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum BankLoad {
+    /// Read-only shared mapping.
+    #[default]
+    Map,
+    /// A private copy in memory.
+    Copy,
 }
 
 /// `[detector]`.
@@ -219,6 +234,36 @@ pub enum ConfigError {
 }
 
 impl Config {
+    /// Settings that work but are unsafe or unwise, for `placed --check-config` to report.
+    pub fn warnings(&self, config_path: &Path) -> Vec<String> {
+        use std::os::unix::fs::MetadataExt;
+        let mut w = Vec::new();
+        if self.runtime.wait == WaitMode::Poll && self.runtime.worker_core.is_none() {
+            w.push("runtime.wait = \"poll\" without runtime.worker_core: the spinning worker competes with everything on every core".into());
+        }
+        if self.runtime.sched_fifo_priority.is_some() && self.runtime.worker_core.is_none() {
+            w.push("runtime.sched_fifo_priority without runtime.worker_core: a real-time thread may run on any core".into());
+        }
+        if self.runtime.sched_fifo_priority.is_some() && self.runtime.wait == WaitMode::Poll {
+            w.push("SCHED_FIFO with wait = \"poll\": a spinning real-time thread is throttled by the kernel (stalls of tens of ms) and starves its core".into());
+        }
+        // SAFETY: geteuid has no preconditions.
+        if unsafe { libc::geteuid() } == 0 {
+            w.push("running as root: run placed as an unprivileged user (deploy/systemd/placed.service)".into());
+        }
+        for (what, p) in [("config", config_path), ("bank", self.bank.path.as_path())] {
+            if let Ok(m) = std::fs::metadata(p) {
+                if m.mode() & 0o002 != 0 {
+                    w.push(format!("{what} {} is writable by every user", p.display()));
+                }
+            }
+        }
+        if self.models.prefetch_ahead == 0 {
+            w.push("models.prefetch_ahead = 0: every new place is loaded on the hot path".into());
+        }
+        w
+    }
+
     /// Reads, parses and validates `path`; a relative bank path becomes relative to the file.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|err| ConfigError::Io {

@@ -96,8 +96,26 @@ pub struct Counters {
 }
 
 /// The hot path's state.
+/// The bank's bytes: mapped (default) or copied into memory (`[bank] load = "copy"`).
+#[derive(Debug)]
+pub enum BankBytes {
+    /// A read-only shared mapping of the file.
+    Mapped(memmap2::Mmap),
+    /// A private copy.
+    Copied(Vec<u8>),
+}
+
+impl AsRef<[u8]> for BankBytes {
+    fn as_ref(&self) -> &[u8] {
+        match self {
+            BankBytes::Mapped(m) => m,
+            BankBytes::Copied(v) => v,
+        }
+    }
+}
+
 pub struct Engine {
-    bank: Bank<memmap2::Mmap>,
+    bank: Bank<BankBytes>,
     fallback: Model,
     lru: ModelLru,
     bad: Vec<bool>,
@@ -119,6 +137,7 @@ pub struct Engine {
     max_w: u32,
     max_h: u32,
     counters: Counters,
+    rejected_by_cause: [u64; 5],
     daemon_ns: Histogram<u64>,
     e2e_ns: Histogram<u64>,
     started: Instant,
@@ -136,7 +155,7 @@ impl std::fmt::Debug for Engine {
 
 /// Loads bank block `block` (0 = fallback) into `model`'s packed weights: a checked copy of
 /// the block as stored (the bank holds the scorer's layout), no allocation.
-fn load_block(bank: &Bank<memmap2::Mmap>, block: u32, model: &mut Model) -> Result<(), BankError> {
+fn load_block(bank: &Bank<BankBytes>, block: u32, model: &mut Model) -> Result<(), BankError> {
     if block == 0 {
         bank.fallback_packed_into(&mut model.packed)
     } else {
@@ -157,11 +176,23 @@ impl Engine {
             path: path.clone(),
             err,
         };
-        let file = std::fs::File::open(&cfg.bank.path).map_err(|e| bank_err(e.to_string()))?;
-        // SAFETY: the bank is immutable once written (replaced by rename, never in place);
-        // every offset read from it is bounds-checked by `Bank::new`.
-        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| bank_err(e.to_string()))?;
-        let bank = Bank::new(map).map_err(|e| bank_err(e.to_string()))?;
+        let bytes = match cfg.bank.load {
+            crate::config::BankLoad::Map => {
+                let file =
+                    std::fs::File::open(&cfg.bank.path).map_err(|e| bank_err(e.to_string()))?;
+                // SAFETY: banks are immutable once written and replaced by rename, never in
+                // place: a replaced bank's old inode stays valid under this mapping. (A file
+                // truncated in place by another program would fault; `load = "copy"` is immune.)
+                // Every offset read from it is bounds-checked by `Bank::new`.
+                let map =
+                    unsafe { memmap2::Mmap::map(&file) }.map_err(|e| bank_err(e.to_string()))?;
+                BankBytes::Mapped(map)
+            }
+            crate::config::BankLoad::Copy => BankBytes::Copied(
+                std::fs::read(&cfg.bank.path).map_err(|e| bank_err(e.to_string()))?,
+            ),
+        };
+        let bank = Bank::new(bytes).map_err(|e| bank_err(e.to_string()))?;
         if cfg.bank.verify_on_start {
             bank.verify().map_err(|e| bank_err(e.to_string()))?;
         }
@@ -239,6 +270,7 @@ impl Engine {
             max_w: mw,
             max_h: mh,
             counters: Counters::default(),
+            rejected_by_cause: [0; 5],
             daemon_ns: histogram(),
             e2e_ns: histogram(),
             started: Instant::now(),
@@ -406,7 +438,20 @@ impl Engine {
             Ok(f) => f,
             Err(e) => {
                 self.counters.frames_rejected += 1;
-                tracing::warn!(sequence = hdr.sequence, "frame refused: {e}");
+                let cause = match e {
+                    placed_client::FrameError::Version(_) => 0,
+                    placed_client::FrameError::PixelFormat(_) => 1,
+                    placed_client::FrameError::Size { .. } => 2,
+                    placed_client::FrameError::Stride { .. } => 3,
+                    placed_client::FrameError::Truncated { .. } => 4,
+                };
+                // Logged the first time per cause, then once per 1,000 (a hostile or broken
+                // driver must not flood the log); the counter counts them all.
+                let n = self.rejected_by_cause[cause];
+                self.rejected_by_cause[cause] += 1;
+                if n % 1000 == 0 {
+                    tracing::warn!(sequence = hdr.sequence, times = n + 1, "frame refused: {e}");
+                }
                 out.status = status::REJECTED;
                 out.model_frame = NO_ID;
                 out.model_index = 0;

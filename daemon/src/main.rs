@@ -37,6 +37,9 @@ fn main() -> ExitCode {
     if args.check_config {
         return match placed_daemon::Engine::open(&cfg) {
             Ok(e) => {
+                for w in cfg.warnings(&args.config) {
+                    println!("warning: {w}");
+                }
                 println!(
                     "{}: ok; bank {} with {} place models; LRU of {} models; wait {:?}",
                     args.config.display(),

@@ -92,10 +92,15 @@ pub struct Rig {
 }
 
 pub fn rig(tag: &str, extra: &str) -> Rig {
+    rig_with(tag, extra, |_| {})
+}
+
+pub fn rig_with(tag: &str, extra: &str, edit: impl FnOnce(&mut Config)) -> Rig {
     let dir = tempfile::tempdir().unwrap();
     let bank = make_bank(dir.path());
     let ns = format!("placed-dtest-{}-{tag}", std::process::id());
-    let cfg = config(&bank, &ns, extra);
+    let mut cfg = config(&bank, &ns, extra);
+    edit(&mut cfg);
     let daemon = Daemon::new(&cfg).unwrap();
     let names = ServiceNames::new(&ns, "cam0").unwrap();
     let tr = Transport::new("test-peer").unwrap();

@@ -237,3 +237,142 @@ fn when_behind_it_scores_the_newest_frame_and_counts_the_rest() {
     let c = rig.daemon.engine().counters();
     assert_eq!((c.frames_in, c.frames_out), (5, 3));
 }
+
+#[test]
+fn nan_and_infinite_poses_are_unknown_places_not_panics() {
+    let mut rig = rig("nanpose", "");
+    let px = noise_frame(11);
+    for (i, (x, y)) in [
+        (f64::NAN, 0.0),
+        (f64::INFINITY, 1.0),
+        (0.0, f64::NEG_INFINITY),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        rig.loc
+            .send(&Localisation::at_pose(
+                x,
+                y,
+                f64::NAN,
+                i as u64,
+                monotonic_ns(),
+            ))
+            .unwrap();
+        rig.send_frame(i as u64, &px);
+        let d = rig.result();
+        assert_eq!(d.status, status::OK);
+        assert_ne!(d.flags & flags::UNKNOWN_PLACE, 0);
+        assert_eq!(d.model_index, 0);
+    }
+    assert_eq!(rig.daemon.engine().counters().loc_unknown, 3);
+}
+
+#[test]
+fn a_flood_of_events_is_bounded_and_the_newest_wins() {
+    let mut rig = rig("flood", "[localisation]\nqueue = 8\n");
+    let t = monotonic_ns();
+    for i in 0..5000u64 {
+        let k = (i % PLACES as u64) as u32;
+        rig.loc
+            .send(&Localisation::at_frame(map_frame(k), i, t + i))
+            .unwrap();
+        if i % 40 == 0 {
+            rig.daemon.poll_once().unwrap();
+        }
+    }
+    let mut h = FrameHeader::new(PixelFormat::Rgb8, W, H, 0);
+    h.timestamp_ns = t + 10_000;
+    rig.frames.send(&h, &noise_frame(12)).unwrap();
+    let d = rig.result();
+    // Every event that reached the daemon is accounted for; the result uses the latest one it
+    // had received (the transport keeps the newest 64 per subscriber when flooded).
+    let c = *rig.daemon.engine().counters();
+    assert!(c.loc_events > 0 && c.loc_events <= 5000);
+    assert_eq!(d.status, status::OK);
+    assert!(d.localisation_sequence != NO_ID);
+    assert_eq!(
+        d.model_frame,
+        map_frame((d.localisation_sequence % PLACES as u64) as u32)
+    );
+}
+
+#[test]
+fn a_bank_replaced_by_rename_while_running_keeps_the_old_mapping_valid() {
+    let mut rig = rig("replace", "[models]\nlru_models = 2\nprefetch_ahead = 1\n");
+    let px = noise_frame(13);
+    let want = offline(&rig.bank, 9, &px);
+    // Replace the file by rename (what `placectl bank build` does) with a different bank.
+    let other = rig.dir.path().join("other.bank");
+    std::fs::write(&other, b"not a bank at all").unwrap();
+    std::fs::rename(&other, &rig.bank).unwrap();
+    // A model never loaded before is read from the old mapping, intact.
+    rig.loc
+        .send(&Localisation::at_frame(map_frame(8), 0, monotonic_ns()))
+        .unwrap();
+    rig.send_frame(0, &px);
+    let d = rig.result();
+    assert_eq!(d.model_frame, map_frame(8));
+    assert_eq!(boxes(&d), want);
+    assert_eq!(rig.daemon.engine().counters().model_errors, 0);
+}
+
+#[test]
+fn copy_mode_reads_the_bank_into_memory() {
+    let mut rig = rig_with("copy", "", |c| {
+        c.bank.load = placed_daemon::config::BankLoad::Copy
+    });
+    let px = noise_frame(14);
+    rig.loc
+        .send(&Localisation::at_frame(map_frame(1), 0, monotonic_ns()))
+        .unwrap();
+    rig.send_frame(0, &px);
+    let d = rig.result();
+    assert_eq!(boxes(&d), offline(&rig.bank, 2, &px));
+}
+
+#[test]
+fn a_corrupt_weight_block_falls_back_and_is_flagged() {
+    let dir = tempfile::tempdir().unwrap();
+    let bank = make_bank(dir.path());
+    // Flip a byte inside the last place model's weights (its block CRC no longer matches).
+    let mut b = std::fs::read(&bank).unwrap();
+    let n = b.len();
+    b[n - 200] ^= 0x40;
+    std::fs::write(&bank, &b).unwrap();
+    let ns = format!("placed-dtest-{}-corrupt", std::process::id());
+    let cfg = config(&bank, &ns, "");
+    let mut daemon = placed_daemon::Daemon::new(&cfg).unwrap();
+    let names = placed_client::ServiceNames::new(&ns, "cam0").unwrap();
+    let tr = placed_client::Transport::new("peer").unwrap();
+    let frames = tr.frame_publisher(&names, (W * H * 3) as usize).unwrap();
+    let loc = tr.localisation_publisher(&names).unwrap();
+    let dets = tr.detections_subscriber(&names).unwrap();
+    loc.send(&Localisation::at_frame(
+        map_frame(PLACES - 1),
+        0,
+        monotonic_ns(),
+    ))
+    .unwrap();
+    let px = noise_frame(15);
+    frames
+        .send(&FrameHeader::new(PixelFormat::Rgb8, W, H, 0), &px)
+        .unwrap();
+    let d = loop {
+        daemon.poll_once().unwrap();
+        if let Some(d) = dets.try_receive().unwrap() {
+            break *d;
+        }
+    };
+    assert_eq!(d.status, status::OK);
+    assert_eq!(d.model_index, 0);
+    assert_ne!(d.flags & flags::FALLBACK, 0);
+    assert_ne!(d.flags & placed_daemon::engine::FLAG_MODEL_ERROR, 0);
+    assert_eq!(daemon.engine().counters().model_errors, 1);
+    // verify_on_start refuses the bank outright.
+    let strict = config(&bank, &format!("{ns}-strict"), "");
+    let mut strict = strict;
+    strict.bank.verify_on_start = true;
+    let e = placed_daemon::Daemon::new(&strict).unwrap_err().to_string();
+    assert!(e.contains("checksum"), "{e}");
+}

@@ -309,11 +309,9 @@ impl PackedModel {
             });
         }
         // Exponent all ones = NaN or infinity; checked on the raw bits (branch-free, vectorises).
-        let bad = bytes
-            .chunks_exact(4)
-            .fold(false, |acc, c| {
-                acc | (u32::from_le_bytes([c[0], c[1], c[2], c[3]]) & 0x7f80_0000 == 0x7f80_0000)
-            });
+        let bad = bytes.chunks_exact(4).fold(false, |acc, c| {
+            acc | (u32::from_le_bytes([c[0], c[1], c[2], c[3]]) & 0x7f80_0000 == 0x7f80_0000)
+        });
         if bad {
             let terms = channels * cells_h;
             let (p, c) = bytes
@@ -343,7 +341,7 @@ impl PackedModel {
             let dst = unsafe {
                 std::slice::from_raw_parts_mut(
                     storage.as_mut_ptr().cast::<u8>(),
-                    storage.len() * std::mem::size_of::<Block>(),
+                    std::mem::size_of_val(storage),
                 )
             };
             dst[..bytes.len()].copy_from_slice(bytes);
