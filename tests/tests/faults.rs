@@ -1,0 +1,236 @@
+//! Process faults, with real processes: the camera driver killed (-9) mid-stream and restarted,
+//! a client killed, the daemon killed (-9) and restarted ten times under a client that never
+//! restarts, and no shared-memory leak over those cycles.
+
+use placed_client::{ServiceNames, Transport};
+use placed_e2e::*;
+use placed_model_bank::bank::{BankMeta, PlaceEntry, Pose, TrainingSummary, write_bank};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+const FRAMES: u32 = 20;
+
+/// The tests here count files in /dev/shm: run them one at a time.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+/// A synthetic route (20 frames per lap) and a bank whose places are lap 1's frames.
+fn setup(dir: &Path) -> (PathBuf, PathBuf) {
+    let route = dir.join("route");
+    run_ok(
+        Command::new(bin("placectl"))
+            .args([
+                "dataset",
+                "synth",
+                "--frames-per-lap",
+                &FRAMES.to_string(),
+                "--out",
+            ])
+            .arg(&route),
+    );
+    let g = placed_detector::params::ModelGeometry::caltech();
+    let n = g.cells_w() * g.cells_h() * 10;
+    let meta = BankMeta::new(&g, 10, [0.0, 0.11, 0.11], "test", -2.0);
+    let places: Vec<(PlaceEntry, Vec<f32>)> = (1..=FRAMES)
+        .map(|f| {
+            (
+                PlaceEntry {
+                    frame: f,
+                    lap: 1,
+                    t: f as f64,
+                    pose: Some(Pose {
+                        x: f as f64,
+                        y: 0.0,
+                        yaw: 0.0,
+                    }),
+                    appearance: vec![],
+                    bias: -2.0,
+                    summary: TrainingSummary::default(),
+                    crc: 0,
+                },
+                (0..n)
+                    .map(|i| ((i * 31 + f as usize) % 17) as f32 * 1e-3 - 8e-3)
+                    .collect(),
+            )
+        })
+        .collect();
+    let bank = dir.join("route.bank");
+    write_bank(&bank, meta, &vec![0.001; n], &places).unwrap();
+    (route, bank)
+}
+
+fn config(dir: &Path, ns: &str) -> PathBuf {
+    let p = dir.join("placed.toml");
+    std::fs::write(
+        &p,
+        format!("[service]\nnamespace = \"{ns}\"\n[bank]\npath = \"route.bank\"\n[detector]\nmax_width = 640\nmax_height = 480\n[stats]\ninterval_ms = 100\n"),
+    )
+    .unwrap();
+    p
+}
+
+fn start_daemon(cfg: &Path, log: &Path) -> Proc {
+    let p = Proc::spawn(
+        "placed",
+        Command::new(bin("placed")).arg("--config").arg(cfg),
+        log,
+    );
+    let t = Instant::now();
+    loop {
+        let text = std::fs::read_to_string(log.with_extension("err")).unwrap_or_default();
+        if text.contains("ready") {
+            return p;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(20),
+            "placed did not start:\n{text}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// A client thread collecting (frame id, model frame) until stopped.
+fn client(
+    ns: &str,
+) -> (
+    Arc<AtomicBool>,
+    Arc<Mutex<Vec<(u64, u64)>>>,
+    std::thread::JoinHandle<()>,
+) {
+    let stop = Arc::new(AtomicBool::new(false));
+    let got = Arc::new(Mutex::new(Vec::new()));
+    let names = ServiceNames::new(ns, "cam0").unwrap();
+    let (s, g) = (stop.clone(), got.clone());
+    let (tx, rx) = std::sync::mpsc::channel();
+    let h = std::thread::spawn(move || {
+        let tr = Transport::new("fault-client").unwrap();
+        let sub = tr.detections_subscriber(&names).unwrap();
+        tx.send(()).unwrap();
+        while !s.load(Ordering::Relaxed) {
+            if let Some(d) = sub.receive_timeout(Duration::from_millis(20)).unwrap() {
+                g.lock().unwrap().push((d.frame_id, d.model_frame));
+            }
+        }
+    });
+    rx.recv().unwrap();
+    (stop, got, h)
+}
+
+fn replay(route: &Path, ns: &str, extra: &[&str]) -> Command {
+    let mut c = Command::new(bin("placectl"));
+    c.args(["replay", "--lap", "2", "--namespace", ns])
+        .arg("--data")
+        .arg(route)
+        .args(extra);
+    c
+}
+
+fn shm_files() -> usize {
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .filter(|e| e.file_name().to_string_lossy().starts_with("iox2_"))
+                .count()
+        })
+        .unwrap_or(0)
+}
+
+#[test]
+fn camera_driver_and_client_killed_then_restarted() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let d = tempfile::tempdir().unwrap();
+    let (route, _bank) = setup(d.path());
+    let ns = format!("placed-fault-a-{}", std::process::id());
+    let cfg = config(d.path(), &ns);
+    let mut daemon = start_daemon(&cfg, &d.path().join("placed"));
+    let (stop, got, h) = client(&ns);
+    // Another client, killed mid-stream: no one else notices.
+    let mut other = Proc::spawn(
+        "watch",
+        Command::new(bin("placectl")).args(["watch", "--quiet", "--namespace", &ns]),
+        &d.path().join("watch"),
+    );
+    // The driver at 10 Hz, killed -9 after ~0.8 s.
+    let mut driver = Proc::spawn(
+        "replay",
+        &mut replay(&route, &ns, &["--rate", "10"]),
+        &d.path().join("replay1"),
+    );
+    std::thread::sleep(Duration::from_millis(800));
+    driver.signal(libc::SIGKILL);
+    other.signal(libc::SIGKILL);
+    assert!(driver.wait_for(Duration::from_secs(5)).is_some());
+    assert!(other.wait_for(Duration::from_secs(5)).is_some());
+    let before = got.lock().unwrap().len();
+    assert!(
+        before > 0 && before < FRAMES as usize,
+        "{before} results before the kill"
+    );
+    // Restarted: every frame of the new run is scored and reaches the client.
+    let o = run_ok(&mut replay(&route, &ns, &["--rate", "0", "--lockstep"]));
+    let sent: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(sent["results"], FRAMES);
+    std::thread::sleep(Duration::from_millis(300));
+    stop.store(true, Ordering::Relaxed);
+    h.join().unwrap();
+    let all = got.lock().unwrap().clone();
+    let after: Vec<u64> = all[before..].iter().map(|r| r.0).collect();
+    let want: Vec<u64> = (FRAMES as u64 + 1..=2 * FRAMES as u64).collect();
+    assert_eq!(
+        after, want,
+        "the restarted driver's frames, all of them, in order"
+    );
+    daemon.signal(libc::SIGTERM);
+    assert_eq!(
+        daemon
+            .wait_for(Duration::from_secs(10))
+            .map(|s| s.success()),
+        Some(true)
+    );
+}
+
+#[test]
+fn daemon_killed_and_restarted_ten_times_clients_resume_nothing_leaks() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let d = tempfile::tempdir().unwrap();
+    let (route, _bank) = setup(d.path());
+    let ns = format!("placed-fault-b-{}", std::process::id());
+    let cfg = config(d.path(), &ns);
+    let (stop, got, h) = client(&ns);
+    let mut shm_after_first = 0;
+    for cycle in 0..10 {
+        let mut daemon = start_daemon(&cfg, &d.path().join(format!("placed{cycle}")));
+        let n0 = got.lock().unwrap().len();
+        let o = run_ok(&mut replay(
+            &route,
+            &ns,
+            &["--rate", "0", "--lockstep", "--limit", "3"],
+        ));
+        let sent: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(sent["results"], 3, "cycle {cycle}");
+        // The client, never restarted, gets every result of this daemon too.
+        let t = Instant::now();
+        while got.lock().unwrap().len() < n0 + 3 {
+            assert!(
+                t.elapsed() < Duration::from_secs(10),
+                "cycle {cycle}: client did not resume"
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        daemon.signal(libc::SIGKILL);
+        assert!(daemon.wait_for(Duration::from_secs(5)).is_some());
+        if cycle == 0 {
+            shm_after_first = shm_files();
+        }
+    }
+    // Each restart cleans the dead daemon's resources: no growth over the cycles.
+    let shm_end = shm_files();
+    assert!(
+        shm_end <= shm_after_first,
+        "/dev/shm iox2 files grew from {shm_after_first} to {shm_end} over 10 kill -9 cycles"
+    );
+    stop.store(true, Ordering::Relaxed);
+    h.join().unwrap();
+}
