@@ -4,18 +4,21 @@
 
 use std::collections::HashMap;
 
+/// Points `(x, y, block)` of one grid cell.
+type Cell = Vec<(f64, f64, u32)>;
+
 /// Nearest map frame by pose.
 #[derive(Debug, Default)]
 pub struct PoseIndex {
     cell: f64,
-    grid: HashMap<(i64, i64), Vec<(f64, f64, u32)>>,
+    grid: HashMap<(i64, i64), Cell>,
 }
 
 impl PoseIndex {
     /// An index over `(x, y, block)` points for queries up to `max_dist` metres.
     pub fn new(points: impl IntoIterator<Item = (f64, f64, u32)>, max_dist: f64) -> PoseIndex {
         let cell = max_dist.max(1e-3);
-        let mut grid: HashMap<(i64, i64), Vec<(f64, f64, u32)>> = HashMap::new();
+        let mut grid: HashMap<(i64, i64), Cell> = HashMap::new();
         for (x, y, b) in points {
             if x.is_finite() && y.is_finite() {
                 grid.entry(Self::key(cell, x, y))

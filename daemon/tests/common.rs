@@ -17,7 +17,7 @@ pub const PLACES: u32 = 12;
 
 pub struct Rng(pub u64);
 impl Rng {
-    pub fn next(&mut self) -> u64 {
+    pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
@@ -25,7 +25,7 @@ impl Rng {
         z ^ (z >> 31)
     }
     pub fn f32(&mut self) -> f32 {
-        (self.next() >> 40) as f32 / (1u64 << 24) as f32
+        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
     }
 }
 
@@ -77,7 +77,7 @@ pub fn config(bank: &Path, ns: &str, extra: &str) -> Config {
 
 pub fn noise_frame(seed: u64) -> Vec<u8> {
     let mut r = Rng(seed);
-    (0..W * H * 3).map(|_| (r.next() >> 56) as u8).collect()
+    (0..W * H * 3).map(|_| (r.next_u64() >> 56) as u8).collect()
 }
 
 pub struct Rig {

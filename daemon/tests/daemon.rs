@@ -23,8 +23,8 @@ fn every_result_names_one_model_and_matches_it_under_a_storm_of_swaps() {
     let mut last_named = None;
     for seq in 0..60u64 {
         // 0..5 events before each frame, at random places (some not in the bank).
-        for _ in 0..(r.next() % 6) {
-            let k = (r.next() % (PLACES as u64 + 2)) as u32;
+        for _ in 0..(r.next_u64() % 6) {
+            let k = (r.next_u64() % (PLACES as u64 + 2)) as u32;
             let mf = if k < PLACES {
                 map_frame(k)
             } else {

@@ -91,14 +91,11 @@ fn start_daemon(cfg: &Path, log: &Path) -> Proc {
     }
 }
 
+/// What a client thread collected: (frame id, model frame) per result.
+type Collected = Arc<Mutex<Vec<(u64, u64)>>>;
+
 /// A client thread collecting (frame id, model frame) until stopped.
-fn client(
-    ns: &str,
-) -> (
-    Arc<AtomicBool>,
-    Arc<Mutex<Vec<(u64, u64)>>>,
-    std::thread::JoinHandle<()>,
-) {
+fn client(ns: &str) -> (Arc<AtomicBool>, Collected, std::thread::JoinHandle<()>) {
     let stop = Arc::new(AtomicBool::new(false));
     let got = Arc::new(Mutex::new(Vec::new()));
     let names = ServiceNames::new(ns, "cam0").unwrap();

@@ -347,11 +347,12 @@ fn publish_frames(
         } else if now > due + period / 2 {
             late += 1;
         }
-        if let Some((every, route)) = swap {
-            if k % every == 0 && !route.is_empty() {
-                let mf = route[((k / every) as usize) % route.len()];
-                locp.send(&Localisation::at_frame(mf, k / every, monotonic_ns()))?;
-            }
+        if let Some((every, route)) = swap
+            && k % every == 0
+            && !route.is_empty()
+        {
+            let mf = route[((k / every) as usize) % route.len()];
+            locp.send(&Localisation::at_frame(mf, k / every, monotonic_ns()))?;
         }
         let mut hd = FrameHeader::new(PixelFormat::Rgb8, w, h, k);
         hd.timestamp_ns = monotonic_ns();

@@ -71,10 +71,10 @@ fn map_frames(route: &Route, frames: &[&RouteFrame], map_lap: u32) -> Vec<u64> {
         .iter()
         .enumerate()
         .map(|(i, f)| {
-            if let Some(p) = &f.pose {
-                if let Some((m, _)) = route.nearest_in_lap(map_lap, p) {
-                    return m.frame as u64;
-                }
+            if let Some(p) = &f.pose
+                && let Some((m, _)) = route.nearest_in_lap(map_lap, p)
+            {
+                return m.frame as u64;
             }
             if map.is_empty() {
                 return NO_ID;

@@ -179,10 +179,10 @@ pub fn watch(a: &WatchArgs) -> Result<WatchSummary> {
         let now = placed_client::monotonic_ns();
         last_result = Instant::now();
         sum.results += 1;
-        if let Some(l) = last_seq {
-            if d.frame_sequence > l + 1 {
-                sum.missed += d.frame_sequence - l - 1;
-            }
+        if let Some(l) = last_seq
+            && d.frame_sequence > l + 1
+        {
+            sum.missed += d.frame_sequence - l - 1;
         }
         last_seq = Some(d.frame_sequence);
         if d.is_fallback() {
