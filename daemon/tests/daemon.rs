@@ -376,3 +376,39 @@ fn a_corrupt_weight_block_falls_back_and_is_flagged() {
     let e = placed_daemon::Daemon::new(&strict).unwrap_err().to_string();
     assert!(e.contains("checksum"), "{e}");
 }
+
+#[test]
+fn a_client_that_never_reads_does_not_slow_four_that_do() {
+    let mut rig = rig("slow", "");
+    let names = rig.names.clone();
+    let tr = placed_client::Transport::new("clients").unwrap();
+    let never_reads = tr.detections_subscriber(&names).unwrap();
+    let readers: Vec<_> = (0..4)
+        .map(|_| tr.detections_subscriber(&names).unwrap())
+        .collect();
+    let mut got = [0u64; 4];
+    let px = noise_frame(16);
+    let n = 3 * placed_client::limits::DETECTIONS_BUFFER as u64;
+    for seq in 0..n {
+        rig.send_frame(seq, &px);
+        // One round of the daemon's loop publishes the result; it returns (never blocks)
+        // although one subscriber's queue is full from the 16th frame on.
+        while !rig.daemon.poll_once().unwrap() {}
+        for (i, r) in readers.iter().enumerate() {
+            let d = r
+                .receive_timeout(std::time::Duration::from_secs(5))
+                .unwrap()
+                .unwrap();
+            assert_eq!(d.frame_sequence, seq);
+            got[i] += 1;
+        }
+    }
+    assert_eq!(got, [n; 4]);
+    // The slow one holds only the newest results (overflow drops its oldest).
+    let mut kept = vec![];
+    while let Some(d) = never_reads.try_receive().unwrap() {
+        kept.push(d.frame_sequence);
+    }
+    let buf = placed_client::limits::DETECTIONS_BUFFER as u64;
+    assert_eq!(kept, (n - buf..n).collect::<Vec<_>>());
+}
