@@ -546,7 +546,8 @@ impl<D: AsRef<[u8]>> Bank<D> {
     fn packed_block(&self, k: usize) -> Result<PackedModel, BankError> {
         let (w, bias) = self.checked(k)?;
         let (cw, ch, nc) = self.shape();
-        PackedModel::from_packed_le_bytes(cw, ch, nc, w, bias).map_err(|e| Self::invalid_block(k, e))
+        PackedModel::from_packed_le_bytes(cw, ch, nc, w, bias)
+            .map_err(|e| Self::invalid_block(k, e))
     }
 
     fn packed_block_into(&self, k: usize, dst: &mut PackedModel) -> Result<(), BankError> {
@@ -786,8 +787,17 @@ mod tests {
         let mut b = sample(1);
         b[8..12].copy_from_slice(&1u32.to_le_bytes());
         let e = Bank::new(b.as_slice()).unwrap_err();
-        assert!(matches!(e, BankError::Version { got: 1, expected: 2 }));
-        assert!(e.to_string().contains("unsupported bank format version 1"), "{e}");
+        assert!(matches!(
+            e,
+            BankError::Version {
+                got: 1,
+                expected: 2
+            }
+        ));
+        assert!(
+            e.to_string().contains("unsupported bank format version 1"),
+            "{e}"
+        );
     }
 
     /// A block corrupted and given a matching CRC (a faulty writer, or a forged file) is still

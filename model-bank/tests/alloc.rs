@@ -54,7 +54,9 @@ fn bank_bytes(g: &ModelGeometry, n: usize) -> Vec<u8> {
                 summary: TrainingSummary::default(),
                 crc: 0,
             };
-            let w = (0..d).map(|i| ((i * 31 + k * 7) % 97) as f32 * 1e-3).collect();
+            let w = (0..d)
+                .map(|i| ((i * 31 + k * 7) % 97) as f32 * 1e-3)
+                .collect();
             (e, w)
         })
         .collect();

@@ -195,8 +195,8 @@ fn daemon_killed_and_restarted_ten_times_clients_resume_nothing_leaks() {
     let (route, _bank) = setup(d.path());
     let ns = format!("placed-fault-b-{}", std::process::id());
     let cfg = config(d.path(), &ns);
+    let shm_before = shm_files();
     let (stop, got, h) = client(&ns);
-    let mut shm_after_first = 0;
     for cycle in 0..10 {
         let mut daemon = start_daemon(&cfg, &d.path().join(format!("placed{cycle}")));
         let n0 = got.lock().unwrap().len();
@@ -218,16 +218,17 @@ fn daemon_killed_and_restarted_ten_times_clients_resume_nothing_leaks() {
         }
         daemon.signal(libc::SIGKILL);
         assert!(daemon.wait_for(Duration::from_secs(5)).is_some());
-        if cycle == 0 {
-            shm_after_first = shm_files();
-        }
     }
-    // Each restart cleans the dead daemon's resources: no growth over the cycles.
-    let shm_end = shm_files();
-    assert!(
-        shm_end <= shm_after_first,
-        "/dev/shm iox2 files grew from {shm_after_first} to {shm_end} over 10 kill -9 cycles"
-    );
+    // One more start cleans the last dead daemon's resources; then everyone leaves cleanly.
+    let mut daemon = start_daemon(&cfg, &d.path().join("placed-last"));
+    daemon.signal(libc::SIGTERM);
+    assert_eq!(daemon.wait_for(Duration::from_secs(10)).map(|s| s.success()), Some(true));
     stop.store(true, Ordering::Relaxed);
     h.join().unwrap();
+    // Ten kill -9s later, nothing of them is left in /dev/shm.
+    let shm_end = shm_files();
+    assert!(
+        shm_end <= shm_before,
+        "/dev/shm iox2 files: {shm_before} before, {shm_end} after 10 kill -9 cycles"
+    );
 }

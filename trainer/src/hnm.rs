@@ -12,6 +12,12 @@
 //! is a false positive when it overlaps no box to avoid (ground truth or ignore) by more than
 //! `avoid_iou`; ignore boxes are never negatives.
 //!
+//! Each negative image's detection pyramid is computed once and scored every round
+//! ([`MiningFrame`]; [`train_hnm_frames`] lets a bank builder share frames between places), or,
+//! when the images' pyramids would not fit in [`CACHE_BYTES`], recomputed each round; the result
+//! is the same either way. The detector's NMS is evaluated lazily, only as far as mining needs
+//! boxes.
+//!
 //! Memory is bounded: the pool of negatives holds at most `max_negatives`; when a round would
 //! exceed it, the negatives the current model scores lowest (the easiest, farthest beyond the
 //! margin, which carry no dual weight) are dropped first.
@@ -20,12 +26,13 @@ use crate::primal::{PrimalParams, train_primal};
 use crate::rng::SplitMix64 as Rng;
 use crate::svm::{Loss, Problem, SvmError, SvmParams, WarmStart, train};
 use placed_detector::CpuLevel;
-use placed_detector::detect::{DetectError, Detector, DetectorConfig, Model, detection_pyramid};
-use placed_detector::features::extract_window;
+use placed_detector::detect::{DetectError, DetectorConfig, detection_pyramid};
+use placed_detector::features::{FeatureMap, extract_window};
 use placed_detector::image::RgbImage;
-use placed_detector::params::ModelGeometry;
+use placed_detector::nms::Detection;
+use placed_detector::params::{ModelGeometry, PyramidParams};
 use placed_detector::pyramid::Pyramid;
-use placed_detector::score::PackedModel;
+use placed_detector::score::{PackedModel, output_size, score_map};
 use rayon::prelude::*;
 use std::collections::HashSet;
 use std::time::Instant;
@@ -212,50 +219,113 @@ impl Pool {
     }
 }
 
-fn model_of(g: &ModelGeometry, lambdas: [f32; 3], w: &[f32], bias: f32) -> Result<Model, HnmError> {
-    let packed = PackedModel::pack(
+fn model_of(g: &ModelGeometry, w: &[f32], bias: f32) -> Result<PackedModel, HnmError> {
+    PackedModel::pack(
         g.cells_w(),
         g.cells_h(),
         w.len() / (g.cells_w() * g.cells_h()),
         w,
         bias,
     )
-    .map_err(|e| HnmError::Input(e.to_string()))?;
-    Ok(Model {
-        geometry: g.clone(),
-        lambdas,
-        packed,
-        cascade: None,
-    })
+    .map_err(|e| HnmError::Input(e.to_string()))
 }
 
-/// Random windows of one negative image, avoiding its boxes.
+/// A negative image prepared for mining: its detection pyramid, computed once. Every round of
+/// mining scores the same pyramid (the model changes, the features do not), and a place model
+/// builder shares one frame between all the places that contain it, so each frame's pyramid is
+/// computed once per build instead of once per round per place.
+#[derive(Debug)]
+pub struct MiningFrame {
+    levels: Vec<MiningLevel>,
+    avoid: Vec<[f32; 4]>,
+    lambdas: [f32; 3],
+    min_height: f64,
+    geometry: ModelGeometry,
+}
+
+impl MiningFrame {
+    /// Computes `img`'s detection pyramid for models of geometry `g` with pyramid `lambdas`,
+    /// down to people `min_height` pixels tall (what [`HnmParams::min_height`] must then be).
+    pub fn new(
+        img: &NegImage,
+        g: &ModelGeometry,
+        lambdas: [f32; 3],
+        min_height: f64,
+    ) -> Result<MiningFrame, DetectError> {
+        MiningFrame::compute(img, g, lambdas, min_height, &mut Pyramid::new())
+    }
+
+    /// As [`MiningFrame::new`], computing in `scratch` (a worker's pyramid, reused): only the
+    /// levels' scoring maps are kept, not the pyramid's working buffers.
+    pub fn compute(
+        img: &NegImage,
+        g: &ModelGeometry,
+        lambdas: [f32; 3],
+        min_height: f64,
+        scratch: &mut Pyramid,
+    ) -> Result<MiningFrame, DetectError> {
+        let pp = detection_pyramid(g, lambdas, min_height);
+        scratch.compute(&img.image.view(), &pp)?;
+        Ok(MiningFrame {
+            levels: scratch
+                .levels()
+                .iter()
+                .map(|l| MiningLevel {
+                    scale: l.scale,
+                    scale_hw: l.scale_hw,
+                    data: l.data.clone(),
+                })
+                .collect(),
+            avoid: img.avoid.clone(),
+            lambdas,
+            min_height,
+            geometry: g.clone(),
+        })
+    }
+
+    /// Heap bytes held (the levels' feature maps).
+    pub fn bytes(&self) -> usize {
+        self.levels.iter().map(|l| l.data.capacity_bytes()).sum()
+    }
+}
+
+/// One scale of a mining frame: what scoring and box mapping need.
+#[derive(Debug)]
+struct MiningLevel {
+    scale: f64,
+    scale_hw: [f64; 2],
+    data: FeatureMap,
+}
+
+/// A level of either source (a cached [`MiningFrame`] or a freshly computed pyramid).
+#[derive(Clone, Copy)]
+struct LevelRef<'a> {
+    scale: f64,
+    scale_hw: [f64; 2],
+    data: &'a FeatureMap,
+}
+
+/// Random windows of one negative frame, avoiding its boxes.
+#[allow(clippy::too_many_arguments)]
 fn seed_windows(
-    img: &NegImage,
+    levels_of: &[LevelRef<'_>],
+    avoid: &[[f32; 4]],
     index: usize,
     g: &ModelGeometry,
-    lambdas: [f32; 3],
+    pp: &PyramidParams,
     p: &HnmParams,
     rng: &mut Rng,
     out: &mut Vec<(Key, Vec<f32>)>,
-) -> Result<(), HnmError> {
-    let pp = detection_pyramid(g, lambdas, p.min_height);
-    let mut pyr = Pyramid::new();
-    pyr.compute(&img.image.view(), &pp)
-        .map_err(|e| HnmError::Detect {
-            index,
-            source: e.into(),
-        })?;
+) {
     let (cw, ch) = (g.cells_w(), g.cells_h());
-    let levels: Vec<(usize, usize, usize)> = pyr
-        .levels()
+    let levels: Vec<(usize, usize, usize)> = levels_of
         .iter()
         .enumerate()
         .filter(|(_, l)| l.data.width() >= cw && l.data.height() >= ch)
         .map(|(i, l)| (i, l.data.width() - cw + 1, l.data.height() - ch + 1))
         .collect();
     if levels.is_empty() {
-        return Ok(());
+        return;
     }
     let shift_x = (g.window_w - g.object_w) / 2.0 - pp.pad[1] as f64;
     let shift_y = (g.window_h - g.object_h) / 2.0 - pp.pad[0] as f64;
@@ -266,14 +336,14 @@ fn seed_windows(
         }
         let (li, ow, oh) = levels[rng.below(levels.len() as u64) as usize];
         let (r, c) = (rng.below(oh as u64) as usize, rng.below(ow as u64) as usize);
-        let lvl = &pyr.levels()[li];
+        let lvl = &levels_of[li];
         let bx = [
             (((c * g.shrink) as f64 + shift_x) / lvl.scale_hw[1]) as f32,
             (((r * g.shrink) as f64 + shift_y) / lvl.scale_hw[0]) as f32,
             (g.object_w / lvl.scale) as f32,
             (g.object_h / lvl.scale) as f32,
         ];
-        if img.avoid.iter().any(|a| iou(a, &bx) > p.avoid_iou) {
+        if avoid.iter().any(|a| iou(a, &bx) > p.avoid_iou) {
             continue;
         }
         let key = (index as u32, li as u32, r as u32, c as u32);
@@ -286,7 +356,182 @@ fn seed_windows(
             got += 1;
         }
     }
+}
+
+/// Keeps the better half of `v` by score and returns the weakest score kept (as the detector
+/// does when its candidate buffer is full).
+fn halve(v: &mut Vec<Detection>) -> f32 {
+    let keep = v.len() / 2;
+    let k = v.len() - keep;
+    v.select_nth_unstable_by(k, |a, b| a.score.total_cmp(&b.score));
+    v.drain(..k);
+    v.iter().map(|d| d.score).fold(f32::INFINITY, f32::min)
+}
+
+/// `placed_detector::nms`'s order: score descending, then height, y, x, width ascending.
+fn nms_order(a: &Detection, b: &Detection) -> std::cmp::Ordering {
+    b.score
+        .total_cmp(&a.score)
+        .then(a.h.total_cmp(&b.h))
+        .then(a.y.total_cmp(&b.y))
+        .then(a.x.total_cmp(&b.x))
+        .then(a.w.total_cmp(&b.w))
+}
+
+/// Whether a surviving box `a` suppresses `b` in `nms_maxg` (intersection over the smaller
+/// area above `overlap`). Greedy NMS in score order keeps a box iff no kept box before it
+/// suppresses it, so evaluating it lazily, box by box, gives `nms_maxg`'s survivors in order;
+/// mining stops as soon as it has its hard negatives (a test checks the equivalence).
+fn suppresses(a: &Detection, b: &Detection, overlap: f32) -> bool {
+    let inter = a.intersection(b);
+    inter > 0.0 && inter / a.area().min(b.area()) > overlap
+}
+
+/// Scratch of one mining worker (reused across frames and rounds).
+#[derive(Default)]
+struct MineScratch {
+    scores: Vec<f32>,
+    /// Candidates of the frame, in NMS order.
+    dets: Vec<Detection>,
+    /// The boxes that survived NMS so far.
+    kept: Vec<Detection>,
+    /// The frame's pyramid when frames are not cached.
+    pyramid: Pyramid,
+}
+
+/// Where mining gets each negative frame's pyramid: computed once and kept, or recomputed
+/// every time it is needed (memory bounded by the workers, for large sets of images). Both give
+/// the same pyramids, so the same model.
+#[derive(Clone, Copy)]
+enum Frames<'a> {
+    Cached(&'a [&'a MiningFrame]),
+    Streamed(&'a [NegImage]),
+}
+
+impl Frames<'_> {
+    fn len(&self) -> usize {
+        match self {
+            Frames::Cached(f) => f.len(),
+            Frames::Streamed(f) => f.len(),
+        }
+    }
+    fn avoid(&self, i: usize) -> &[[f32; 4]] {
+        match self {
+            Frames::Cached(f) => &f[i].avoid,
+            Frames::Streamed(f) => &f[i].avoid,
+        }
+    }
+    /// Frame `i`'s pyramid levels: the cached ones, or computed into `scratch`.
+    fn levels<'s>(
+        &'s self,
+        i: usize,
+        pp: &PyramidParams,
+        scratch: &'s mut Pyramid,
+    ) -> Result<Vec<LevelRef<'s>>, HnmError> {
+        match self {
+            Frames::Cached(f) => Ok(f[i]
+                .levels
+                .iter()
+                .map(|l| LevelRef {
+                    scale: l.scale,
+                    scale_hw: l.scale_hw,
+                    data: &l.data,
+                })
+                .collect()),
+            Frames::Streamed(f) => {
+                scratch
+                    .compute(&f[i].image.view(), pp)
+                    .map_err(|e| HnmError::Detect {
+                        index: i,
+                        source: e.into(),
+                    })?;
+                Ok(scratch
+                    .levels()
+                    .iter()
+                    .map(|l| LevelRef {
+                        scale: l.scale,
+                        scale_hw: l.scale_hw,
+                        data: &l.data,
+                    })
+                    .collect())
+            }
+        }
+    }
+}
+
+/// Most bytes of pyramids [`train_hnm`] keeps between rounds (beyond that it recomputes them).
+pub const CACHE_BYTES: usize = 1 << 30;
+
+/// Runs `model` over a frame's precomputed pyramid exactly as
+/// [`placed_detector::detect::Detector::detect`] does (dense scores at every level, threshold,
+/// candidate cap, boxes as `acfDetect.m` maps them) into `out`, sorted in NMS order but not yet
+/// suppressed: mining applies the detector's greedy NMS lazily (see [`suppresses`]), only as
+/// far as it needs boxes.
+#[allow(clippy::too_many_arguments)]
+fn detect_on(
+    levels: &[LevelRef<'_>],
+    model: &PackedModel,
+    g: &ModelGeometry,
+    pp: &PyramidParams,
+    cfg: &DetectorConfig,
+    scores: &mut Vec<f32>,
+    out: &mut Vec<Detection>,
+) -> Result<(), DetectError> {
+    out.clear();
+    let step = g.stride / g.shrink;
+    let shift_x = (g.window_w - g.object_w) / 2.0 - pp.pad[1] as f64;
+    let shift_y = (g.window_h - g.object_h) / 2.0 - pp.pad[0] as f64;
+    let cap = cfg.max_candidates.max(2);
+    let mut threshold = cfg.threshold;
+    for (li, lvl) in levels.iter().enumerate() {
+        let view = lvl.data.view();
+        let (sh, sw) = (lvl.scale_hw[0], lvl.scale_hw[1]);
+        let (bw, bh) = (
+            (g.object_w / lvl.scale) as f32,
+            (g.object_h / lvl.scale) as f32,
+        );
+        let Some((ow, oh)) = output_size(&view, model) else {
+            continue;
+        };
+        if scores.len() < ow * oh {
+            scores.resize(ow * oh, 0.0);
+        }
+        score_map(cfg.cpu, &view, model, &mut scores[..ow * oh])?;
+        for r in (0..oh).step_by(step) {
+            let row = &scores[r * ow..r * ow + ow];
+            for c in (0..ow).step_by(step) {
+                let sc = row[c];
+                if sc <= threshold {
+                    continue;
+                }
+                if out.len() >= cap {
+                    threshold = halve(out);
+                    if sc <= threshold {
+                        continue;
+                    }
+                }
+                let x = ((c * g.shrink) as f64 + shift_x) / sw;
+                let y = ((r * g.shrink) as f64 + shift_y) / sh;
+                out.push(Detection {
+                    x: x as f32,
+                    y: y as f32,
+                    w: bw,
+                    h: bh,
+                    score: sc,
+                    level: li as u32,
+                    row: r as u32,
+                    col: c as u32,
+                });
+            }
+        }
+    }
+    out.sort_unstable_by(nms_order);
     Ok(())
+}
+
+fn trace_on() -> bool {
+    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ON.get_or_init(|| std::env::var_os("PLACED_HNM_TRACE").is_some())
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -294,6 +539,10 @@ fn seed_windows(
 /// (`n_pos x d`, canonical window order), `negs` the negative images. `warm` starts the solver
 /// from another model's weights (e.g. the generic model, or a neighbouring place's). `log` is
 /// called after every round.
+///
+/// Each negative image's pyramid is computed once (in parallel) and mined every round; to share
+/// pyramids between several models, prepare [`MiningFrame`]s and call [`train_hnm_frames`],
+/// which gives the same result.
 pub fn train_hnm(
     pos: &[f32],
     d: usize,
@@ -304,19 +553,87 @@ pub fn train_hnm(
     warm: Option<(&[f32], f32)>,
     log: &(dyn Fn(&RoundLog) + Sync),
 ) -> Result<HnmResult, HnmError> {
+    check_input(pos, d, negs.len(), g)?;
+    // Keep every pyramid between rounds if they fit in CACHE_BYTES (estimated from the first).
+    let first = MiningFrame::new(&negs[0], g, lambdas, p.min_height)
+        .map_err(|source| HnmError::Detect { index: 0, source })?;
+    if first.bytes().saturating_mul(negs.len()) > CACHE_BYTES {
+        drop(first);
+        return mine(pos, d, Frames::Streamed(negs), g, lambdas, p, warm, log);
+    }
+    let mut frames = vec![first];
+    frames.extend(
+        negs[1..]
+            .par_iter()
+            .enumerate()
+            .map(|(k, img)| {
+                MiningFrame::new(img, g, lambdas, p.min_height).map_err(|source| HnmError::Detect {
+                    index: k + 1,
+                    source,
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?,
+    );
+    let refs: Vec<&MiningFrame> = frames.iter().collect();
+    train_hnm_frames(pos, d, &refs, g, lambdas, p, warm, log)
+}
+
+fn check_input(pos: &[f32], d: usize, n_negs: usize, g: &ModelGeometry) -> Result<(), HnmError> {
     if d != g.cells_w() * g.cells_h() * 10 || !pos.len().is_multiple_of(d) || pos.is_empty() {
         return Err(HnmError::Input(format!(
             "positives must be n x {} features",
             g.cells_w() * g.cells_h() * 10
         )));
     }
-    if negs.is_empty() {
+    if n_negs == 0 {
         return Err(HnmError::Input("no negative images".into()));
     }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+/// [`train_hnm`] over negative frames whose pyramids are already computed (with this
+/// geometry, `lambdas` and `p.min_height`; checked). The result does not depend on how the
+/// frames were shared.
+pub fn train_hnm_frames(
+    pos: &[f32],
+    d: usize,
+    frames: &[&MiningFrame],
+    g: &ModelGeometry,
+    lambdas: [f32; 3],
+    p: &HnmParams,
+    warm: Option<(&[f32], f32)>,
+    log: &(dyn Fn(&RoundLog) + Sync),
+) -> Result<HnmResult, HnmError> {
+    check_input(pos, d, frames.len(), g)?;
+    if let Some(f) = frames
+        .iter()
+        .find(|f| f.lambdas != lambdas || f.min_height != p.min_height || &f.geometry != g)
+    {
+        return Err(HnmError::Input(format!(
+            "a mining frame was prepared for another model or pyramid (lambdas {:?}, min height {})",
+            f.lambdas, f.min_height
+        )));
+    }
+    mine(pos, d, Frames::Cached(frames), g, lambdas, p, warm, log)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn mine(
+    pos: &[f32],
+    d: usize,
+    frames: Frames<'_>,
+    g: &ModelGeometry,
+    lambdas: [f32; 3],
+    p: &HnmParams,
+    warm: Option<(&[f32], f32)>,
+    log: &(dyn Fn(&RoundLog) + Sync),
+) -> Result<HnmResult, HnmError> {
+    let pp = detection_pyramid(g, lambdas, p.min_height);
     let n_pos = pos.len() / d;
     let mut pool = Pool {
         d,
-        x: Vec::with_capacity(pos.len() + d * p.seed_windows * negs.len()),
+        x: Vec::with_capacity(pos.len() + d * p.seed_windows * frames.len()),
         y: Vec::new(),
         alpha: Vec::new(),
         keys: Vec::new(),
@@ -327,13 +644,13 @@ pub fn train_hnm(
     }
     // Seed round: random windows.
     let t0 = Instant::now();
-    let seeds: Vec<Seeds> = negs
-        .par_iter()
-        .enumerate()
-        .map(|(i, img)| {
+    let seeds: Vec<Seeds> = (0..frames.len())
+        .into_par_iter()
+        .map_init(Pyramid::new, |scratch, i| {
             let mut rng = Rng::new(p.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
             let mut out = Vec::new();
-            seed_windows(img, i, g, lambdas, p, &mut rng, &mut out)?;
+            let levels = frames.levels(i, &pp, scratch)?;
+            seed_windows(&levels, frames.avoid(i), i, g, &pp, p, &mut rng, &mut out);
             Ok(out)
         })
         .collect();
@@ -353,40 +670,48 @@ pub fn train_hnm(
     log(&round_log);
     rounds.push(round_log);
     let mut converged = false;
+    let cfg = DetectorConfig {
+        threshold: p.margin,
+        min_height: p.min_height,
+        cpu: p.cpu,
+        ..DetectorConfig::default()
+    };
     for round in 1..=p.max_rounds {
         let t0 = Instant::now();
-        let model = model_of(g, lambdas, &w, bias)?;
-        let cfg = DetectorConfig {
-            threshold: p.margin,
-            min_height: p.min_height,
-            cpu: p.cpu,
-            ..DetectorConfig::default()
-        };
+        let model = model_of(g, &w, bias)?;
         let seen = &pool.seen;
-        let found: Vec<Found> = negs
-            .par_iter()
-            .enumerate()
-            .map_init(Detector::new, |det, (i, img)| {
-                let mut dets = Vec::new();
-                det.detect(&img.image.view(), &model, &cfg, &mut dets)
-                    .map_err(|e| HnmError::Detect {
+        let found: Vec<Found> = (0..frames.len())
+            .into_par_iter()
+            .map_init(MineScratch::default, |s, i| {
+                let levels = frames.levels(i, &pp, &mut s.pyramid)?;
+                detect_on(&levels, &model, g, &pp, &cfg, &mut s.scores, &mut s.dets).map_err(
+                    |e| HnmError::Detect {
                         index: i,
                         source: e,
-                    })?;
+                    },
+                )?;
+                let avoid = frames.avoid(i);
                 let mut hard = Vec::new();
-                for dt in &dets {
+                s.kept.clear();
+                for dt in &s.dets {
                     if hard.len() == p.per_image {
                         break;
                     }
+                    // The detector's greedy NMS, evaluated only this far: in score order a
+                    // box survives iff no surviving box before it overlaps it too much.
+                    if s.kept.iter().any(|k| suppresses(k, dt, cfg.nms_overlap)) {
+                        continue;
+                    }
+                    s.kept.push(*dt);
                     let bx = [dt.x, dt.y, dt.w, dt.h];
-                    if img.avoid.iter().any(|a| iou(a, &bx) > p.avoid_iou) {
+                    if avoid.iter().any(|a| iou(a, &bx) > p.avoid_iou) {
                         continue;
                     }
                     let key = (i as u32, dt.level, dt.row, dt.col);
                     if seen.contains(&key) {
                         continue;
                     }
-                    let lvl = &det.pyramid().levels()[dt.level as usize];
+                    let lvl = &levels[dt.level as usize];
                     let mut f = vec![0f32; d];
                     if extract_window(
                         &lvl.data.view(),
@@ -402,6 +727,7 @@ pub fn train_hnm(
                 Ok(hard)
             })
             .collect();
+        let t_mine = t0.elapsed().as_secs_f64();
         let mut new: Vec<(Key, f32, Vec<f32>)> = Vec::new();
         for f in found {
             new.extend(f?);
@@ -437,6 +763,14 @@ pub fn train_hnm(
         w = r.0;
         bias = r.1;
         round_log = r.2;
+        if trace_on() {
+            eprintln!(
+                "hnm round {round}: mine {t_mine:.3}s, solve {:.3}s, +{added} -> {} samples, {} passes",
+                round_log.seconds - t_mine,
+                pool.n(),
+                round_log.passes
+            );
+        }
         log(&round_log);
         rounds.push(round_log);
     }
@@ -503,6 +837,44 @@ fn retrain(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lazy_nms_equals_nms_maxg() {
+        let mut s = 12345u64;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 40) as f32 / (1u64 << 24) as f32
+        };
+        for _ in 0..20 {
+            let mut dets: Vec<Detection> = (0..300)
+                .map(|k| {
+                    let h = 40.0 + 60.0 * next();
+                    Detection {
+                        x: 200.0 * next(),
+                        y: 100.0 * next(),
+                        w: h * 0.41,
+                        h,
+                        score: (4.0 * next()).round() / 2.0 - 1.0,
+                        level: k % 5,
+                        row: k,
+                        col: k,
+                    }
+                })
+                .collect();
+            let mut want = dets.clone();
+            placed_detector::nms::nms_maxg(&mut want, 0.65, &mut Vec::new());
+            dets.sort_unstable_by(nms_order);
+            let mut kept: Vec<Detection> = Vec::new();
+            for d in &dets {
+                if !kept.iter().any(|k| suppresses(k, d, 0.65)) {
+                    kept.push(*d);
+                }
+            }
+            assert_eq!(kept, want);
+        }
+    }
 
     #[test]
     fn iou_basics() {

@@ -9,7 +9,9 @@
 //! approximately by conjugate gradients (one pass over `I` per iteration) and followed by a
 //! backtracking line search that costs one pass over the data (the margins along the step are
 //! computed once, then every trial step is O(n)). It stops when the gradient norm falls to
-//! `eps * min(n+, n-) / n` times its norm at the start (LIBLINEAR's primal rule), and starts
+//! `eps * min(n+, n-) / n` times its norm at `w = 0` (LIBLINEAR's primal rule, which keeps that
+//! reference also when warm-started: relative to a good start's gradient the rule would only
+//! get stricter, and a warm-started solve would cost more passes than a cold one), and starts
 //! from any given weights: the warm start place models need from their neighbour.
 //!
 //! Dense `f32` features, `f64` weights; memory `O(n + d)` beyond the data.
@@ -135,7 +137,21 @@ pub fn train_primal(
     let mut active: Vec<usize> = Vec::with_capacity(n);
     let mut u = vec![0f64; n];
     let tol_scale = pp.eps * (np.min(nn).max(1) as f64) / n as f64;
-    let mut g0_norm = f64::NAN;
+    // The stopping rule's reference is the gradient at w = 0, whatever the start (as
+    // LIBLINEAR's newton.cpp computes it): relative to the gradient at a warm start, a good
+    // start would only make the rule stricter. At w = 0 every margin is 0, so every sample is
+    // inside the margin and g(0) = -2 sum_i C_i y_i x_i (bias coordinate included).
+    let g0_norm = {
+        let mut g0 = vec![0f64; d];
+        let mut g0b = 0f64;
+        for i in 0..n {
+            let coef = -2.0 * ctx.cost(problem.y[i]) * y(problem.y[i]);
+            ctx.k.axpy(coef, problem.row(i), &mut g0, &mut g32);
+            g0b += coef * ctx.b;
+        }
+        passes += 1;
+        (g0.iter().map(|v| v * v).sum::<f64>() + g0b * g0b).sqrt()
+    };
     let mut converged = false;
     for _newton in 0..pp.max_newton {
         // gradient
@@ -150,9 +166,6 @@ pub fn train_primal(
         }
         passes += 1;
         let gnorm = (g.iter().map(|v| v * v).sum::<f64>() + gb * gb).sqrt();
-        if g0_norm.is_nan() {
-            g0_norm = gnorm;
-        }
         if gnorm <= tol_scale * g0_norm || gnorm == 0.0 {
             converged = true;
             break;

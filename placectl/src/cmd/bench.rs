@@ -486,6 +486,25 @@ fn peak_rss_mib() -> f64 {
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
+/// CPU time (user + system) of this process so far, all threads, seconds.
+fn cpu_seconds() -> f64 {
+    // SAFETY: getrusage writes one `rusage` into the zeroed struct we own.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: RUSAGE_SELF with a valid pointer.
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) } != 0 {
+        return f64::NAN;
+    }
+    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    tv(ru.ru_utime) + tv(ru.ru_stime)
+}
+
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().map(str::to_string))
+        .unwrap_or_else(|| "?".into())
+}
+
 fn bench_bank(a: &BankBench) -> Result<()> {
     let tmp = std::env::temp_dir().join(format!("placed-bench-bank-{}", std::process::id()));
     std::fs::create_dir_all(&tmp)?;
@@ -514,35 +533,72 @@ fn bench_bank(a: &BankBench) -> Result<()> {
         a.rounds,
         rayon::current_num_threads()
     );
+    let args = |n: usize, cold: bool, limit: usize, out: PathBuf| crate::cmd::build::BuildArgs {
+        data: data.clone(),
+        laps: None,
+        lap: 1,
+        n: n.to_string(),
+        place: "time".into(),
+        generic: generic.clone(),
+        rounds: a.rounds,
+        shard: None,
+        out,
+        limit: Some(limit),
+        cold,
+    };
+    // What every build does once whatever its size (read the lap, crop the positives): timed
+    // alone (a build of no model) and taken out of the per-model time.
+    let lap_frames = placed_dataset::Route::open(&data, None)?
+        .frames_of_lap(1)
+        .len();
+    let (t, c) = (Instant::now(), cpu_seconds());
+    crate::cmd::build::build(&args(10, false, 0, tmp.join("setup.bank")))?;
+    let setup = t.elapsed().as_secs_f64();
+    let setup_cpu = cpu_seconds() - c;
+    println!(
+        "per-build set-up (read the {lap_frames}-frame lap, crop its positives): {setup:.1} s"
+    );
     println!();
-    println!("| N | start | models/s | s/model | projected 4,000-frame lap |");
-    println!("|---|---|---|---|---|");
+    println!(
+        "(load average at the start {}; CPU s/model is the time on all cores, which other \
+         processes on the machine do not inflate as much as the wall time)",
+        load_average()
+    );
+    println!();
+    println!(
+        "| N | start | models/s | s/model | CPU s/model | mining rounds (mean) | converged | projected 4,000-frame lap |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
     for &n in &a.n {
         for cold in [false, true] {
             let out = tmp.join(format!("n{n}-{}.bank", if cold { "cold" } else { "warm" }));
-            let args = crate::cmd::build::BuildArgs {
-                data: data.clone(),
-                laps: None,
-                lap: 1,
-                n: n.to_string(),
-                place: "time".into(),
-                generic: generic.clone(),
-                rounds: a.rounds,
-                shard: None,
-                out,
-                limit: Some(a.models),
-                cold,
-            };
-            let t = Instant::now();
-            crate::cmd::build::build(&args)?;
+            let (t, c) = (Instant::now(), cpu_seconds());
+            crate::cmd::build::build(&args(n, cold, a.models, out.clone()))?;
             let s = t.elapsed().as_secs_f64();
-            let per = s / a.models as f64;
+            let per = (s - setup).max(1e-9) / a.models as f64;
+            let per_cpu = (cpu_seconds() - c - setup_cpu).max(0.0) / a.models as f64;
+            // The models' own summaries (rounds, converged) from the work folder.
+            let mut work = out.into_os_string();
+            work.push(".work");
+            let (mut rounds, mut conv, mut k) = (0usize, 0usize, 0usize);
+            for e in std::fs::read_dir(&work)? {
+                let m = placed_model_bank::ModelFile::read(&e?.path())?;
+                rounds += m
+                    .meta
+                    .get("rounds")
+                    .and_then(|v| v.parse::<usize>().ok())
+                    .unwrap_or(0);
+                conv += usize::from(m.meta.get("converged").is_some_and(|v| v == "true"));
+                k += 1;
+            }
+            let lap_setup = setup * 4000.0 / lap_frames.max(1) as f64;
             println!(
-                "| {n} | {} | {:.2} | {:.2} | {:.1} min |",
+                "| {n} | {} | {:.2} | {:.3} | {per_cpu:.3} | {:.1} | {conv}/{k} | {:.1} min |",
                 if cold { "cold" } else { "warm (generic)" },
                 1.0 / per,
                 per,
-                4000.0 * per / 60.0
+                rounds as f64 / k.max(1) as f64,
+                (4000.0 * per + lap_setup) / 60.0
             );
         }
     }

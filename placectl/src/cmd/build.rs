@@ -6,7 +6,12 @@
 //! folder (`<out>.work/frame-<n>.model`) and skipped when the build is run again; `--shard i/k`
 //! builds only the map frames whose position in the lap is `i` modulo `k`, so k machines can
 //! share a lap; `bank merge` (or a build that finds every model present) writes the bank.
-//! Memory is bounded by the frames in flight: one place's images per worker thread.
+//!
+//! Speed: the positives are cropped once per build and shared by every model; each lap frame's
+//! mining pyramid is computed once and shared by all the places that contain it (models are
+//! built in chunks of consecutive map frames, the chunk's pyramids in memory, at most
+//! `PLACED_BANK_CACHE_MB`, default 2048 MiB); mining rounds score those pyramids, never
+//! recompute them. Memory: the lap's images, the positives, and the pyramid cache.
 
 use crate::cmd::train::{NegImageList, positive_features_of};
 use anyhow::{Context, Result, bail};
@@ -14,13 +19,17 @@ use clap::Args;
 use placed_dataset::{LapSpec, Route, RouteFrame};
 use placed_detector::image::RgbImage;
 use placed_detector::params::PyramidParams;
+use placed_detector::pyramid::Pyramid;
 use placed_model_bank::ModelFile;
 use placed_model_bank::bank::{BankMeta, PlaceEntry, Pose, TrainingSummary, write_bank};
-use placed_trainer::hnm::{HnmParams, NegImage, train_hnm};
+use placed_trainer::hnm::{
+    HnmParams, HnmResult, MiningFrame, NegImage, train_hnm, train_hnm_frames,
+};
 use placed_trainer::places::{
     DescriptorParams, PlaceKind, PlaceSize, map_frames_from_paths, try_nearest_frames,
 };
 use rayon::prelude::*;
+use std::collections::{BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 
 /// Arguments of `placectl bank build`.
@@ -159,7 +168,7 @@ pub fn build(a: &BuildArgs) -> Result<()> {
         !pos.is_empty(),
         "the mapping lap has no person tall enough to crop as a positive"
     );
-    let todo: Vec<usize> = (0..lap.len())
+    let todo: Vec<usize> = (0..lap.len().min(a.limit.unwrap_or(usize::MAX)))
         .filter(|i| {
             i % shards == shard
                 && !work
@@ -180,25 +189,12 @@ pub fn build(a: &BuildArgs) -> Result<()> {
         min_height: g.object_h,
         ..HnmParams::default()
     };
-    todo.par_iter().try_for_each(|&i| -> Result<()> {
-        let place = try_nearest_frames(kind, &map, i, n)?;
-        let negs: Vec<NegImage> = place
-            .iter()
-            .map(|&j| NegImage {
-                image: all[j].image.clone(),
-                avoid: all[j].avoid.clone(),
-            })
-            .collect();
-        let res = train_hnm(
-            &pos,
-            d,
-            &negs,
-            &g,
-            generic.lambdas,
-            &params,
-            Some((&generic.weights, generic.bias)),
-            &|_| {},
-        )?;
+    let warm = (!a.cold).then_some((generic.weights.as_slice(), generic.bias));
+    let places: Vec<Vec<usize>> = todo
+        .iter()
+        .map(|&i| try_nearest_frames(kind, &map, i, n))
+        .collect::<Result<_, _>>()?;
+    let write_model = |i: usize, res: HnmResult| -> Result<()> {
         let meta = [
             ("frame".to_string(), lap[i].frame.to_string()),
             ("rounds".to_string(), (res.rounds.len() - 1).to_string()),
@@ -221,7 +217,82 @@ pub fn build(a: &BuildArgs) -> Result<()> {
         m.write(&work.join(format!("frame-{}.model", lap[i].frame)))?;
         bar.inc(1);
         Ok(())
-    })?;
+    };
+    // Each frame's mining pyramid is computed once and shared by every place model that mines
+    // it: models are built in chunks of consecutive map frames (of this shard), with the
+    // pyramids of the chunk's places in memory (at most `cache_bytes`; frames the next chunk
+    // shares are kept). A place too large for the cache mines with pyramids recomputed as
+    // needed. The models do not depend on the chunking (same pyramids either way), so a
+    // resumed or sharded build gives the same bytes.
+    let cache_bytes = std::env::var("PLACED_BANK_CACHE_MB")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+        .map_or(2 << 30, |mb| mb << 20);
+    let chunk_models = 4 * rayon::current_num_threads();
+    let mining_frame = |j: usize| {
+        MiningFrame::new(&all[j], &g, generic.lambdas, params.min_height)
+            .with_context(|| format!("mining pyramid of frame {}", lap[j].frame))
+    };
+    let frame_bytes = match places.first() {
+        Some(p) => mining_frame(p[0])?.bytes().max(1),
+        None => 1,
+    };
+    let mut cache: HashMap<usize, MiningFrame> = HashMap::new();
+    let mut k = 0;
+    while k < todo.len() {
+        let mut union: BTreeSet<usize> = places[k].iter().copied().collect();
+        let mut end = k + 1;
+        while end < todo.len() && end - k < chunk_models {
+            let grown = union.len() + places[end].iter().filter(|j| !union.contains(j)).count();
+            if grown * frame_bytes > cache_bytes {
+                break;
+            }
+            union.extend(places[end].iter().copied());
+            end += 1;
+        }
+        if union.len() * frame_bytes > cache_bytes {
+            // One place larger than the cache: let mining recompute its pyramids.
+            cache.clear();
+            let i = todo[k];
+            let negs: Vec<NegImage> = places[k].iter().map(|&j| all[j].clone()).collect();
+            let res = train_hnm(&pos, d, &negs, &g, generic.lambdas, &params, warm, &|_| {})?;
+            write_model(i, res)?;
+            k = end;
+            continue;
+        }
+        cache.retain(|j, _| union.contains(j));
+        let missing: Vec<usize> = union
+            .iter()
+            .copied()
+            .filter(|j| !cache.contains_key(j))
+            .collect();
+        let fresh: Vec<(usize, MiningFrame)> = missing
+            .par_iter()
+            .map_init(Pyramid::new, |scratch, &j| {
+                let f =
+                    MiningFrame::compute(&all[j], &g, generic.lambdas, params.min_height, scratch)
+                        .with_context(|| format!("mining pyramid of frame {}", lap[j].frame))?;
+                Ok((j, f))
+            })
+            .collect::<Result<_>>()?;
+        cache.extend(fresh);
+        (k..end).into_par_iter().try_for_each(|c| -> Result<()> {
+            let frames: Vec<&MiningFrame> = places[c].iter().map(|j| &cache[j]).collect();
+            let res = train_hnm_frames(
+                &pos,
+                d,
+                &frames,
+                &g,
+                generic.lambdas,
+                &params,
+                warm,
+                &|_| {},
+            )?;
+            write_model(todo[c], res)
+        })?;
+        k = end;
+    }
+    drop(cache);
     bar.finish_and_clear();
     if a.limit.is_some() {
         return Ok(());
