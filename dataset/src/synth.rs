@@ -26,6 +26,11 @@
 //!   0.41 x height, centred) is inside the image, its height is within `person_height_px` and no
 //!   wall stands in front of it: no unlabelled person is ever drawn. `track` is
 //!   `lap x 10000 + person`, so ids differ between laps.
+//! * **Decoys**: person-shaped statues (one stone or bronze colour) and shop-window mannequins
+//!   (clothed, plaster skin, no hair), still, in groups of 1-4 at fixed places 2.2-3.2 m from
+//!   the centre line, the same in both laps (`decoys_per_100m`). They are drawn like people but
+//!   are not people, so they get no box: the place-specific, person-like clutter that fools a
+//!   generic detector and that a model fitted to the place learns as background.
 //! * **Lighting**: lap 2 gets a global gain, offset and colour tint.
 //!
 //! Frames are rendered in parallel (rayon, one task per frame) and written as PNG.
@@ -66,6 +71,13 @@ pub struct SynthConfig {
     pub lap2_longitudinal_m: f64,
     /// Optional directory of images (png/jpg) blended into facades.
     pub textures: Option<PathBuf>,
+    /// Person-shaped *decoys* per 100 m of route: statues (one stone or bronze colour) and
+    /// shop-window mannequins (clothed, plaster skin, no hair), standing still in groups of
+    /// 1-4 at fixed places, the same in both laps, drawn but never labelled (they are not
+    /// people). They are the place-specific, person-like clutter that fools a generic model and
+    /// that a place model can learn as background. 0 draws none (and leaves every other pixel
+    /// as without them).
+    pub decoys_per_100m: f64,
 }
 
 impl Default for SynthConfig {
@@ -84,6 +96,7 @@ impl Default for SynthConfig {
             lap2_lateral_m: 0.35,
             lap2_longitudinal_m: 0.2,
             textures: None,
+            decoys_per_100m: 60.0,
         }
     }
 }
@@ -286,6 +299,7 @@ pub struct Synth {
     walls: Vec<Wall>,
     discs: Vec<Disc>,
     people: [Vec<Person>; 2],
+    decoys: Vec<Person>,
     light: [Light; 2],
     frames: Vec<SynthFrame>,
     textures: Vec<Texture>,
@@ -407,6 +421,9 @@ impl Synth {
         if !(hmin > 0.0 && hmin < hmax) {
             return bad("person_height_px must be (min, max) with 0 < min < max");
         }
+        if !(cfg.decoys_per_100m >= 0.0 && cfg.decoys_per_100m.is_finite()) {
+            return bad("decoys_per_100m must be >= 0");
+        }
         if !(cfg.people_per_100m >= 0.0
             && cfg.lap2_lateral_m.is_finite()
             && cfg.lap2_longitudinal_m.is_finite())
@@ -425,6 +442,7 @@ impl Synth {
             walls: Vec::new(),
             discs: Vec::new(),
             people: [Vec::new(), Vec::new()],
+            decoys: Vec::new(),
             light: [
                 Light {
                     gain: 1.0,
@@ -444,6 +462,7 @@ impl Synth {
         s.build_world();
         s.build_poses();
         s.build_people();
+        s.build_decoys();
         Ok(s)
     }
 
@@ -797,6 +816,57 @@ impl Synth {
         }
     }
 
+    /// Statues and mannequins: still, person-shaped, unlabelled, shared by both laps (their
+    /// own random stream, so the rest of the world does not depend on them).
+    fn build_decoys(&mut self) {
+        const STONE: [Rgb; 4] = [
+            [150.0, 148.0, 140.0],
+            [120.0, 95.0, 60.0],
+            [200.0, 198.0, 190.0],
+            [80.0, 85.0, 80.0],
+        ];
+        const PLASTER: Rgb = [236.0, 232.0, 225.0];
+        let ml = self.lp.max_left();
+        let mut rng = Rng::new(self.cfg.seed, 300);
+        let n = (self.cfg.decoys_per_100m * self.lp.len / 100.0).round() as usize;
+        let mut v = Vec::with_capacity(n);
+        while v.len() < n {
+            let s0 = rng.range(0.0, self.lp.len);
+            let side = if rng.f() < 0.5 { 1.0 } else { -1.0 };
+            let lateral = side * rng.range(2.2, 3.2f64.min(ml - 1.5).max(2.3));
+            let statue = rng.f() < 0.5;
+            let group = 1 + rng.below(4);
+            let gap = rng.range(0.6, 1.2);
+            for k in 0..group.min(n - v.len()) {
+                let (shirt, trousers, skin, hair) = if statue {
+                    let c = pick(&mut rng, &STONE, 12.0);
+                    (c, c, c, c)
+                } else {
+                    (
+                        pick(&mut rng, &SHIRTS, 25.0),
+                        pick(&mut rng, &TROUSERS, 15.0),
+                        PLASTER,
+                        PLASTER,
+                    )
+                };
+                v.push(Person {
+                    s0: s0 + k as f64 * gap,
+                    lateral: lateral + rng.range(-0.15, 0.15),
+                    v: 0.0,
+                    height_m: rng.range(1.55, 1.95),
+                    shirt,
+                    trousers,
+                    skin,
+                    hair,
+                    stride: rng.range(0.0, 0.12),
+                    arms: rng.range(0.03, 0.25),
+                    phase: 0.0,
+                });
+            }
+        }
+        self.decoys = v;
+    }
+
     /// Renders frame `i` (index into [`Synth::frames`]): the image and its ground-truth boxes.
     pub fn render(&self, i: usize) -> (RgbImage, Vec<GtBox>) {
         let fr = &self.frames[i];
@@ -1052,6 +1122,23 @@ impl Synth {
         let rt: V2 = [fr.pose.yaw.sin(), -fr.pose.yaw.cos()];
         let (hmin, hmax) = self.cfg.person_height_px;
         let mut vis: Vec<(f64, &Person, f64, f64, f64, u32)> = Vec::new();
+        // Decoys (id 0: drawn, never labelled): still, seen by both laps, clipped by the image
+        // and hidden per pixel by whatever stands in front.
+        for p in &self.decoys {
+            let pos = self.lp.point(p.s0, p.lateral);
+            let d = sub(pos, cam);
+            let z = dot(d, fw);
+            if z < 1.0 {
+                continue;
+            }
+            let ph = f * p.height_m / z;
+            let xc = cx + f * dot(d, rt) / z;
+            let top = cy - f * (p.height_m - hc) / z;
+            if ph < 8.0 || xc + ph < 0.0 || xc - ph > w as f64 {
+                continue;
+            }
+            vis.push((z, p, xc, top, ph, 0));
+        }
         for (pi, p) in self.people[(fr.lap - 1) as usize].iter().enumerate() {
             let s = p.s0 + p.v * fr.t_lap;
             let pos = self.lp.point(s, p.lateral);
@@ -1085,7 +1172,11 @@ impl Synth {
         vis.sort_by(|a, b| b.0.total_cmp(&a.0));
         let mut boxes = Vec::with_capacity(vis.len());
         for &(z, p, xc, top, ph, id) in &vis {
-            let sw = (2.0 * PI * 1.8 * fr.t_lap + p.phase).sin();
+            let sw = if id == 0 {
+                1.0
+            } else {
+                (2.0 * PI * 1.8 * fr.t_lap + p.phase).sin()
+            };
             let leg = p.stride * sw.abs().max(if p.v == 0.0 { 1.0 } else { 0.0 });
             let arm = p.arms * (0.5 + 0.5 * sw.abs());
             let bw = 0.41 * ph;
@@ -1107,6 +1198,9 @@ impl Synth {
                         rgb[i] = [c[0] * shade, c[1] * shade, c[2] * shade];
                     }
                 }
+            }
+            if id == 0 {
+                continue; // a decoy: not a person, no box
             }
             let r2 = |v: f64| (v * 100.0).round() / 100.0;
             boxes.push(GtBox {

@@ -342,3 +342,47 @@ fn bad_configs_are_rejected() {
         assert!(Synth::new(&cfg).is_err(), "{cfg:?}");
     }
 }
+
+#[test]
+fn decoys_are_drawn_in_both_laps_and_never_labelled() {
+    let d = TempDir::new().unwrap();
+    let with = SynthConfig {
+        decoys_per_100m: 80.0,
+        ..small(11)
+    };
+    let without = SynthConfig {
+        decoys_per_100m: 0.0,
+        ..small(11)
+    };
+    let (a, b, c) = (d.path().join("a"), d.path().join("b"), d.path().join("c"));
+    generate(&with, &a).unwrap();
+    generate(&with, &c).unwrap();
+    generate(&without, &b).unwrap();
+    // Deterministic, and the people (their boxes) and poses do not depend on the decoys.
+    assert_eq!(files(&a), files(&c));
+    for f in ["route.csv", "gt.csv"] {
+        assert_eq!(
+            fs::read(a.join(f)).unwrap(),
+            fs::read(b.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    // They show up in frames of both laps (as pixels only: no box is added).
+    let differs = |n: usize| {
+        let p = format!("frames/{n:06}.png");
+        load(&a.join(&p)) != load(&b.join(&p))
+    };
+    let lap1 = (1..=40).filter(|&n| differs(n)).count();
+    let lap2 = (41..=80).filter(|&n| differs(n)).count();
+    assert!(
+        lap1 > 5 && lap2 > 5,
+        "decoys seen in {lap1} + {lap2} frames"
+    );
+    assert!(
+        Synth::new(&SynthConfig {
+            decoys_per_100m: -1.0,
+            ..small(1)
+        })
+        .is_err()
+    );
+}

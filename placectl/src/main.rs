@@ -33,6 +33,9 @@ enum Command {
     Dataset(cmd::dataset::DatasetArgs),
     /// The N nearest frames of the mapping lap to given frames, by time, GIST or MI.
     Places(cmd::places::PlacesArgs),
+    /// The paper's experiments: generic vs place models per N and place definition, capacity,
+    /// Tables I and II, curves and plots (a report folder).
+    Experiment(cmd::experiment::ExperimentArgs),
     /// Train models: `train generic` (hard negative mining).
     Train(cmd::train::TrainArgs),
     /// Benchmarks that print ratios against a baseline run in the same process.
@@ -57,6 +60,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Places(a) => cmd::places::run(&a),
         Command::Replay(a) => cmd::replay::run(&a),
         Command::Watch(a) => cmd::watch::run(&a),
+        Command::Experiment(a) => cmd::experiment::run(&a),
     }
 }
 

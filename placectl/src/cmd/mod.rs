@@ -6,6 +6,7 @@ pub mod build;
 pub mod dataset;
 pub mod demo;
 pub mod detect;
+pub mod experiment;
 pub mod latency;
 pub mod model;
 pub mod places;

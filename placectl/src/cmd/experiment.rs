@@ -1,0 +1,1607 @@
+//! `placectl experiment`: the paper's experiments end to end (Hawke et al. 2017, Tables I and
+//! II and the capacity curves) on one route recording with two laps.
+//!
+//! # Protocol
+//! 1. **Generic model**: `--generic M`, or the demo's generic model (trained by hard negative
+//!    mining on a synthetic *training world*, exactly as `placectl demo` trains it), trained once
+//!    and cached in `REPORT_DIR/generic/`.
+//! 2. **Banks**: for each mapping lap, each N and each place definition, one model per map frame
+//!    fitted by `bank build` (HNM on the frame's place, warm-started from the generic model).
+//!    `--stride K` builds a model only for every K-th map frame (positions 0, K, 2K, ... of the
+//!    lap; places are still the N nearest frames of the whole lap). Two kinds of model are the
+//!    same for every place definition and are built once: N = 1 (a place of one frame is the
+//!    frame itself) and N >= the lap's length (the whole lap: one global model, as the paper's
+//!    full-lap model). Banks live in `REPORT_DIR/banks/<generic hash>-r<rounds>/`; the
+//!    builder's work folders keep every finished model, so a rerun (another N, another place, a
+//!    smaller stride) builds only what is new.
+//! 3. **Localisation**: every frame of the *other* lap is scored with the model of the built map
+//!    frame it localises to: by pose (nearest pose; `--localise pose`, the default when every
+//!    frame has a pose), by appearance (nearest GIST descriptor, `--localise gist`, the default
+//!    otherwise), or by time order (the map frame at the nearest relative position in its lap,
+//!    `--localise time`: for a static camera such as PETS, where every frame shows the same
+//!    place, this is the frame correspondence of the two halves of the sequence).
+//! 4. **Capacity**: each built map frame is also scored with its own model (the paper's dotted
+//!    lines).
+//! 5. **Detection**: one pass over the route's frames in parallel (rayon). All models share the
+//!    generic model's geometry and lambdas, so each frame's feature pyramid is computed once and
+//!    every model that scores the frame scores that pyramid (the engine's dense scorer and NMS,
+//!    the same as `placectl detect`; a unit test checks the boxes are identical).
+//! 6. **Evaluation** with `placed-eval` (Dollar's protocol): detections of every model in
+//!    `dets/`, curves in `curves/`, figures in `plots/`, `report.md` (Table I and Table II),
+//!    `report.json` (every number, the HNM convergence of every bank, wall time per stage).
+//!    Test laps are evaluated over their whole frame range (`placectl eval --frames a-b`); a
+//!    capacity run over a strided subset of map frames is evaluated against `gt/` files holding
+//!    those frames' boxes only (`placectl eval` without `--frames`).
+
+use crate::cmd::build::{BuildArgs, build};
+use crate::cmd::detect::write_dets;
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser};
+use placed_dataset::{LapSpec, Route, RouteFrame};
+use placed_detector::detect::{DetectorConfig, Model, detection_pyramid};
+use placed_detector::image::RgbImage;
+use placed_detector::nms::{Detection, nms_maxg};
+use placed_detector::params::PyramidParams;
+use placed_detector::pyramid::Pyramid;
+use placed_detector::score::{PackedModel, output_size, score_map};
+use placed_eval::plot::{Figure, PlotCurve};
+use placed_eval::{EvalOptions, EvalResult, FrameRange, FrameSelection, GtBox, evaluate};
+use placed_model_bank::bank::{PlaceEntry, Pose, TrainingSummary, write_bank};
+use placed_model_bank::{Bank, BankMeta, ModelFile};
+use rayon::prelude::*;
+use serde_json::{Value, json};
+use std::collections::{BTreeMap, HashMap};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Arguments of `placectl experiment`.
+#[derive(Args, Debug, Clone)]
+pub struct ExperimentArgs {
+    /// The route recording (plain layout, two laps).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Lap spec for recordings without route.csv, e.g. `1-397,398-795`.
+    #[arg(long)]
+    pub laps: Option<String>,
+    /// Place sizes: frames per place, or `lap`.
+    #[arg(long, default_value = "1,10,100,1000,lap")]
+    pub n: String,
+    /// Place definitions: time, gist, mi.
+    #[arg(long, default_value = "time,gist,mi")]
+    pub place: String,
+    /// Report folder (also caches the generic model and the banks).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The generic model (default: train the demo's generic model once, cached in the report).
+    #[arg(long)]
+    pub generic: Option<PathBuf>,
+    /// Baseline detections to include, `NAME=dets.csv` (evaluated on each test lap). Repeatable.
+    #[arg(long = "baseline", value_name = "NAME=CSV")]
+    pub baseline: Vec<String>,
+    /// Most hard-negative-mining rounds per place model (the paper: 20).
+    #[arg(long, default_value_t = 20)]
+    pub rounds: usize,
+    /// Build a model for every K-th map frame only (test frames localise to the nearest built
+    /// one; capacity is measured on the built ones).
+    #[arg(long, default_value_t = 1)]
+    pub stride: usize,
+    /// Mapping laps, e.g. `1` (map lap 1, test lap 2 only); default both laps, each tested on
+    /// the other.
+    #[arg(long)]
+    pub map_laps: Option<String>,
+    /// How a test frame finds its map frame: auto (pose when every frame has one, else gist),
+    /// pose, gist or time (relative position in the lap).
+    #[arg(long, default_value = "auto")]
+    pub localise: String,
+    /// Smallest person height to find, pixels (upsamples the pyramid as needed).
+    #[arg(long, default_value_t = 50.0)]
+    pub min_height: f64,
+    /// Mining rounds of the generic model when it is trained here.
+    #[arg(long, default_value_t = 10)]
+    pub generic_rounds: usize,
+    /// Frames per lap of the synthetic training world of a generic model trained here.
+    #[arg(long, default_value_t = 150)]
+    pub generic_frames_per_lap: usize,
+    /// Seed of a generic model trained here (its training world uses seed + 1000, as the demo).
+    #[arg(long, default_value_t = 1)]
+    pub generic_seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// A place size as the experiment sees it.
+#[derive(Clone, Debug, PartialEq)]
+struct Size {
+    /// As written on the command line (`10`, `lap`).
+    label: String,
+    /// Frames per place; `None` for the whole lap.
+    n: Option<usize>,
+}
+
+/// What distinguishes one set of place models of a map lap: size and place definition, with
+/// the place-independent cases (N = 1, whole lap) merged.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+struct BankKey {
+    /// `time`, `gist`, `mi`, or `any` when the place definition does not matter.
+    place: String,
+    /// `1`, `10`, ..., or `lap`.
+    n: String,
+    /// The mapping lap.
+    lap: u32,
+}
+
+impl BankKey {
+    fn stem(&self) -> String {
+        format!("{}-n{}-lap{}", self.place, self.n, self.lap)
+    }
+}
+
+/// The place models of one bank, loaded: per built map frame, the index of its model in the
+/// experiment's model list, and how it was trained.
+struct LoadedBank {
+    key: BankKey,
+    /// Positions in the map lap of the built frames.
+    positions: Vec<usize>,
+    /// Model ids, one per position (all the same for the whole-lap model).
+    models: Vec<usize>,
+    summaries: Vec<TrainingSummary>,
+    path: PathBuf,
+    built: usize,
+    seconds: f64,
+    /// Models built and seconds spent building them, over every run that used this cache.
+    build_log: (usize, f64),
+}
+
+/// One detection file the experiment writes.
+struct Output {
+    name: String,
+    lap: u32,
+    /// `generic`, `place` or `capacity`.
+    kind: &'static str,
+    place: Option<String>,
+    size: Option<String>,
+    rows: BTreeMap<u32, Vec<Detection>>,
+}
+
+fn parse_sizes(s: &str) -> Result<Vec<Size>> {
+    let mut v = Vec::new();
+    for p in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let n = if p == "lap" {
+            None
+        } else {
+            let k: usize = p
+                .parse()
+                .with_context(|| format!("--n {p:?} is not a number or `lap`"))?;
+            anyhow::ensure!(k >= 1, "--n must be at least 1");
+            Some(k)
+        };
+        v.push(Size {
+            label: p.to_string(),
+            n,
+        });
+    }
+    anyhow::ensure!(!v.is_empty(), "--n lists no place size");
+    Ok(v)
+}
+
+fn parse_places(s: &str) -> Result<Vec<String>> {
+    let v: Vec<String> = s
+        .split(',')
+        .map(|p| p.trim().to_string())
+        .filter(|p| !p.is_empty())
+        .collect();
+    for p in &v {
+        anyhow::ensure!(
+            matches!(p.as_str(), "time" | "gist" | "mi"),
+            "unknown place definition {p:?} (time, gist, mi)"
+        );
+    }
+    anyhow::ensure!(!v.is_empty(), "--place lists no place definition");
+    Ok(v)
+}
+
+fn fnv(h: &mut u64, bytes: &[u8]) {
+    for &x in bytes {
+        *h ^= u64::from(x);
+        *h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+}
+
+/// FNV-1a of a file's bytes: names the bank cache of a generic model.
+fn file_hash(path: &Path) -> Result<String> {
+    let b = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    fnv(&mut h, &b);
+    Ok(format!("{:08x}", h >> 32))
+}
+
+/// A fingerprint of the recording (lap spec, ground truth, route file, frame files and their
+/// sizes and times), so cached banks of another or re-rendered route are never reused.
+fn route_fingerprint(route: &Route, a: &ExperimentArgs) -> Result<String> {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    fnv(&mut h, a.laps.as_deref().unwrap_or("").as_bytes());
+    for f in ["gt.csv", "route.csv"] {
+        if let Ok(b) = std::fs::read(a.data.join(f)) {
+            fnv(&mut h, &b);
+        }
+    }
+    for f in &route.frames {
+        let m = std::fs::metadata(&f.path).with_context(|| format!("{}", f.path.display()))?;
+        let mtime = m
+            .modified()
+            .ok()
+            .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+            .map_or(0, |d| d.as_nanos());
+        fnv(&mut h, &f.frame.to_le_bytes());
+        fnv(&mut h, &f.lap.to_le_bytes());
+        fnv(&mut h, &m.len().to_le_bytes());
+        fnv(&mut h, &mtime.to_le_bytes());
+    }
+    Ok(format!("{:08x}", h >> 32))
+}
+
+/// `p` relative to the report folder when it lies inside it.
+fn rel(out: &Path, p: &Path) -> String {
+    p.strip_prefix(out).unwrap_or(p).display().to_string()
+}
+
+/// Scores a computed pyramid with `model` exactly as `Detector::detect_with` does (dense, no
+/// cascade): windows above the threshold at every `stride`, boxes mapped back to the image,
+/// capped at `max_candidates`, then NMS.
+fn score_pyramid(
+    pyr: &Pyramid,
+    p: &PyramidParams,
+    model: &Model,
+    cfg: &DetectorConfig,
+    scores: &mut Vec<f32>,
+    keep: &mut Vec<bool>,
+    out: &mut Vec<Detection>,
+) -> Result<()> {
+    let g = &model.geometry;
+    out.clear();
+    let step = g.stride / g.shrink;
+    let shift_x = (g.window_w - g.object_w) / 2.0 - p.pad[1] as f64;
+    let shift_y = (g.window_h - g.object_h) / 2.0 - p.pad[0] as f64;
+    let cap = cfg.max_candidates.max(2);
+    let mut threshold = cfg.threshold;
+    for (li, lvl) in pyr.levels().iter().enumerate() {
+        let view = lvl.data.view();
+        let (sh, sw) = (lvl.scale_hw[0], lvl.scale_hw[1]);
+        let (bw, bh) = (
+            (g.object_w / lvl.scale) as f32,
+            (g.object_h / lvl.scale) as f32,
+        );
+        let Some((ow, oh)) = output_size(&view, &model.packed) else {
+            continue;
+        };
+        if scores.len() < ow * oh {
+            scores.resize(ow * oh, 0.0);
+        }
+        score_map(cfg.cpu, &view, &model.packed, &mut scores[..ow * oh])?;
+        for r in (0..oh).step_by(step) {
+            let row = &scores[r * ow..r * ow + ow];
+            for c in (0..ow).step_by(step) {
+                let s = row[c];
+                if s <= threshold {
+                    continue;
+                }
+                if out.len() >= cap {
+                    threshold = halve(out);
+                    if s <= threshold {
+                        continue;
+                    }
+                }
+                let x = ((c * g.shrink) as f64 + shift_x) / sw;
+                let y = ((r * g.shrink) as f64 + shift_y) / sh;
+                out.push(Detection {
+                    x: x as f32,
+                    y: y as f32,
+                    w: bw,
+                    h: bh,
+                    score: s,
+                    level: li as u32,
+                    row: r as u32,
+                    col: c as u32,
+                });
+            }
+        }
+    }
+    nms_maxg(out, cfg.nms_overlap, keep);
+    Ok(())
+}
+
+/// Keeps the higher-scoring half of `v` and returns the lowest score kept (as the engine).
+fn halve(v: &mut Vec<Detection>) -> f32 {
+    let keep = v.len() / 2;
+    let k = v.len() - keep;
+    v.select_nth_unstable_by(k, |a, b| a.score.total_cmp(&b.score));
+    v.drain(..k);
+    v.iter().map(|d| d.score).fold(f32::INFINITY, f32::min)
+}
+
+fn pack(
+    mf_geometry: &placed_detector::params::ModelGeometry,
+    channels: usize,
+    lambdas: [f32; 3],
+    w: &[f32],
+    bias: f32,
+) -> Result<Model> {
+    let packed = PackedModel::pack(
+        mf_geometry.cells_w(),
+        mf_geometry.cells_h(),
+        channels,
+        w,
+        bias,
+    )?;
+    Ok(Model {
+        geometry: mf_geometry.clone(),
+        lambdas,
+        packed,
+        cascade: None,
+    })
+}
+
+/// Runs `bank build` through its own argument parser (so new builder flags keep defaults).
+fn run_build(args: &[String]) -> Result<()> {
+    #[derive(Parser)]
+    struct W {
+        #[command(flatten)]
+        b: BuildArgs,
+    }
+    let w = W::try_parse_from(std::iter::once("build".to_string()).chain(args.iter().cloned()))
+        .map_err(|e| anyhow::anyhow!("bank build arguments: {e}"))?;
+    build(&w.b)
+}
+
+fn summary_of(m: &ModelFile) -> TrainingSummary {
+    let get = |k: &str| m.meta.get(k).and_then(|v| v.parse().ok());
+    TrainingSummary {
+        rounds: get("rounds").unwrap_or(0),
+        converged: m.meta.get("converged").is_some_and(|v| v == "true"),
+        negatives: get("negatives").unwrap_or(0),
+    }
+}
+
+/// Everything the experiment computed, for the report.
+struct Evaluated {
+    name: String,
+    lap: u32,
+    kind: String,
+    place: Option<String>,
+    size: Option<String>,
+    dets: PathBuf,
+    gt: PathBuf,
+    frames: Option<FrameRange>,
+    frames_scored: usize,
+    result: EvalResult,
+}
+
+/// Runs the command.
+pub fn run(a: &ExperimentArgs) -> Result<()> {
+    let v = experiment(a)?;
+    println!("{}", serde_json::to_string_pretty(&v["summary"])?);
+    Ok(())
+}
+
+/// Runs the experiment and returns the report's JSON.
+pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
+    let t_all = Instant::now();
+    let mut stages: Vec<(String, f64)> = Vec::new();
+    let sizes = parse_sizes(&a.n)?;
+    let places = parse_places(&a.place)?;
+    anyhow::ensure!(a.stride >= 1, "--stride must be at least 1");
+    anyhow::ensure!(
+        a.min_height.is_finite() && a.min_height > 0.0,
+        "--min-height must be positive"
+    );
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.threads.unwrap_or(0))
+        .build()?;
+    let out = a.out.clone();
+    for d in ["dets", "curves", "plots", "gt", "banks"] {
+        std::fs::create_dir_all(out.join(d))
+            .with_context(|| format!("creating {}", out.join(d).display()))?;
+    }
+    let lapspec = a.laps.as_deref().map(LapSpec::parse).transpose()?;
+    let route = Route::open(&a.data, lapspec.as_ref())
+        .with_context(|| format!("opening {}", a.data.display()))?;
+    let laps = route.laps();
+    anyhow::ensure!(
+        laps.len() == 2,
+        "the experiment needs a route with exactly two laps (found {:?})",
+        laps
+    );
+    let other = |l: u32| if l == laps[0] { laps[1] } else { laps[0] };
+    let map_laps: Vec<u32> = match &a.map_laps {
+        None => laps.clone(),
+        Some(s) => {
+            let v: Vec<u32> = s
+                .split(',')
+                .map(|x| x.trim().parse::<u32>())
+                .collect::<Result<_, _>>()
+                .with_context(|| format!("--map-laps {s:?}"))?;
+            for l in &v {
+                anyhow::ensure!(laps.contains(l), "--map-laps: no lap {l}");
+            }
+            v
+        }
+    };
+    let lap_frames: HashMap<u32, Vec<&RouteFrame>> =
+        laps.iter().map(|&l| (l, route.frames_of_lap(l))).collect();
+    let gt_path = a.data.join("gt.csv");
+    let gt_all = placed_eval::read_gt(&gt_path).context("reading the ground truth")?;
+
+    // 1. The generic model.
+    let t = Instant::now();
+    let generic_path = match &a.generic {
+        Some(p) => p.clone(),
+        None => {
+            let dir = out.join("generic");
+            let p = dir.join("generic.model");
+            if !p.is_file() {
+                eprintln!(
+                    "experiment: training the demo's generic model -> {}",
+                    p.display()
+                );
+                crate::cmd::demo::run_quiet(
+                    &dir,
+                    a.generic_frames_per_lap,
+                    a.generic_rounds,
+                    a.generic_seed,
+                )?;
+                // Only the model is needed: drop the rendered routes.
+                for d in ["route", "training-world"] {
+                    let _ = std::fs::remove_dir_all(dir.join(d));
+                }
+            }
+            p
+        }
+    };
+    let generic = ModelFile::read(&generic_path)
+        .with_context(|| format!("reading the generic model {}", generic_path.display()))?;
+    let g = generic.geometry.clone();
+    stages.push(("generic model".into(), t.elapsed().as_secs_f64()));
+    let gen_hash = file_hash(&generic_path)?;
+    let route_hash = route_fingerprint(&route, a)?;
+    let bank_dir = out
+        .join("banks")
+        .join(format!("d{route_hash}-g{gen_hash}-r{}", a.rounds));
+    std::fs::create_dir_all(&bank_dir)?;
+
+    // 2. Banks.
+    let t = Instant::now();
+    let mut models: Vec<Model> = vec![generic.to_model()?];
+    let mut banks: Vec<LoadedBank> = Vec::new();
+    // (place, size label, map lap) -> index in `banks`.
+    let mut bank_of: BTreeMap<(String, String, u32), usize> = BTreeMap::new();
+    let data_s = a.data.to_string_lossy().to_string();
+    for &ml in &map_laps {
+        let lap = &lap_frames[&ml];
+        let len = lap.len();
+        for size in &sizes {
+            let global = size.n.is_none_or(|n| n >= len);
+            let n_key = if global {
+                "lap".to_string()
+            } else {
+                size.n.unwrap().to_string()
+            };
+            for place in &places {
+                let key = BankKey {
+                    place: if global || n_key == "1" {
+                        "any".into()
+                    } else {
+                        place.clone()
+                    },
+                    n: n_key.clone(),
+                    lap: ml,
+                };
+                let idx = match banks.iter().position(|b| b.key == key) {
+                    Some(i) => i,
+                    None => {
+                        let b = load_bank(
+                            &key,
+                            global,
+                            lap,
+                            a,
+                            &data_s,
+                            &bank_dir,
+                            &generic_path,
+                            &generic,
+                            &mut models,
+                        )?;
+                        banks.push(b);
+                        banks.len() - 1
+                    }
+                };
+                bank_of.insert((place.clone(), size.label.clone(), ml), idx);
+            }
+        }
+    }
+    stages.push(("banks".into(), t.elapsed().as_secs_f64()));
+
+    // 3. Localisation of each test frame to a built map frame.
+    let t = Instant::now();
+    let all_pose = route.frames.iter().all(|f| f.pose.is_some());
+    let localise = match a.localise.as_str() {
+        "auto" if all_pose => "pose",
+        "auto" => "gist",
+        "pose" => {
+            anyhow::ensure!(all_pose, "--localise pose: some frames have no pose");
+            "pose"
+        }
+        "gist" => "gist",
+        "time" => "time",
+        other => bail!("unknown --localise {other:?} (auto, pose, gist, time)"),
+    };
+    let gists: HashMap<u32, Vec<f32>> = if localise == "gist" {
+        let need: Vec<&RouteFrame> = route.frames.iter().collect();
+        let times: Vec<f64> = need.iter().map(|f| f.t).collect();
+        let paths: Vec<PathBuf> = need.iter().map(|f| f.path.clone()).collect();
+        let dp = placed_trainer::places::DescriptorParams {
+            mi_size: None,
+            ..Default::default()
+        };
+        let mf =
+            pool.install(|| placed_trainer::places::map_frames_from_paths(&times, &paths, &dp))?;
+        need.iter()
+            .zip(mf)
+            .map(|(f, m)| (f.frame, m.gist.unwrap_or_default()))
+            .collect()
+    } else {
+        HashMap::new()
+    };
+    // Positions in the map lap of the built frames (the same for every bank of a lap).
+    let built_positions =
+        |ml: u32| -> Vec<usize> { (0..lap_frames[&ml].len()).step_by(a.stride).collect() };
+    // test frame -> index into built_positions(map lap)
+    let mut loc: HashMap<(u32, u32), usize> = HashMap::new();
+    let mut loc_dist: Vec<f64> = Vec::new();
+    for &ml in &map_laps {
+        let tl = other(ml);
+        let map = &lap_frames[&ml];
+        let built = built_positions(ml);
+        let test = &lap_frames[&tl];
+        let rel = |v: &[&RouteFrame], i: usize| {
+            if v.len() < 2 {
+                0.0
+            } else {
+                (v[i].t - v[0].t) / (v[v.len() - 1].t - v[0].t).max(1e-12)
+            }
+        };
+        for (ti, tf) in test.iter().enumerate() {
+            let best = (0..built.len())
+                .map(|k| {
+                    let mf = map[built[k]];
+                    let d = match localise {
+                        "pose" => tf.pose.unwrap().dist(&mf.pose.unwrap()),
+                        "gist" => l2(&gists[&tf.frame], &gists[&mf.frame]),
+                        _ => (rel(test, ti) - rel(map, built[k])).abs(),
+                    };
+                    (k, d)
+                })
+                .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)))
+                .context("no built map frame")?;
+            if localise == "pose" {
+                loc_dist.push(best.1);
+            }
+            loc.insert((ml, tf.frame), best.0);
+        }
+    }
+    stages.push(("localisation".into(), t.elapsed().as_secs_f64()));
+
+    // 4. The outputs and, per frame, which model scores it for which output.
+    let mut outputs: Vec<Output> = Vec::new();
+    let mut jobs: HashMap<u32, Vec<(usize, usize)>> = HashMap::new();
+    let new_out = |outputs: &mut Vec<Output>,
+                   name: String,
+                   lap: u32,
+                   kind: &'static str,
+                   place: Option<String>,
+                   size: Option<String>| {
+        outputs.push(Output {
+            name,
+            lap,
+            kind,
+            place,
+            size,
+            rows: BTreeMap::new(),
+        });
+        outputs.len() - 1
+    };
+    for &ml in &map_laps {
+        let tl = other(ml);
+        let o = new_out(
+            &mut outputs,
+            format!("generic-lap{tl}"),
+            tl,
+            "generic",
+            None,
+            None,
+        );
+        for f in &lap_frames[&tl] {
+            jobs.entry(f.frame).or_default().push((o, 0));
+        }
+        // The generic model on the frames the capacity runs score: their reference.
+        let o = new_out(
+            &mut outputs,
+            format!("generic-capacity-lap{ml}"),
+            ml,
+            "generic-capacity",
+            None,
+            None,
+        );
+        for pos in built_positions(ml) {
+            let f = lap_frames[&ml][pos];
+            jobs.entry(f.frame).or_default().push((o, 0));
+        }
+        for size in &sizes {
+            for place in &places {
+                let b = &banks[bank_of[&(place.clone(), size.label.clone(), ml)]];
+                let o = new_out(
+                    &mut outputs,
+                    format!("{place}-n{}-lap{tl}", size.label),
+                    tl,
+                    "place",
+                    Some(place.clone()),
+                    Some(size.label.clone()),
+                );
+                for f in &lap_frames[&tl] {
+                    let k = loc[&(ml, f.frame)];
+                    jobs.entry(f.frame).or_default().push((o, b.models[k]));
+                }
+                let o = new_out(
+                    &mut outputs,
+                    format!("capacity-{place}-n{}-lap{ml}", size.label),
+                    ml,
+                    "capacity",
+                    Some(place.clone()),
+                    Some(size.label.clone()),
+                );
+                for (k, &pos) in b.positions.iter().enumerate() {
+                    let f = lap_frames[&ml][pos];
+                    jobs.entry(f.frame).or_default().push((o, b.models[k]));
+                }
+            }
+        }
+    }
+
+    // 5. Detection: one pyramid per frame, every model that scores it.
+    let t = Instant::now();
+    let cfg = DetectorConfig {
+        min_height: a.min_height,
+        ..DetectorConfig::default()
+    };
+    let pp = detection_pyramid(&g, generic.lambdas, a.min_height);
+    let mut frames: Vec<u32> = jobs.keys().copied().collect();
+    frames.sort_unstable();
+    let scorings: usize = frames
+        .iter()
+        .map(|f| {
+            let mut m: Vec<usize> = jobs[f].iter().map(|j| j.1).collect();
+            m.sort_unstable();
+            m.dedup();
+            m.len()
+        })
+        .sum();
+    let bar = indicatif::ProgressBar::new(frames.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{prefix} {bar:30} {pos}/{len} frames, {per_sec}, eta {eta}",
+        )
+        .unwrap(),
+    );
+    bar.set_prefix("experiment: detect");
+    type FrameResult = (u32, Vec<(usize, Vec<Detection>)>);
+    let results: Vec<Result<FrameResult>> = pool.install(|| {
+        frames
+            .par_iter()
+            .map_init(
+                || (Pyramid::new(), Vec::new(), Vec::new(), Vec::new()),
+                |(pyr, scores, keep, buf), &fr| {
+                    let f = route.frame(fr).context("frame vanished")?;
+                    let img = RgbImage::open(&f.path)
+                        .with_context(|| format!("reading {}", f.path.display()))?;
+                    pyr.compute(&img.view(), &pp)
+                        .with_context(|| format!("pyramid of {}", f.path.display()))?;
+                    let mut by_model: HashMap<usize, Vec<Detection>> = HashMap::new();
+                    let mut res = Vec::new();
+                    for &(o, m) in &jobs[&fr] {
+                        if let std::collections::hash_map::Entry::Vacant(e) = by_model.entry(m) {
+                            score_pyramid(pyr, &pp, &models[m], &cfg, scores, keep, buf)?;
+                            e.insert(buf.clone());
+                        }
+                        res.push((o, by_model[&m].clone()));
+                    }
+                    bar.inc(1);
+                    Ok((fr, res))
+                },
+            )
+            .collect()
+    });
+    bar.finish_and_clear();
+    for r in results {
+        let (fr, res) = r?;
+        for (o, d) in res {
+            outputs[o].rows.insert(fr, d);
+        }
+    }
+    let detect_s = t.elapsed().as_secs_f64();
+    stages.push(("detection".into(), detect_s));
+    eprintln!(
+        "experiment: {} frames, {scorings} model scorings ({} pyramids) in {detect_s:.1}s",
+        frames.len(),
+        frames.len()
+    );
+
+    // 6. Write detections, evaluate.
+    let t = Instant::now();
+    let mut evals: Vec<Evaluated> = Vec::new();
+    let lap_range = |l: u32| -> Option<FrameRange> {
+        let v = &lap_frames[&l];
+        let lo = v.iter().map(|f| f.frame).min()?;
+        let hi = v.iter().map(|f| f.frame).max()?;
+        (hi - lo + 1 == v.len() as u32).then(|| FrameRange::new(lo.into(), hi.into()))?
+    };
+    for o in &outputs {
+        let path = out.join("dets").join(format!("{}.csv", o.name));
+        let rows: Vec<(u64, Vec<Detection>)> = o
+            .rows
+            .iter()
+            .map(|(f, d)| (u64::from(*f), d.clone()))
+            .collect();
+        write_dets(&path, &rows)?;
+        let scored: Vec<u32> = o.rows.keys().copied().collect();
+        let whole_lap = scored.len() == lap_frames[&o.lap].len();
+        let (gt_file, range) = match (whole_lap, lap_range(o.lap)) {
+            (true, Some(r)) => (gt_path.clone(), Some(r)),
+            _ => {
+                let p = out.join("gt").join(format!("{}.csv", o.name));
+                write_gt_subset(&p, &gt_all, &scored)?;
+                (p, None)
+            }
+        };
+        let r = eval_files(&gt_file, &path, range)?;
+        evals.push(Evaluated {
+            name: o.name.clone(),
+            lap: o.lap,
+            kind: o.kind.into(),
+            place: o.place.clone(),
+            size: o.size.clone(),
+            dets: path,
+            gt: gt_file,
+            frames: range,
+            frames_scored: scored.len(),
+            result: r,
+        });
+    }
+    for spec in &a.baseline {
+        let (name, p) = spec
+            .split_once('=')
+            .with_context(|| format!("--baseline {spec:?} is not NAME=CSV"))?;
+        for &ml in &map_laps {
+            let tl = other(ml);
+            let range = lap_range(tl).context("the test lap's frame numbers are not contiguous")?;
+            let r = eval_files(&gt_path, Path::new(p), Some(range))?;
+            evals.push(Evaluated {
+                name: format!("{name}-lap{tl}"),
+                lap: tl,
+                kind: "baseline".into(),
+                place: None,
+                size: None,
+                dets: PathBuf::from(p),
+                gt: gt_path.clone(),
+                frames: Some(range),
+                frames_scored: lap_frames[&tl].len(),
+                result: r,
+            });
+        }
+    }
+    for e in &evals {
+        let stem = out.join("curves").join(&e.name);
+        write_curve(&stem.with_extension("pr.csv"), |w| {
+            placed_eval::write_pr_csv(w, &e.result.pr)
+        })?;
+        write_curve(&stem.with_extension("roc.csv"), |w| {
+            placed_eval::write_roc_csv(w, &e.result.roc)
+        })?;
+    }
+    stages.push(("evaluation".into(), t.elapsed().as_secs_f64()));
+
+    // 7. Figures, report.
+    let t = Instant::now();
+    let mut plots = Vec::new();
+    for &ml in &map_laps {
+        let tl = other(ml);
+        let mut groups: Vec<(String, Vec<String>)> = vec![("all".into(), places.clone())];
+        if places.len() > 1 {
+            groups.extend(places.iter().map(|p| (p.clone(), vec![p.clone()])));
+        }
+        for (gname, gplaces) in groups {
+            let mut pr = Figure::pr(format!("Precision-recall, lap {tl} ({gname})"));
+            let mut roc = Figure::roc(format!("Miss rate vs FPPI, lap {tl} ({gname})"));
+            let mut add = |e: &Evaluated, color: [u8; 3], dotted: bool| {
+                let label = display_name(e);
+                let (mut c1, mut c2) = (
+                    PlotCurve::pr(&label, &e.result).with_color(color),
+                    PlotCurve::roc(&label, &e.result).with_color(color),
+                );
+                if dotted {
+                    c1 = c1.dotted();
+                    c2 = c2.dotted();
+                }
+                pr.push(c1);
+                roc.push(c2);
+            };
+            let fixed = [[0, 0, 0], [120, 120, 120], [150, 90, 40], [90, 150, 150]];
+            for (k, e) in evals
+                .iter()
+                .filter(|e| e.lap == tl && (e.kind == "generic" || e.kind == "baseline"))
+                .enumerate()
+            {
+                add(e, fixed[k % fixed.len()], false);
+            }
+            for (pi, place) in gplaces.iter().enumerate() {
+                for (si, size) in sizes.iter().enumerate() {
+                    let color = palette(si, pi, gplaces.len());
+                    let find = |kind: &str, lap: u32| {
+                        evals.iter().find(|e| {
+                            e.kind == kind
+                                && e.lap == lap
+                                && e.place.as_deref() == Some(place)
+                                && e.size.as_deref() == Some(&size.label)
+                        })
+                    };
+                    if let Some(e) = find("place", tl) {
+                        add(e, color, false);
+                    }
+                    if let Some(e) = find("capacity", ml) {
+                        add(e, color, true);
+                    }
+                }
+            }
+            for (fig, kind) in [(&pr, "pr"), (&roc, "roc")] {
+                for ext in ["png", "svg"] {
+                    let p = out
+                        .join("plots")
+                        .join(format!("lap{tl}-{gname}-{kind}.{ext}"));
+                    fig.save(&p)
+                        .with_context(|| format!("writing {}", p.display()))?;
+                    plots.push(p);
+                }
+            }
+        }
+    }
+    stages.push(("plots".into(), t.elapsed().as_secs_f64()));
+
+    // The JSON of every number.
+    let eval_json = |e: &Evaluated| -> Result<Value> {
+        Ok(json!({
+            "name": e.name,
+            "label": display_name(e),
+            "kind": e.kind,
+            "lap": e.lap,
+            "place": e.place,
+            "n": e.size,
+            "dets": e.dets,
+            "gt": e.gt,
+            "frames": e.frames.map(|r| r.to_string()),
+            "frames_scored": e.frames_scored,
+            "summary": serde_json::to_value(e.result.summary())?,
+        }))
+    };
+    let bank_json: Vec<Value> = banks
+        .iter()
+        .map(|b| {
+            let conv = b.summaries.iter().filter(|s| s.converged).count();
+            let rounds: Vec<u32> = b.summaries.iter().map(|s| s.rounds).collect();
+            json!({
+                "bank": b.key.stem(),
+                "path": b.path,
+                "map_lap": b.key.lap,
+                "place": b.key.place,
+                "n": b.key.n,
+                "models": b.summaries.len(),
+                "converged": conv,
+                "hit_round_cap": b.summaries.len() - conv,
+                "mean_rounds": mean(rounds.iter().map(|&r| r as f64)),
+                "mean_negatives": mean(b.summaries.iter().map(|s| s.negatives as f64)),
+                "built_now": b.built,
+                "build_seconds": b.seconds,
+                "models_built_all_runs": b.build_log.0,
+                "build_seconds_all_runs": b.build_log.1,
+                "map_frames": b.positions.iter().map(|&p| lap_frames[&b.key.lap][p].frame).collect::<Vec<_>>(),
+            })
+        })
+        .collect();
+    let mut loc_sorted = loc_dist.clone();
+    loc_sorted.sort_by(f64::total_cmp);
+    let total_s = t_all.elapsed().as_secs_f64();
+    let mut v = json!({
+        "command": std::env::args().collect::<Vec<_>>(),
+        "config": {
+            "data": a.data, "laps": a.laps, "n": sizes.iter().map(|s| s.label.clone()).collect::<Vec<_>>(),
+            "place": places, "rounds": a.rounds, "stride": a.stride, "localise": localise,
+            "min_height": a.min_height, "generic": generic_path, "generic_hash": gen_hash,
+            "map_laps": map_laps, "lap_frames": laps.iter().map(|l| (l.to_string(), lap_frames[l].len())).collect::<BTreeMap<_,_>>(),
+            "threads": pool.current_num_threads(),
+        },
+        "localisation": {
+            "method": localise,
+            "median_pose_distance_m": loc_sorted.get(loc_sorted.len() / 2),
+            "max_pose_distance_m": loc_sorted.last(),
+        },
+        "evaluations": evals.iter().map(eval_json).collect::<Result<Vec<_>>>()?,
+        "banks": bank_json,
+        "detection": { "frames": frames.len(), "pyramids": frames.len(), "model_scorings": scorings, "seconds": detect_s },
+        "stages_seconds": stages.iter().map(|(k, s)| json!({"stage": k, "seconds": s})).collect::<Vec<_>>(),
+        "total_seconds": total_s,
+        "plots": plots,
+    });
+    // The report.
+    let md = report_md(
+        a, &v, &evals, &banks, &bank_of, &sizes, &places, &map_laps, &laps, localise,
+    )?;
+    placed_model_bank::atomic::write_atomic(&out.join("report.md"), md.as_bytes())?;
+    // Headline numbers (also on stdout).
+    let mut headline = serde_json::Map::new();
+    for e in &evals {
+        headline.insert(
+            e.name.clone(),
+            json!({"ap": e.result.ap, "lamr": e.result.lamr, "max_f1": e.result.max_f1}),
+        );
+    }
+    v["summary"] = json!({
+        "report": out.join("report.md"),
+        "json": out.join("report.json"),
+        "total_seconds": total_s,
+        "metrics": headline,
+    });
+    placed_model_bank::atomic::write_atomic(
+        &out.join("report.json"),
+        (serde_json::to_string_pretty(&v)? + "\n").as_bytes(),
+    )?;
+    Ok(v)
+}
+
+fn mean(it: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = it.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 { 0.0 } else { s / n as f64 }
+}
+
+fn l2(a: &[f32], b: &[f32]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| {
+            let d = f64::from(*x) - f64::from(*y);
+            d * d
+        })
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Colours by place size (one hue per N), shaded by place definition.
+fn palette(si: usize, pi: usize, n_places: usize) -> [u8; 3] {
+    const HUES: [[u8; 3]; 6] = [
+        [214, 39, 40],
+        [31, 119, 180],
+        [44, 160, 44],
+        [255, 127, 14],
+        [148, 103, 189],
+        [23, 190, 207],
+    ];
+    let c = HUES[si % HUES.len()];
+    if n_places <= 1 {
+        return c;
+    }
+    let f = 1.0 - 0.35 * pi as f64 / (n_places - 1).max(1) as f64;
+    [
+        (c[0] as f64 * f) as u8,
+        (c[1] as f64 * f) as u8,
+        (c[2] as f64 * f) as u8,
+    ]
+}
+
+fn display_name(e: &Evaluated) -> String {
+    match e.kind.as_str() {
+        "generic" => "generic".into(),
+        "baseline" => e
+            .name
+            .rsplit_once("-lap")
+            .map_or(e.name.clone(), |x| x.0.to_string()),
+        "place" => format!(
+            "{} N={}",
+            e.place.as_deref().unwrap_or("?"),
+            e.size.as_deref().unwrap_or("?")
+        ),
+        "generic-capacity" => "generic (capacity frames)".into(),
+        _ => format!(
+            "capacity {} N={}",
+            e.place.as_deref().unwrap_or("?"),
+            e.size.as_deref().unwrap_or("?")
+        ),
+    }
+}
+
+fn write_curve(
+    path: &Path,
+    f: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
+) -> Result<()> {
+    use std::io::Write;
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    f(&mut w)
+        .and_then(|()| w.flush())
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+fn write_gt_subset(path: &Path, gt: &[GtBox], frames: &[u32]) -> Result<()> {
+    let keep: std::collections::HashSet<u64> = frames.iter().map(|&f| u64::from(f)).collect();
+    let mut s = String::from("frame,x,y,w,h,ignore\n");
+    for b in gt.iter().filter(|b| keep.contains(&b.frame)) {
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{}",
+            b.frame,
+            b.x,
+            b.y,
+            b.w,
+            b.h,
+            u8::from(b.ignore)
+        );
+    }
+    placed_model_bank::atomic::write_atomic(path, s.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// Evaluates a detection file as `placectl eval --gt GT --dets DETS [--frames a-b]` does.
+pub fn eval_files(gt: &Path, dets: &Path, frames: Option<FrameRange>) -> Result<EvalResult> {
+    let g = placed_eval::read_gt(gt).with_context(|| format!("reading {}", gt.display()))?;
+    let d = placed_eval::read_dets(dets).with_context(|| format!("reading {}", dets.display()))?;
+    let opts = EvalOptions {
+        frames: frames.map_or(FrameSelection::Present, FrameSelection::Range),
+        ..EvalOptions::default()
+    };
+    Ok(evaluate(&g, &d, &opts)?)
+}
+
+/// Builds (or finds cached) the models of one bank and loads them into `models`.
+#[allow(clippy::too_many_arguments)]
+fn load_bank(
+    key: &BankKey,
+    global: bool,
+    lap: &[&RouteFrame],
+    a: &ExperimentArgs,
+    data_s: &str,
+    bank_dir: &Path,
+    generic_path: &Path,
+    generic: &ModelFile,
+    models: &mut Vec<Model>,
+) -> Result<LoadedBank> {
+    let t = Instant::now();
+    let len = lap.len();
+    // The whole-lap model is one model (position 0's place is the whole lap).
+    let (positions, shards): (Vec<usize>, usize) = if global {
+        (vec![0], len)
+    } else {
+        ((0..len).step_by(a.stride).collect(), a.stride)
+    };
+    let base = bank_dir.join(key.stem());
+    let work = PathBuf::from(format!("{}.bank.work", base.display()));
+    let full_bank = PathBuf::from(format!("{}.bank", base.display()));
+    let have = |p: usize| work.join(format!("frame-{}.model", lap[p].frame)).is_file();
+    let missing = positions.iter().filter(|&&p| !have(p)).count();
+    let complete_bank = !global && shards == 1 && full_bank.is_file();
+    let mut built = 0;
+    if missing > 0 && !complete_bank {
+        let place = if key.place == "any" {
+            "time"
+        } else {
+            key.place.as_str()
+        };
+        let n = if global {
+            "lap".to_string()
+        } else {
+            key.n.clone()
+        };
+        eprintln!(
+            "experiment: bank {} (map lap {}): building {missing} of {} models",
+            key.stem(),
+            key.lap,
+            positions.len()
+        );
+        let mut args = vec![
+            "--data".to_string(),
+            data_s.to_string(),
+            "--lap".into(),
+            key.lap.to_string(),
+            "--n".into(),
+            n,
+            "--place".into(),
+            place.into(),
+            "--generic".into(),
+            generic_path.to_string_lossy().into(),
+            "--rounds".into(),
+            a.rounds.to_string(),
+            "--shard".into(),
+            format!("0/{shards}"),
+            "--out".into(),
+            full_bank.to_string_lossy().into(),
+        ];
+        if let Some(l) = &a.laps {
+            args.push("--laps".into());
+            args.push(l.clone());
+        }
+        let tb = Instant::now();
+        run_build(&args)?;
+        built = missing;
+        let secs = tb.elapsed().as_secs_f64();
+        eprintln!(
+            "experiment: bank {}: {missing} models in {secs:.1}s",
+            key.stem()
+        );
+        // The build time of every model in the work folder, over all runs (for cached reruns).
+        let log = work.join("experiment-build-seconds.csv");
+        let mut text = std::fs::read_to_string(&log).unwrap_or_default();
+        let _ = writeln!(text, "{missing},{secs:.3}");
+        placed_model_bank::atomic::write_atomic(&log, text.as_bytes())?;
+    }
+    let (models_timed, seconds_all_runs) =
+        std::fs::read_to_string(work.join("experiment-build-seconds.csv"))
+            .unwrap_or_default()
+            .lines()
+            .filter_map(|l| {
+                let (m, s) = l.split_once(',')?;
+                Some((m.parse::<usize>().ok()?, s.parse::<f64>().ok()?))
+            })
+            .fold((0, 0.0), |(m0, s0), (m, s)| (m0 + m, s0 + s));
+    // Load: the full bank when the builder wrote one, else the strided subset, written as a
+    // bank of its own.
+    let bank_path = if complete_bank || (!global && shards == 1 && full_bank.is_file()) {
+        full_bank
+    } else {
+        let name = if global {
+            format!("{}.bank", base.display())
+        } else {
+            format!("{}-s{}.bank", base.display(), a.stride)
+        };
+        let p = PathBuf::from(name);
+        if !p.is_file() || built > 0 {
+            let mut places = Vec::new();
+            for &pos in &positions {
+                let f = lap[pos];
+                let mp = work.join(format!("frame-{}.model", f.frame));
+                let m =
+                    ModelFile::read(&mp).with_context(|| format!("reading {}", mp.display()))?;
+                anyhow::ensure!(
+                    m.geometry == generic.geometry && m.weights.len() == generic.weights.len(),
+                    "{} does not match the generic model",
+                    mp.display()
+                );
+                let entry = PlaceEntry {
+                    frame: f.frame,
+                    lap: f.lap,
+                    t: f.t,
+                    pose: f.pose.map(|p| Pose {
+                        x: p.x,
+                        y: p.y,
+                        yaw: p.yaw,
+                    }),
+                    appearance: Vec::new(),
+                    bias: m.bias,
+                    summary: summary_of(&m),
+                    crc: 0,
+                };
+                places.push((entry, m.weights));
+            }
+            let meta = BankMeta::new(
+                &generic.geometry,
+                generic.channels as u32,
+                generic.lambdas,
+                &format!("{}-n{}", key.place, key.n),
+                generic.bias,
+            );
+            write_bank(&p, meta, &generic.weights, &places)?;
+        }
+        p
+    };
+    let bank =
+        Bank::read(&bank_path).with_context(|| format!("opening {}", bank_path.display()))?;
+    let meta = bank.meta().clone();
+    let bg = meta.model_geometry();
+    anyhow::ensure!(
+        bg == generic.geometry && meta.lambdas == generic.lambdas,
+        "{}: geometry or lambdas differ from the generic model's",
+        bank_path.display()
+    );
+    let index: HashMap<u32, usize> = bank
+        .entries()
+        .iter()
+        .enumerate()
+        .map(|(i, e)| (e.frame, i))
+        .collect();
+    let mut ids = Vec::new();
+    let mut summaries = Vec::new();
+    for &pos in &positions {
+        let f = lap[pos];
+        let i = *index.get(&f.frame).with_context(|| {
+            format!("{} has no model for frame {}", bank_path.display(), f.frame)
+        })?;
+        let (w, b) = bank.model(i)?;
+        models.push(pack(&bg, meta.channels as usize, meta.lambdas, &w, b)?);
+        ids.push(models.len() - 1);
+        summaries.push(bank.entries()[i].summary.clone());
+    }
+    let (positions, ids) = if global {
+        // One model for every built position of the lap.
+        let all: Vec<usize> = (0..len).step_by(a.stride).collect();
+        let id = ids[0];
+        (all.clone(), vec![id; all.len()])
+    } else {
+        (positions, ids)
+    };
+    Ok(LoadedBank {
+        key: key.clone(),
+        positions,
+        models: ids,
+        summaries,
+        path: bank_path,
+        built,
+        seconds: t.elapsed().as_secs_f64(),
+        build_log: (models_timed, seconds_all_runs),
+    })
+}
+
+fn fmt3(x: f64) -> String {
+    format!("{x:.3}")
+}
+
+#[allow(clippy::too_many_arguments)]
+fn report_md(
+    a: &ExperimentArgs,
+    v: &Value,
+    evals: &[Evaluated],
+    banks: &[LoadedBank],
+    bank_of: &BTreeMap<(String, String, u32), usize>,
+    sizes: &[Size],
+    places: &[String],
+    map_laps: &[u32],
+    laps: &[u32],
+    localise: &str,
+) -> Result<String> {
+    let other = |l: u32| if l == laps[0] { laps[1] } else { laps[0] };
+    let mut s = String::new();
+    let _ = writeln!(s, "# Place-dependent detection: experiment report\n");
+    let _ = writeln!(
+        s,
+        "Command: `placectl {}`\n",
+        std::env::args().skip(1).collect::<Vec<_>>().join(" ")
+    );
+    let _ = writeln!(
+        s,
+        "Route `{}`; place sizes {}; place definitions {}; {} mining rounds at most; a model for every {} map frame(s); test frames localised by {}; people down to {} px. Every number below is in `report.json`; every detection file in `dets/`.\n",
+        a.data.display(),
+        sizes
+            .iter()
+            .map(|x| x.label.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
+        places.join(", "),
+        a.rounds,
+        a.stride,
+        localise,
+        a.min_height
+    );
+    let find = |kind: &str, lap: u32, place: &str, n: &str| {
+        evals.iter().find(|e| {
+            e.kind == kind
+                && e.lap == lap
+                && e.place.as_deref() == Some(place)
+                && e.size.as_deref() == Some(n)
+        })
+    };
+    let bank_for = |place: &str, n: &Size, ml: u32| {
+        bank_of
+            .get(&(place.to_string(), n.label.clone(), ml))
+            .map(|&i| &banks[i])
+    };
+    let hnm = |b: Option<&LoadedBank>| match b {
+        Some(b) => {
+            let c = b.summaries.iter().filter(|s| s.converged).count();
+            format!("{c} / {}", b.summaries.len() - c)
+        }
+        None => "-".into(),
+    };
+    let main_place = if places.iter().any(|p| p == "time") {
+        "time"
+    } else {
+        places[0].as_str()
+    };
+    for &ml in map_laps {
+        let tl = other(ml);
+        let _ = writeln!(s, "## Test lap {tl} (models built on lap {ml})\n");
+        let _ = writeln!(
+            s,
+            "### Table I: baselines and place models (place = {main_place})\n"
+        );
+        let _ = writeln!(
+            s,
+            "| model | AP | LAMR | max F1 | capacity AP | capacity LAMR | capacity F1 | HNM converged / hit cap | detections |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+        let gen_cap = evals
+            .iter()
+            .find(|e| e.lap == ml && e.kind == "generic-capacity");
+        for e in evals
+            .iter()
+            .filter(|e| e.lap == tl && (e.kind == "generic" || e.kind == "baseline"))
+        {
+            let c = gen_cap.filter(|_| e.kind == "generic");
+            let _ = writeln!(
+                s,
+                "| Baseline: {} | {} | {} | {} | {} | {} | {} | | `{}` |",
+                display_name(e),
+                fmt3(e.result.ap),
+                fmt3(e.result.lamr),
+                fmt3(e.result.max_f1),
+                c.map_or(String::new(), |c| fmt3(c.result.ap)),
+                c.map_or(String::new(), |c| fmt3(c.result.lamr)),
+                c.map_or(String::new(), |c| fmt3(c.result.max_f1)),
+                rel(&a.out, &e.dets)
+            );
+        }
+        for n in sizes {
+            let Some(e) = find("place", tl, main_place, &n.label) else {
+                continue;
+            };
+            let c = find("capacity", ml, main_place, &n.label);
+            let b = bank_for(main_place, n, ml);
+            let whole = b.is_some_and(|b| b.key.n == "lap");
+            let _ = writeln!(
+                s,
+                "| P.D. model: N={}{} | {} | {} | {} | {} | {} | {} | {} | `dets/{}.csv` |",
+                n.label,
+                if whole && n.label != "lap" {
+                    " (= whole lap)"
+                } else {
+                    ""
+                },
+                fmt3(e.result.ap),
+                fmt3(e.result.lamr),
+                fmt3(e.result.max_f1),
+                c.map_or("-".into(), |c| fmt3(c.result.ap)),
+                c.map_or("-".into(), |c| fmt3(c.result.lamr)),
+                c.map_or("-".into(), |c| fmt3(c.result.max_f1)),
+                hnm(b),
+                e.name
+            );
+        }
+        let _ = writeln!(
+            s,
+            "\n### Table II: place definitions (time vs GIST vs MI)\n"
+        );
+        let _ = writeln!(
+            s,
+            "| model | AP | LAMR | max F1 | capacity AP | HNM converged / hit cap |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|---|");
+        if let Some(e) = evals.iter().find(|e| e.lap == tl && e.kind == "generic") {
+            let _ = writeln!(
+                s,
+                "| Baseline: generic | {} | {} | {} | | |",
+                fmt3(e.result.ap),
+                fmt3(e.result.lamr),
+                fmt3(e.result.max_f1)
+            );
+        }
+        for place in places {
+            for n in sizes {
+                let Some(e) = find("place", tl, place, &n.label) else {
+                    continue;
+                };
+                let c = find("capacity", ml, place, &n.label);
+                let b = bank_for(place, n, ml);
+                let shared = b.is_some_and(|b| b.key.place == "any");
+                let _ = writeln!(
+                    s,
+                    "| P.D. {place}: N={}{} | {} | {} | {} | {} | {} |",
+                    n.label,
+                    if shared {
+                        " (same for every place)"
+                    } else {
+                        ""
+                    },
+                    fmt3(e.result.ap),
+                    fmt3(e.result.lamr),
+                    fmt3(e.result.max_f1),
+                    c.map_or("-".into(), |c| fmt3(c.result.ap)),
+                    hnm(b)
+                );
+            }
+        }
+        // The paper's shape, measured.
+        let gen_ap = evals
+            .iter()
+            .find(|e| e.lap == tl && e.kind == "generic")
+            .map(|e| e.result.ap);
+        let ap_of = |n: &str| find("place", tl, main_place, n).map(|e| e.result.ap);
+        let _ = writeln!(s, "\n### The paper's shape on this lap ({main_place})\n");
+        if let Some(g0) = gen_ap {
+            let mid: Vec<(String, f64)> = sizes
+                .iter()
+                .filter(|n| n.n.is_some_and(|k| (10..=100).contains(&k)))
+                .filter_map(|n| ap_of(&n.label).map(|ap| (n.label.clone(), ap)))
+                .collect();
+            for (n, ap) in &mid {
+                let _ = writeln!(
+                    s,
+                    "- N={n}: AP {} vs generic {} ({:+.3}; target >= +0.20: {})",
+                    fmt3(*ap),
+                    fmt3(g0),
+                    ap - g0,
+                    if ap - g0 >= 0.20 { "met" } else { "NOT met" }
+                );
+            }
+            if let (Some(one), Some(best)) = (
+                ap_of("1"),
+                mid.iter()
+                    .map(|x| x.1)
+                    .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x)))),
+            ) {
+                let _ = writeln!(
+                    s,
+                    "- N=1: AP {} ({} the best of N=10-100, {})",
+                    fmt3(one),
+                    if one < best { "below" } else { "NOT below" },
+                    fmt3(best)
+                );
+            }
+            if let (Some(lap_ap), Some(best)) = (
+                sizes
+                    .iter()
+                    .find(|n| n.n.is_none())
+                    .and_then(|n| ap_of(&n.label)),
+                mid.iter().map(|x| x.1).reduce(f64::max),
+            ) {
+                let _ = writeln!(
+                    s,
+                    "- whole lap: AP {} ({:+.3} against the best of N=10-100; {} the generic model, as the paper's full-lap model fell)",
+                    fmt3(lap_ap),
+                    lap_ap - best,
+                    if lap_ap < g0 { "below" } else { "NOT below" }
+                );
+            }
+            let caps: Vec<String> = sizes
+                .iter()
+                .filter_map(|n| {
+                    bank_for(main_place, n, ml).map(|b| {
+                        let hit = b.summaries.iter().filter(|s| !s.converged).count();
+                        format!("N={}: {}/{} hit the cap", n.label, hit, b.summaries.len())
+                    })
+                })
+                .collect();
+            let _ = writeln!(s, "- HNM: {}", caps.join("; "));
+        }
+        let _ = writeln!(
+            s,
+            "\nFigures: `plots/lap{tl}-all-pr.png`, `plots/lap{tl}-all-roc.png` (every model; capacity dotted), and one pair per place definition (`plots/lap{tl}-<place>-pr.png`). Curves: `curves/<name>.pr.csv`, `curves/<name>.roc.csv`.\n"
+        );
+    }
+    let _ = writeln!(s, "## Banks (HNM convergence per model)\n");
+    let _ = writeln!(
+        s,
+        "| bank | models | converged | hit the round cap | mean rounds | mean negatives | built in this run | seconds (this run) | build seconds, all runs (models) |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    for b in v["banks"].as_array().into_iter().flatten() {
+        let _ = writeln!(
+            s,
+            "| `{}` | {} | {} | {} | {:.1} | {:.0} | {} | {:.1} | {:.1} ({}) |",
+            b["bank"].as_str().unwrap_or(""),
+            b["models"],
+            b["converged"],
+            b["hit_round_cap"],
+            b["mean_rounds"].as_f64().unwrap_or(0.0),
+            b["mean_negatives"].as_f64().unwrap_or(0.0),
+            b["built_now"],
+            b["build_seconds"].as_f64().unwrap_or(0.0),
+            b["build_seconds_all_runs"].as_f64().unwrap_or(0.0),
+            b["models_built_all_runs"]
+        );
+    }
+    let _ = writeln!(s, "\n## Wall time per stage\n");
+    let _ = writeln!(s, "| stage | seconds |");
+    let _ = writeln!(s, "|---|---|");
+    for st in v["stages_seconds"].as_array().into_iter().flatten() {
+        let _ = writeln!(
+            s,
+            "| {} | {:.1} |",
+            st["stage"].as_str().unwrap_or(""),
+            st["seconds"].as_f64().unwrap_or(0.0)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "| total | {:.1} |",
+        v["total_seconds"].as_f64().unwrap_or(0.0)
+    );
+    let _ = writeln!(
+        s,
+        "\n## Notes\n\n- The capacity columns of the generic row are the generic model on the same map frames the capacity runs score (`dets/generic-capacity-lap<L>.csv`).\n- N=1 is the same model for every place definition (a place of one frame is the frame), and a place of N >= the lap's length is the whole lap (one model, the paper's full-lap model), so each is built once per lap.\n- With a stride K > 1 each test frame uses the model of the nearest *built* map frame, and capacity is measured on the built map frames only (evaluated against `gt/<name>.csv`, which holds just those frames).\n- Re-evaluate any row with `placectl eval --gt <gt> --dets <dets> [--frames <a-b>]` using the `gt` and `frames` recorded for it in `report.json`."
+    );
+    Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use placed_detector::detect::Detector;
+    use placed_detector::params::ModelGeometry;
+
+    /// Scoring a shared pyramid gives exactly the engine's boxes.
+    #[test]
+    fn shared_pyramid_scores_like_the_engine() {
+        let (w, h) = (200usize, 160usize);
+        let mut data = vec![0u8; w * h * 3];
+        for y in 0..h {
+            for x in 0..w {
+                let i = (y * w + x) * 3;
+                let bar = (80..100).contains(&x) && (30..140).contains(&y);
+                data[i] = if bar {
+                    230
+                } else {
+                    ((x * 7 + y * 3) % 50) as u8
+                };
+                data[i + 1] = if bar {
+                    220
+                } else {
+                    ((x * 3 + y * 11) % 60) as u8
+                };
+                data[i + 2] = if bar { 210 } else { 40 };
+            }
+        }
+        let img = RgbImage::from_raw(w, h, data).unwrap();
+        let g = ModelGeometry::caltech();
+        let d = g.cells_w() * g.cells_h() * 10;
+        let mut pyr = Pyramid::new();
+        let lambdas = [0.0, 0.11, 0.11];
+        let p = detection_pyramid(&g, lambdas, 40.0);
+        pyr.compute(&img.view(), &p).unwrap();
+        let cfg = DetectorConfig {
+            min_height: 40.0,
+            max_candidates: 50,
+            ..DetectorConfig::default()
+        };
+        for seed in 0..3u32 {
+            let wts: Vec<f32> = (0..d)
+                .map(|i| {
+                    (((i as u32).wrapping_mul(2654435761).wrapping_add(seed * 977)) % 1000) as f32
+                        / 1000.0
+                        - 0.45
+                })
+                .collect();
+            let m = pack(&g, 10, lambdas, &wts, -0.5).unwrap();
+            let mut want = Vec::new();
+            Detector::new()
+                .detect(&img.view(), &m, &cfg, &mut want)
+                .unwrap();
+            let (mut s, mut k, mut got) = (Vec::new(), Vec::new(), Vec::new());
+            score_pyramid(&pyr, &p, &m, &cfg, &mut s, &mut k, &mut got).unwrap();
+            assert!(!want.is_empty());
+            assert_eq!(got, want, "model {seed}");
+        }
+    }
+
+    #[test]
+    fn sizes_and_places_parse() {
+        let s = parse_sizes("1,10,lap").unwrap();
+        assert_eq!(s[2].n, None);
+        assert_eq!(s[1].n, Some(10));
+        assert!(parse_sizes("0").is_err());
+        assert!(parse_sizes("x").is_err());
+        assert!(parse_places("time,gist").is_ok());
+        assert!(parse_places("space").is_err());
+    }
+}

@@ -1,0 +1,245 @@
+//! `placectl experiment` end to end at a tiny scale: a short synthetic route, small N, few mining
+//! rounds, a model every few map frames. Checks the report's structure and that every number it
+//! reports is what the evaluator computes, run separately here, on the detection files it wrote;
+//! then that a rerun with one more N builds only the new banks.
+
+use placed_eval::{EvalOptions, FrameRange, FrameSelection, evaluate, read_dets, read_gt};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn placectl(args: &[&str]) -> String {
+    let o = Command::new(env!("CARGO_BIN_EXE_placectl"))
+        .args(args)
+        .output()
+        .expect("run placectl");
+    assert!(
+        o.status.success(),
+        "placectl {args:?} failed:\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8(o.stdout).unwrap()
+}
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("placectl-exp-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn read_json(p: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+/// Re-evaluates one row of the report from its files, as `placectl eval` would.
+fn reevaluate(e: &Value) -> placed_eval::EvalResult {
+    let gt = read_gt(e["gt"].as_str().unwrap()).unwrap();
+    let dets = read_dets(e["dets"].as_str().unwrap()).unwrap();
+    let frames = match e["frames"].as_str() {
+        Some(r) => FrameSelection::Range(r.parse::<FrameRange>().unwrap()),
+        None => FrameSelection::Present,
+    };
+    evaluate(
+        &gt,
+        &dets,
+        &EvalOptions {
+            frames,
+            ..EvalOptions::default()
+        },
+    )
+    .unwrap()
+}
+
+fn by_name<'a>(report: &'a Value, name: &str) -> &'a Value {
+    report["evaluations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["name"] == name)
+        .unwrap_or_else(|| panic!("no evaluation {name}"))
+}
+
+#[test]
+fn tiny_experiment_reports_what_the_evaluator_says() {
+    let d = tmpdir("tiny");
+    let route = d.join("route");
+    let rep = d.join("report");
+    let (r, o) = (route.to_str().unwrap(), rep.to_str().unwrap());
+    placectl(&["dataset", "synth", "--out", r, "--frames-per-lap", "60"]);
+    let common = [
+        "experiment",
+        "--data",
+        r,
+        "--out",
+        o,
+        "--place",
+        "time,gist",
+        "--rounds",
+        "2",
+        "--stride",
+        "10",
+        "--generic-frames-per-lap",
+        "60",
+        "--generic-rounds",
+        "2",
+    ];
+    let mut args = common.to_vec();
+    args.extend(["--n", "1,5,lap"]);
+    let stdout = placectl(&args);
+    let summary: Value = serde_json::from_str(&stdout).expect("JSON summary on stdout");
+    assert!(summary["report"].as_str().unwrap().ends_with("report.md"));
+
+    let report = read_json(&rep.join("report.json"));
+    let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
+    assert!(md.contains("Table I") && md.contains("Table II"), "{md}");
+    assert_eq!(report["localisation"]["method"], "pose");
+
+    // Every detection file the issue names, for both directions.
+    for lap in [1, 2] {
+        for name in [
+            format!("generic-lap{lap}"),
+            format!("time-n1-lap{lap}"),
+            format!("time-n5-lap{lap}"),
+            format!("gist-n5-lap{lap}"),
+            format!("time-nlap-lap{lap}"),
+            format!("capacity-time-n5-lap{lap}"),
+            format!("capacity-gist-nlap-lap{lap}"),
+            format!("generic-capacity-lap{lap}"),
+        ] {
+            let p = rep.join("dets").join(format!("{name}.csv"));
+            let csv = std::fs::read_to_string(&p).unwrap_or_else(|_| panic!("{}", p.display()));
+            assert!(csv.starts_with("frame,x,y,w,h,score\n"));
+            // The test lap's files cover every frame of the lap; capacity only the built frames.
+            let frames: std::collections::BTreeSet<u64> =
+                read_dets(&p).unwrap().iter().map(|d| d.frame).collect();
+            let e = by_name(&report, &name);
+            assert_eq!(
+                e["dets"].as_str().unwrap(),
+                p.to_str().unwrap(),
+                "{name}: report points at its file"
+            );
+            assert!(frames.len() <= e["frames_scored"].as_u64().unwrap() as usize);
+            if name.contains("capacity") {
+                assert_eq!(e["frames_scored"], 6, "{name}: 60 frames, stride 10");
+                assert!(e["frames"].is_null());
+            } else {
+                assert_eq!(e["frames_scored"], 60, "{name}");
+                let want = if lap == 1 { "1-60" } else { "61-120" };
+                assert_eq!(e["frames"], want, "{name}");
+            }
+        }
+    }
+
+    // Every number of the JSON and of the markdown tables is the evaluator's on the files.
+    let evals = report["evaluations"].as_array().unwrap();
+    assert_eq!(
+        evals.len(),
+        2 * (2 + 2 * 3 * 2),
+        "generic + generic on the capacity frames + (place + capacity) x N x place"
+    );
+    for e in evals {
+        let r = reevaluate(e);
+        let s = &e["summary"];
+        for (k, want) in [("ap", r.ap), ("lamr", r.lamr), ("max_f1", r.max_f1)] {
+            // Equal up to serde_json's float parsing (it may be one ulp off the printed value).
+            let got = s[k].as_f64().unwrap();
+            assert!(
+                (got - want).abs() <= 1e-12,
+                "{} {k}: {got} vs {want}",
+                e["name"]
+            );
+        }
+        assert_eq!(s["n_frames"].as_u64().unwrap(), r.n_frames, "{}", e["name"]);
+        assert_eq!(
+            s["counts"]["dt_total"].as_u64().unwrap() as usize,
+            r.counts.dt_total
+        );
+        // The test-lap rows appear in Table I/II with these numbers (3 decimals).
+        if e["kind"] == "place" || e["kind"] == "generic" {
+            let row = format!("| {:.3} | {:.3} | {:.3} |", r.ap, r.lamr, r.max_f1);
+            assert!(md.contains(&row), "{}: {row} not in the report", e["name"]);
+        }
+        // Curves written for every row.
+        let name = e["name"].as_str().unwrap();
+        let pr =
+            std::fs::read_to_string(rep.join("curves").join(format!("{name}.pr.csv"))).unwrap();
+        assert_eq!(pr.lines().count(), r.pr.len() + 1, "{name}: PR curve rows");
+        assert!(rep.join("curves").join(format!("{name}.roc.csv")).is_file());
+    }
+    // N=1 and the whole lap are one model for every place definition: identical files.
+    for lap in [1, 2] {
+        for n in ["1", "lap"] {
+            let a = std::fs::read(rep.join(format!("dets/time-n{n}-lap{lap}.csv"))).unwrap();
+            let b = std::fs::read(rep.join(format!("dets/gist-n{n}-lap{lap}.csv"))).unwrap();
+            assert_eq!(a, b, "N={n} lap {lap}");
+        }
+    }
+    // HNM convergence per bank, and wall time per stage.
+    let banks = report["banks"].as_array().unwrap();
+    assert_eq!(banks.len(), 2 * 4, "per lap: n1, time-n5, gist-n5, lap");
+    for b in banks {
+        let (m, c, h) = (
+            b["models"].as_u64().unwrap(),
+            b["converged"].as_u64().unwrap(),
+            b["hit_round_cap"].as_u64().unwrap(),
+        );
+        assert_eq!(c + h, m);
+        assert_eq!(m, if b["n"] == "lap" { 1 } else { 6 });
+        assert!(
+            b["built_now"].as_u64().unwrap() == m,
+            "first run builds all"
+        );
+    }
+    let stages: Vec<&str> = report["stages_seconds"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["stage"].as_str().unwrap())
+        .collect();
+    for s in ["generic model", "banks", "detection", "evaluation"] {
+        assert!(stages.contains(&s), "{stages:?}");
+    }
+    assert!(md.contains("converged / hit cap") && md.contains("Wall time per stage"));
+    for f in [
+        "lap2-all-pr.png",
+        "lap2-all-roc.svg",
+        "lap1-time-pr.svg",
+        "lap1-gist-roc.png",
+    ] {
+        assert!(rep.join("plots").join(f).is_file(), "{f}");
+    }
+    // Capacity is drawn dotted on the figures.
+    let svg = std::fs::read_to_string(rep.join("plots/lap2-time-pr.svg")).unwrap();
+    assert!(svg.contains("capacity time N=5"));
+
+    // A rerun with one more N (and a baseline) builds only the new banks.
+    let generic_dets = rep.join("dets/generic-lap2.csv");
+    let base = format!("copy={}", generic_dets.display());
+    let mut args = common.to_vec();
+    args.extend(["--n", "1,3,5,lap", "--baseline", &base, "--map-laps", "1"]);
+    placectl(&args);
+    let report2 = read_json(&rep.join("report.json"));
+    for b in report2["banks"].as_array().unwrap() {
+        let new = b["n"] == "3";
+        assert_eq!(
+            b["built_now"].as_u64().unwrap() > 0,
+            new,
+            "{}: only N=3 is new",
+            b["bank"]
+        );
+    }
+    // Cached banks give the same detections as before.
+    assert_eq!(
+        by_name(&report2, "time-n5-lap2")["summary"],
+        by_name(&report, "time-n5-lap2")["summary"]
+    );
+    // The baseline is evaluated on the test lap like the generic model it copies.
+    assert_eq!(
+        by_name(&report2, "copy-lap2")["summary"],
+        by_name(&report2, "generic-lap2")["summary"]
+    );
+    let md2 = std::fs::read_to_string(rep.join("report.md")).unwrap();
+    assert!(md2.contains("Baseline: copy"), "{md2}");
+    let _ = std::fs::remove_dir_all(&d);
+}
