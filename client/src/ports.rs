@@ -433,6 +433,30 @@ impl FramePublisher {
         Ok(())
     }
 
+    /// As [`FramePublisher::send_with`], but stamps `timestamp_ns` with CLOCK_MONOTONIC after
+    /// `fill`, just before sending: the latency harness's "send time", so that measured
+    /// latency is the transport's and the daemon's, not the copy into shared memory.
+    pub fn send_with_stamped(
+        &self,
+        header: &FrameHeader,
+        len: usize,
+        fill: impl FnOnce(&mut [MaybeUninit<u8>]),
+    ) -> Result<u64, ClientError> {
+        let mut sample = self
+            .publisher
+            .loan_slice_uninit(len)
+            .map_err(err_with(|| format!("loaning a {len}-byte frame")))?;
+        fill(sample.payload_mut());
+        let mut h = *header;
+        h.timestamp_ns = crate::monotonic_ns();
+        *sample.user_header_mut() = h;
+        // SAFETY: `fill` is documented to initialise every byte.
+        let sample = unsafe { sample.assume_init() };
+        sample.send().map_err(err("sending a frame"))?;
+        self.notifier.notify().map_err(err("notifying"))?;
+        Ok(h.timestamp_ns)
+    }
+
     /// Sends `pixels` (one copy, into shared memory).
     pub fn send(&self, header: &FrameHeader, pixels: &[u8]) -> Result<(), ClientError> {
         self.send_with(header, pixels.len(), |dst| {

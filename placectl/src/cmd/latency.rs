@@ -255,6 +255,13 @@ impl Stages {
     }
 }
 
+/// Whether clients spin too in poll mode: only with a core for each spinner (the daemon or
+/// echo, the clients) besides the publisher's. On two cores only the daemon (or echo) spins and
+/// the clients wait on events, in both the raw and the placed runs alike.
+fn client_polls(poll: bool) -> bool {
+    poll && cores() >= 3
+}
+
 /// Receives results until `stop`, then drains.
 fn client_loop(
     names: &ServiceNames,
@@ -264,6 +271,8 @@ fn client_loop(
     stop: &AtomicBool,
     t0: u64,
 ) -> Result<ClientRec> {
+    // Clients share core 0 with the publisher; the daemon (or echo) has the last core.
+    pin(0);
     let tr = Transport::new("latency-client")?;
     let sub = tr.detections_subscriber(names)?;
     ready.wait();
@@ -305,7 +314,9 @@ fn client_loop(
                     }
                 }
                 if poll {
-                    std::hint::spin_loop();
+                    // A polling client yields its core to the publisher when it has work
+                    // (on two cores only the daemon can own a core outright).
+                    std::thread::yield_now();
                 }
             }
         }
@@ -354,9 +365,8 @@ fn publish_frames(
             let mf = route[((k / every) as usize) % route.len()];
             locp.send(&Localisation::at_frame(mf, k / every, monotonic_ns()))?;
         }
-        let mut hd = FrameHeader::new(PixelFormat::Rgb8, w, h, k);
-        hd.timestamp_ns = monotonic_ns();
-        publ.send_with(&hd, len, |dst| {
+        let hd = FrameHeader::new(PixelFormat::Rgb8, w, h, k);
+        publ.send_with_stamped(&hd, len, |dst| {
             // SAFETY: MaybeUninit<u8> and u8 have the same layout; we overwrite every byte.
             let dst: &mut [u8] =
                 unsafe { std::slice::from_raw_parts_mut(dst.as_mut_ptr() as *mut u8, dst.len()) };
@@ -425,7 +435,9 @@ fn run_raw(
     let handles: Vec<_> = (0..clients)
         .map(|_| {
             let (names, ready, stop) = (names.clone(), ready.clone(), stop.clone());
-            std::thread::spawn(move || client_loop(&names, poll, false, &ready, &stop, t0))
+            std::thread::spawn(move || {
+                client_loop(&names, client_polls(poll), false, &ready, &stop, t0)
+            })
         })
         .collect();
     let tr = Transport::new("latency-publisher")?;
@@ -517,7 +529,9 @@ fn run_placed(
     let handles: Vec<_> = (0..clients)
         .map(|i| {
             let (names, ready, stop) = (names.clone(), ready.clone(), stop.clone());
-            std::thread::spawn(move || client_loop(&names, poll, i == 0, &ready, &stop, t0))
+            std::thread::spawn(move || {
+                client_loop(&names, client_polls(poll), i == 0, &ready, &stop, t0)
+            })
         })
         .collect();
     let tr = Transport::new("latency-publisher")?;
@@ -735,7 +749,11 @@ fn machine() -> Value {
         "cpu": cpu, "cores": cores(), "governor": gov,
         "loadavg_at_start": load.split_whitespace().take(3).collect::<Vec<_>>().join(" "),
         "kernel": std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default().trim(),
-        "pinning": format!("publisher core 0, daemon/echo core {}, clients unpinned", cores().saturating_sub(1)),
+        "pinning": format!(
+            "publisher and clients on core 0, daemon or echo on core {}; in poll mode {}",
+            cores().saturating_sub(1),
+            if client_polls(true) { "the clients spin too" } else { "only the daemon or echo spins, clients wait on events (2 cores)" }
+        ),
     })
 }
 
