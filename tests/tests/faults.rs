@@ -222,7 +222,12 @@ fn daemon_killed_and_restarted_ten_times_clients_resume_nothing_leaks() {
     // One more start cleans the last dead daemon's resources; then everyone leaves cleanly.
     let mut daemon = start_daemon(&cfg, &d.path().join("placed-last"));
     daemon.signal(libc::SIGTERM);
-    assert_eq!(daemon.wait_for(Duration::from_secs(10)).map(|s| s.success()), Some(true));
+    assert_eq!(
+        daemon
+            .wait_for(Duration::from_secs(10))
+            .map(|s| s.success()),
+        Some(true)
+    );
     stop.store(true, Ordering::Relaxed);
     h.join().unwrap();
     // Ten kill -9s later, nothing of them is left in /dev/shm.
