@@ -51,7 +51,11 @@ def main():
                 # Sleep until the daemon notifies (or 50 ms pass).
                 listener.timed_wait(iox2.Duration.from_millis(50))
                 continue
-            d = sample.payload().contents
+            # Copy the result out of shared memory and release the sample at once: a subscriber
+            # may hold only a few samples (iceoryx2's max borrows), and Python's garbage
+            # collector does not say when it would release it.
+            d = Detections.from_buffer_copy(sample.payload().contents)
+            sample.delete()
             got, last = got + 1, time.monotonic()
             if d.version != 1:
                 print(f"unknown wire version {d.version}", file=sys.stderr)
@@ -64,7 +68,6 @@ def main():
             models.append(f"{frame},{model},{d.flags}")
             if not a.quiet:
                 print(f"frame {frame} model {model} boxes {len(boxes)}")
-            del sample
     except KeyboardInterrupt:
         pass
     if a.csv:
