@@ -541,6 +541,7 @@ fn bench_bank(a: &BankBench) -> Result<()> {
         place: "time".into(),
         generic: generic.clone(),
         rounds: a.rounds,
+        avoid_iou: 0.1,
         shard: None,
         out,
         limit: Some(limit),

@@ -56,6 +56,11 @@ pub struct BuildArgs {
     /// Most mining rounds per place model.
     #[arg(long, default_value_t = 20)]
     pub rounds: usize,
+    /// A window overlapping a person by more IoU than this is never mined as a negative. The
+    /// default (0.1) never shows a model part of a person as wrong; on crowded routes (PETS)
+    /// place models then fire on parts of people: 0.4 fixes most of it (README, experiments).
+    #[arg(long, default_value_t = 0.1)]
+    pub avoid_iou: f32,
     /// Build only the map frames at positions `i` modulo `k` of the lap (`i/k`).
     #[arg(long)]
     pub shard: Option<String>,
@@ -184,9 +189,15 @@ pub fn build(a: &BuildArgs) -> Result<()> {
         .unwrap(),
     );
     bar.set_prefix("bank");
+    anyhow::ensure!(
+        (0.0..1.0).contains(&a.avoid_iou),
+        "--avoid-iou must be in [0, 1), got {}",
+        a.avoid_iou
+    );
     let params = HnmParams {
         max_rounds: a.rounds,
         min_height: g.object_h,
+        avoid_iou: a.avoid_iou,
         ..HnmParams::default()
     };
     let warm = (!a.cold).then_some((generic.weights.as_slice(), generic.bias));

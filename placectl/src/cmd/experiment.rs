@@ -82,6 +82,10 @@ pub struct ExperimentArgs {
     /// Most hard-negative-mining rounds per place model (the paper: 20).
     #[arg(long, default_value_t = 20)]
     pub rounds: usize,
+    /// Passed to `bank build --avoid-iou`: windows overlapping a person by more IoU than this
+    /// are never negatives (0.1 by default; 0.4 on PETS, see the README).
+    #[arg(long, default_value_t = 0.1)]
+    pub avoid_iou: f32,
     /// Build a model for every K-th map frame only (test frames localise to the nearest built
     /// one; capacity is measured on the built ones).
     #[arg(long, default_value_t = 1)]
@@ -465,9 +469,11 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
     stages.push(("generic model".into(), t.elapsed().as_secs_f64()));
     let gen_hash = file_hash(&generic_path)?;
     let route_hash = route_fingerprint(&route, a)?;
-    let bank_dir = out
-        .join("banks")
-        .join(format!("d{route_hash}-g{gen_hash}-r{}", a.rounds));
+    let bank_dir = out.join("banks").join(if a.avoid_iou == 0.1 {
+        format!("d{route_hash}-g{gen_hash}-r{}", a.rounds)
+    } else {
+        format!("d{route_hash}-g{gen_hash}-r{}-a{}", a.rounds, a.avoid_iou)
+    });
     std::fs::create_dir_all(&bank_dir)?;
 
     // 2. Banks.
@@ -1125,6 +1131,8 @@ fn load_bank(
             generic_path.to_string_lossy().into(),
             "--rounds".into(),
             a.rounds.to_string(),
+            "--avoid-iou".into(),
+            a.avoid_iou.to_string(),
             "--shard".into(),
             format!("0/{shards}"),
             "--out".into(),
