@@ -3,7 +3,8 @@
 //!
 //! Owns: the TOML configuration ([`config`]), the hot path without transport ([`engine`]: the
 //! event queue, model resolution by frame id or pose ([`localise`]), the LRU of packed models
-//! ([`lru`]) with prefetching, fallback, counters and latency histograms), the service loop
+//! ([`lru`]) with prefetching, fallback, counters and latency histograms), the small-block
+//! allocator pool the binary installs ([`pool`]), the service loop
 //! ([`service`]: WaitSet or busy-poll, newest-frame-first, stats) and thread placement
 //! ([`runtime`]).
 //!
@@ -14,6 +15,7 @@ pub mod config;
 pub mod engine;
 pub mod localise;
 pub mod lru;
+pub mod pool;
 pub mod runtime;
 pub mod service;
 

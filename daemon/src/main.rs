@@ -5,6 +5,10 @@ use placed_daemon::{Config, Daemon};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+/// Small blocks from a per-thread pool: the hot path never reaches `malloc` after warm-up.
+#[global_allocator]
+static ALLOC: placed_daemon::pool::PoolAlloc = placed_daemon::pool::PoolAlloc(std::alloc::System);
+
 /// placed: place-dependent pedestrian detection daemon.
 #[derive(Parser, Debug)]
 #[command(name = "placed", version, about)]

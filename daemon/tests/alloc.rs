@@ -5,8 +5,11 @@
 //!
 //! Our code allocates nothing. iceoryx2 0.10 itself allocates one small reference-counted
 //! state per loaned sample (`ChunkMutSharedState::new`, an `Rc`/`Arc` of 48 bytes, freed when
-//! the sample is sent): so the test requires exactly one allocation per published sample, of
-//! that size, and nothing else. Receiving allocates nothing.
+//! the sample is sent; eclipse-iceoryx/iceoryx2#101): so the test requires exactly one
+//! allocation request per published sample, of that size, and nothing else — and, with the
+//! `placed` binary's allocator (`placed_daemon::pool::PoolAlloc`) in between, that none of them
+//! reaches the system allocator: each is served by the block the previous sample freed.
+//! Receiving allocates nothing.
 
 mod common;
 use common::*;
@@ -15,8 +18,32 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};
 
+/// Counts requests made to the pool (what the program asks for).
 struct Counting;
 static ALLOCS: AtomicU64 = AtomicU64::new(0);
+/// Counts requests that reach the system allocator (the pool's misses and large blocks).
+struct System2;
+static SYSTEM: AtomicU64 = AtomicU64::new(0);
+
+unsafe impl GlobalAlloc for System2 {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        if ON.with(|c| c.get()) {
+            SYSTEM.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        if ON.with(|c| c.get()) {
+            SYSTEM.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+static POOL: placed_daemon::pool::PoolAlloc<System2> = placed_daemon::pool::PoolAlloc(System2);
 /// Allocations of another size than iceoryx2's per-loan state.
 static OTHER: AtomicU64 = AtomicU64::new(0);
 const LOAN_STATE_BYTES: usize = 48;
@@ -32,17 +59,17 @@ unsafe impl GlobalAlloc for Counting {
                 OTHER.fetch_add(1, Ordering::Relaxed);
             }
         }
-        unsafe { System.alloc(l) }
+        unsafe { POOL.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
+        unsafe { POOL.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
         if ON.with(|c| c.get()) {
             ALLOCS.fetch_add(1, Ordering::Relaxed);
             OTHER.fetch_add(1, Ordering::Relaxed);
         }
-        unsafe { System.realloc(p, l, n) }
+        unsafe { POOL.realloc(p, l, n) }
     }
 }
 
@@ -50,17 +77,18 @@ unsafe impl GlobalAlloc for Counting {
 static A: Counting = Counting;
 
 #[test]
-fn the_hot_path_allocates_only_iceoryx2s_per_loan_state_after_warm_up() {
+fn the_hot_path_never_reaches_the_system_allocator_after_warm_up() {
     let mut rig = rig(
         "alloc",
         "[models]\nlru_models = 4\nprefetch_ahead = 2\n[stats]\ninterval_ms = 1\n",
     );
     let frames: Vec<Vec<u8>> = (0..4).map(|s| noise_frame(s + 20)).collect();
     let mut seq = 0u64;
-    let mut run = |rig: &mut Rig, n: usize, count: bool| -> (u64, u64, u64) {
+    let mut run = |rig: &mut Rig, n: usize, count: bool| -> (u64, u64, u64, u64) {
         let before = (
             ALLOCS.load(Ordering::Relaxed),
             OTHER.load(Ordering::Relaxed),
+            SYSTEM.load(Ordering::Relaxed),
         );
         let stats_before = rig.daemon.stats_published();
         for i in 0..n {
@@ -87,11 +115,12 @@ fn the_hot_path_allocates_only_iceoryx2s_per_loan_state_after_warm_up() {
             ALLOCS.load(Ordering::Relaxed) - before.0,
             OTHER.load(Ordering::Relaxed) - before.1,
             rig.daemon.stats_published() - stats_before,
+            SYSTEM.load(Ordering::Relaxed) - before.2,
         )
     };
     run(&mut rig, 24, false);
     let c0 = *rig.daemon.engine().counters();
-    let (n, other, stats) = run(&mut rig, 48, true);
+    let (n, other, stats, system) = run(&mut rig, 48, true);
     let c1 = *rig.daemon.engine().counters();
     assert!(
         c1.model_misses > c0.model_misses,
@@ -108,5 +137,9 @@ fn the_hot_path_allocates_only_iceoryx2s_per_loan_state_after_warm_up() {
         n,
         48 + stats,
         "one per published sample (48 results + {stats} stats), no more"
+    );
+    assert_eq!(
+        system, 0,
+        "{system} requests reached the system allocator after warm-up"
     );
 }

@@ -8,6 +8,11 @@ mod cmd;
 mod frames;
 mod synth;
 
+/// The daemon's allocator (small blocks from a per-thread pool), also here because `demo` and
+/// `bench latency` run the daemon inside this process.
+#[global_allocator]
+static ALLOC: placed_daemon::pool::PoolAlloc = placed_daemon::pool::PoolAlloc(std::alloc::System);
+
 /// placed: place-dependent pedestrian detection for robots on fixed routes.
 #[derive(Parser, Debug)]
 #[command(name = "placectl", version, about)]
