@@ -542,6 +542,7 @@ fn bench_bank(a: &BankBench) -> Result<()> {
         generic: generic.clone(),
         rounds: a.rounds,
         avoid_iou: 0.1,
+        positives: None,
         shard: None,
         out,
         limit: Some(limit),

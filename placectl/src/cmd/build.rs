@@ -61,6 +61,11 @@ pub struct BuildArgs {
     /// place models then fire on parts of people: 0.4 fixes most of it (README, experiments).
     #[arg(long, default_value_t = 0.1)]
     pub avoid_iou: f32,
+    /// Positives from a directory of INRIA-style crops (96x160 around a 64x128 window, scaled
+    /// to the model), as the paper's place models take them, instead of the mapping lap's own
+    /// people (the default, which needs nothing from outside the route).
+    #[arg(long)]
+    pub positives: Option<PathBuf>,
     /// Build only the map frames at positions `i` modulo `k` of the lap (`i/k`).
     #[arg(long)]
     pub shard: Option<String>,
@@ -167,11 +172,20 @@ pub fn build(a: &BuildArgs) -> Result<()> {
         })
         .filter(|(_, b)| !b.is_empty())
         .collect();
-    let pos = positive_features_of(&all, &crops, &g, &pp)?;
+    let pos = match &a.positives {
+        Some(dir) => crate::cmd::train::positive_features(
+            &crate::cmd::train::images_in(dir)?,
+            &g,
+            &pp,
+            g.object_h / placed_detector::params::ModelGeometry::inria().object_h,
+        )
+        .with_context(|| format!("positives from {}", dir.display()))?,
+        None => positive_features_of(&all, &crops, &g, &pp)?,
+    };
     let d = generic.weights.len();
     anyhow::ensure!(
         !pos.is_empty(),
-        "the mapping lap has no person tall enough to crop as a positive"
+        "no positives: the mapping lap has no person tall enough to crop (or --positives is empty)"
     );
     let todo: Vec<usize> = (0..lap.len().min(a.limit.unwrap_or(usize::MAX)))
         .filter(|i| {

@@ -86,6 +86,10 @@ pub struct ExperimentArgs {
     /// are never negatives (0.1 by default; 0.4 on PETS, see the README).
     #[arg(long, default_value_t = 0.1)]
     pub avoid_iou: f32,
+    /// Passed to `bank build --positives`: INRIA-style positive crops for the place models
+    /// (default: the mapping lap's own people).
+    #[arg(long)]
+    pub positives: Option<PathBuf>,
     /// Build a model for every K-th map frame only (test frames localise to the nearest built
     /// one; capacity is measured on the built ones).
     #[arg(long, default_value_t = 1)]
@@ -469,11 +473,20 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
     stages.push(("generic model".into(), t.elapsed().as_secs_f64()));
     let gen_hash = file_hash(&generic_path)?;
     let route_hash = route_fingerprint(&route, a)?;
-    let bank_dir = out.join("banks").join(if a.avoid_iou == 0.1 {
-        format!("d{route_hash}-g{gen_hash}-r{}", a.rounds)
-    } else {
-        format!("d{route_hash}-g{gen_hash}-r{}-a{}", a.rounds, a.avoid_iou)
-    });
+    let mut bank_key = format!("d{route_hash}-g{gen_hash}-r{}", a.rounds);
+    if a.avoid_iou != 0.1 {
+        bank_key.push_str(&format!("-a{}", a.avoid_iou));
+    }
+    if let Some(p) = &a.positives {
+        // Other positives, other banks: the directory's name and file count in the key.
+        let n = std::fs::read_dir(p).map(|d| d.count()).unwrap_or(0);
+        let name = p
+            .file_name()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        bank_key.push_str(&format!("-p{name}{n}"));
+    }
+    let bank_dir = out.join("banks").join(bank_key);
     std::fs::create_dir_all(&bank_dir)?;
 
     // 2. Banks.
@@ -1141,6 +1154,10 @@ fn load_bank(
         if let Some(l) = &a.laps {
             args.push("--laps".into());
             args.push(l.clone());
+        }
+        if let Some(p) = &a.positives {
+            args.push("--positives".into());
+            args.push(p.to_string_lossy().into());
         }
         let tb = Instant::now();
         run_build(&args)?;
