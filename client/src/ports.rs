@@ -296,6 +296,28 @@ impl Transport {
     }
 }
 
+/// Polls `try_receive`, sleeping on `listener` between tries, until a sample comes or
+/// `timeout` passes (the blocking receive of every subscriber type).
+fn receive_until<S>(
+    listener: &Listener<Ipc>,
+    timeout: Duration,
+    mut try_receive: impl FnMut() -> Result<Option<S>, ClientError>,
+) -> Result<Option<S>, ClientError> {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(s) = try_receive()? {
+            return Ok(Some(s));
+        }
+        let now = Instant::now();
+        if now >= deadline {
+            return Ok(None);
+        }
+        listener
+            .timed_wait(|_| {}, (deadline - now).min(Duration::from_millis(100)))
+            .map_err(err("waiting for a notification"))?;
+    }
+}
+
 /// Publishes fixed-size `T` and wakes the subscribers.
 pub struct Publisher<T: Debug + ZeroCopySend + 'static> {
     publisher: iceoryx2::port::publisher::Publisher<Ipc, T, ()>,
@@ -372,19 +394,7 @@ impl<T: Debug + ZeroCopySend + 'static> Subscriber<T> {
 
     /// The next sample, waiting up to `timeout` for one (sleeps on the event service).
     pub fn receive_timeout(&self, timeout: Duration) -> Result<Option<Received<T>>, ClientError> {
-        let deadline = Instant::now() + timeout;
-        loop {
-            if let Some(s) = self.try_receive()? {
-                return Ok(Some(s));
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return Ok(None);
-            }
-            self.listener
-                .timed_wait(|_| {}, (deadline - now).min(Duration::from_millis(100)))
-                .map_err(err("waiting for a notification"))?;
-        }
+        receive_until(&self.listener, timeout, || self.try_receive())
     }
 
     /// The listener to attach to a `WaitSet`.
@@ -500,19 +510,7 @@ impl FrameSubscriber {
 
     /// The next frame, waiting up to `timeout`.
     pub fn receive_timeout(&self, timeout: Duration) -> Result<Option<ReceivedFrame>, ClientError> {
-        let deadline = Instant::now() + timeout;
-        loop {
-            if let Some(s) = self.try_receive()? {
-                return Ok(Some(s));
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return Ok(None);
-            }
-            self.listener
-                .timed_wait(|_| {}, (deadline - now).min(Duration::from_millis(100)))
-                .map_err(err("waiting for a notification"))?;
-        }
+        receive_until(&self.listener, timeout, || self.try_receive())
     }
 
     /// The listener to attach to a `WaitSet`.
