@@ -6,6 +6,7 @@
 
 use crate::cascade::Cascade;
 use crate::cpu::CpuLevel;
+use crate::features::FeatureView;
 use crate::image::RgbView;
 use crate::nms::{Detection, nms_maxg};
 use crate::params::{ModelGeometry, PyramidParams};
@@ -116,6 +117,81 @@ fn halve(v: &mut Vec<Detection>) -> f32 {
     v.iter().map(|d| d.score).fold(f32::INFINITY, f32::min)
 }
 
+/// One pyramid level for [`dense_candidates`]: its features, scale and per-axis scale.
+#[derive(Clone, Copy, Debug)]
+pub struct LevelInput<'a> {
+    /// The level's (smoothed, padded) channels.
+    pub view: FeatureView<'a>,
+    /// Its scale.
+    pub scale: f64,
+    /// Its scale per axis `[h, w]` (as the toolbox maps boxes back).
+    pub scale_hw: [f64; 2],
+}
+
+/// Dense scoring of every level with `model`: windows above the threshold at every stride,
+/// boxes mapped back to the image as `acfDetect.m` maps them (`pad` is the pyramid's), at most
+/// `cfg.max_candidates` kept (the better half when full), appended to `out` unsuppressed. The
+/// one candidate loop of the engine, the miner and the experiments.
+pub fn dense_candidates<'a>(
+    levels: impl IntoIterator<Item = LevelInput<'a>>,
+    model: &PackedModel,
+    g: &ModelGeometry,
+    pad: [usize; 2],
+    cfg: &DetectorConfig,
+    scores: &mut Vec<f32>,
+    out: &mut Vec<Detection>,
+) -> Result<(), DetectError> {
+    let step = g.stride / g.shrink;
+    let shift_x = (g.window_w - g.object_w) / 2.0 - pad[1] as f64;
+    let shift_y = (g.window_h - g.object_h) / 2.0 - pad[0] as f64;
+    let cap = cfg.max_candidates.max(2);
+    let mut threshold = cfg.threshold;
+    for (li, lvl) in levels.into_iter().enumerate() {
+        let (sh, sw) = (lvl.scale_hw[0], lvl.scale_hw[1]);
+        let (bw, bh) = (
+            (g.object_w / lvl.scale) as f32,
+            (g.object_h / lvl.scale) as f32,
+        );
+        let Some((ow, oh)) = output_size(&lvl.view, model) else {
+            continue;
+        };
+        if scores.len() < ow * oh {
+            scores.resize(ow * oh, 0.0);
+        }
+        score_map(cfg.cpu, &lvl.view, model, &mut scores[..ow * oh])?;
+        for r in (0..oh).step_by(step) {
+            let row = &scores[r * ow..r * ow + ow];
+            for c in (0..ow).step_by(step) {
+                let s = row[c];
+                if s <= threshold {
+                    continue;
+                }
+                if out.len() >= cap {
+                    // Full: keep the better half and raise the bar to its weakest score
+                    // (amortised O(1) per window, no allocation).
+                    threshold = halve(out);
+                    if s <= threshold {
+                        continue;
+                    }
+                }
+                let x = ((c * g.shrink) as f64 + shift_x) / sw;
+                let y = ((r * g.shrink) as f64 + shift_y) / sh;
+                out.push(Detection {
+                    x: x as f32,
+                    y: y as f32,
+                    w: bw,
+                    h: bh,
+                    score: s,
+                    level: li as u32,
+                    row: r as u32,
+                    col: c as u32,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
 /// The engine for one stream of frames.
 #[derive(Debug, Default)]
 pub struct Detector {
@@ -195,6 +271,28 @@ impl Detector {
         } else {
             None
         };
+        let Some(cas) = cascade else {
+            dense_candidates(
+                self.pyramid.levels().iter().map(|l| LevelInput {
+                    view: l.data.view(),
+                    scale: l.scale,
+                    scale_hw: l.scale_hw,
+                }),
+                &model.packed,
+                g,
+                p.pad,
+                cfg,
+                &mut self.scores,
+                out,
+            )?;
+            t.candidates = out.len();
+            t.score = t1.elapsed();
+            let t2 = Instant::now();
+            nms_maxg(out, cfg.nms_overlap, &mut self.keep);
+            t.nms = t2.elapsed();
+            return Ok(t);
+        };
+        // The cascade: sparse candidates per level, through the same cap and mapping.
         for (li, lvl) in self.pyramid.levels().iter().enumerate() {
             let view = lvl.data.view();
             let (sh, sw) = (lvl.scale_hw[0], lvl.scale_hw[1]);
@@ -228,26 +326,10 @@ impl Detector {
                         col: c as u32,
                     });
                 };
-            if let Some(cas) = cascade {
-                self.cands.clear();
-                cas.score(cfg.cpu, &view, threshold, &mut self.scores, &mut self.cands)?;
-                for &(c, r, s) in &self.cands {
-                    push(out, &mut threshold, r as usize, c as usize, s);
-                }
-                continue;
-            }
-            let Some((ow, oh)) = output_size(&view, &model.packed) else {
-                continue;
-            };
-            if self.scores.len() < ow * oh {
-                self.scores.resize(ow * oh, 0.0);
-            }
-            score_map(cfg.cpu, &view, &model.packed, &mut self.scores[..ow * oh])?;
-            for r in (0..oh).step_by(step) {
-                let row = &self.scores[r * ow..r * ow + ow];
-                for c in (0..ow).step_by(step) {
-                    push(out, &mut threshold, r, c, row[c]);
-                }
+            self.cands.clear();
+            cas.score(cfg.cpu, &view, threshold, &mut self.scores, &mut self.cands)?;
+            for &(c, r, s) in &self.cands {
+                push(out, &mut threshold, r as usize, c as usize, s);
             }
         }
         t.candidates = out.len();

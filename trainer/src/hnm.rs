@@ -32,7 +32,7 @@ use placed_detector::image::RgbImage;
 use placed_detector::nms::Detection;
 use placed_detector::params::{ModelGeometry, PyramidParams};
 use placed_detector::pyramid::Pyramid;
-use placed_detector::score::{PackedModel, output_size, score_map};
+use placed_detector::score::PackedModel;
 use rayon::prelude::*;
 use std::collections::HashSet;
 use std::time::Instant;
@@ -358,16 +358,6 @@ fn seed_windows(
     }
 }
 
-/// Keeps the better half of `v` by score and returns the weakest score kept (as the detector
-/// does when its candidate buffer is full).
-fn halve(v: &mut Vec<Detection>) -> f32 {
-    let keep = v.len() / 2;
-    let k = v.len() - keep;
-    v.select_nth_unstable_by(k, |a, b| a.score.total_cmp(&b.score));
-    v.drain(..k);
-    v.iter().map(|d| d.score).fold(f32::INFINITY, f32::min)
-}
-
 /// `placed_detector::nms`'s order: score descending, then height, y, x, width ascending.
 fn nms_order(a: &Detection, b: &Detection) -> std::cmp::Ordering {
     b.score
@@ -478,53 +468,19 @@ fn detect_on(
     out: &mut Vec<Detection>,
 ) -> Result<(), DetectError> {
     out.clear();
-    let step = g.stride / g.shrink;
-    let shift_x = (g.window_w - g.object_w) / 2.0 - pp.pad[1] as f64;
-    let shift_y = (g.window_h - g.object_h) / 2.0 - pp.pad[0] as f64;
-    let cap = cfg.max_candidates.max(2);
-    let mut threshold = cfg.threshold;
-    for (li, lvl) in levels.iter().enumerate() {
-        let view = lvl.data.view();
-        let (sh, sw) = (lvl.scale_hw[0], lvl.scale_hw[1]);
-        let (bw, bh) = (
-            (g.object_w / lvl.scale) as f32,
-            (g.object_h / lvl.scale) as f32,
-        );
-        let Some((ow, oh)) = output_size(&view, model) else {
-            continue;
-        };
-        if scores.len() < ow * oh {
-            scores.resize(ow * oh, 0.0);
-        }
-        score_map(cfg.cpu, &view, model, &mut scores[..ow * oh])?;
-        for r in (0..oh).step_by(step) {
-            let row = &scores[r * ow..r * ow + ow];
-            for c in (0..ow).step_by(step) {
-                let sc = row[c];
-                if sc <= threshold {
-                    continue;
-                }
-                if out.len() >= cap {
-                    threshold = halve(out);
-                    if sc <= threshold {
-                        continue;
-                    }
-                }
-                let x = ((c * g.shrink) as f64 + shift_x) / sw;
-                let y = ((r * g.shrink) as f64 + shift_y) / sh;
-                out.push(Detection {
-                    x: x as f32,
-                    y: y as f32,
-                    w: bw,
-                    h: bh,
-                    score: sc,
-                    level: li as u32,
-                    row: r as u32,
-                    col: c as u32,
-                });
-            }
-        }
-    }
+    placed_detector::detect::dense_candidates(
+        levels.iter().map(|l| placed_detector::detect::LevelInput {
+            view: l.data.view(),
+            scale: l.scale,
+            scale_hw: l.scale_hw,
+        }),
+        model,
+        g,
+        pp.pad,
+        cfg,
+        scores,
+        out,
+    )?;
     out.sort_unstable_by(nms_order);
     Ok(())
 }

@@ -43,7 +43,7 @@ use placed_detector::image::RgbImage;
 use placed_detector::nms::{Detection, nms_maxg};
 use placed_detector::params::PyramidParams;
 use placed_detector::pyramid::Pyramid;
-use placed_detector::score::{PackedModel, output_size, score_map};
+use placed_detector::score::PackedModel;
 use placed_eval::plot::{Figure, PlotCurve};
 use placed_eval::{EvalOptions, EvalResult, FrameRange, FrameSelection, GtBox, evaluate};
 use placed_model_bank::bank::{PlaceEntry, Pose, TrainingSummary, write_bank};
@@ -267,66 +267,24 @@ fn score_pyramid(
     keep: &mut Vec<bool>,
     out: &mut Vec<Detection>,
 ) -> Result<()> {
-    let g = &model.geometry;
     out.clear();
-    let step = g.stride / g.shrink;
-    let shift_x = (g.window_w - g.object_w) / 2.0 - p.pad[1] as f64;
-    let shift_y = (g.window_h - g.object_h) / 2.0 - p.pad[0] as f64;
-    let cap = cfg.max_candidates.max(2);
-    let mut threshold = cfg.threshold;
-    for (li, lvl) in pyr.levels().iter().enumerate() {
-        let view = lvl.data.view();
-        let (sh, sw) = (lvl.scale_hw[0], lvl.scale_hw[1]);
-        let (bw, bh) = (
-            (g.object_w / lvl.scale) as f32,
-            (g.object_h / lvl.scale) as f32,
-        );
-        let Some((ow, oh)) = output_size(&view, &model.packed) else {
-            continue;
-        };
-        if scores.len() < ow * oh {
-            scores.resize(ow * oh, 0.0);
-        }
-        score_map(cfg.cpu, &view, &model.packed, &mut scores[..ow * oh])?;
-        for r in (0..oh).step_by(step) {
-            let row = &scores[r * ow..r * ow + ow];
-            for c in (0..ow).step_by(step) {
-                let s = row[c];
-                if s <= threshold {
-                    continue;
-                }
-                if out.len() >= cap {
-                    threshold = halve(out);
-                    if s <= threshold {
-                        continue;
-                    }
-                }
-                let x = ((c * g.shrink) as f64 + shift_x) / sw;
-                let y = ((r * g.shrink) as f64 + shift_y) / sh;
-                out.push(Detection {
-                    x: x as f32,
-                    y: y as f32,
-                    w: bw,
-                    h: bh,
-                    score: s,
-                    level: li as u32,
-                    row: r as u32,
-                    col: c as u32,
-                });
-            }
-        }
-    }
+    placed_detector::detect::dense_candidates(
+        pyr.levels()
+            .iter()
+            .map(|l| placed_detector::detect::LevelInput {
+                view: l.data.view(),
+                scale: l.scale,
+                scale_hw: l.scale_hw,
+            }),
+        &model.packed,
+        &model.geometry,
+        p.pad,
+        cfg,
+        scores,
+        out,
+    )?;
     nms_maxg(out, cfg.nms_overlap, keep);
     Ok(())
-}
-
-/// Keeps the higher-scoring half of `v` and returns the lowest score kept (as the engine).
-fn halve(v: &mut Vec<Detection>) -> f32 {
-    let keep = v.len() / 2;
-    let k = v.len() - keep;
-    v.select_nth_unstable_by(k, |a, b| a.score.total_cmp(&b.score));
-    v.drain(..k);
-    v.iter().map(|d| d.score).fold(f32::INFINITY, f32::min)
 }
 
 fn pack(
