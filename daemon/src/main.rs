@@ -30,6 +30,12 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     placed_client::quiet_transport_logs();
+    // Install iceoryx2's SIGTERM/SIGINT handlers now (they are installed on first use): a
+    // signal that arrives while the bank loads or buffers warm up is then kept and ends the
+    // WaitSet loop at once, instead of killing the process mid-start with the default action.
+    if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
+        return ExitCode::SUCCESS;
+    }
     let args = Args::parse();
     let cfg = match Config::load(&args.config) {
         Ok(c) => c,

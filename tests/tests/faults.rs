@@ -237,3 +237,26 @@ fn daemon_killed_and_restarted_ten_times_clients_resume_nothing_leaks() {
         "/dev/shm iox2 files: {shm_before} before, {shm_end} after 10 kill -9 cycles"
     );
 }
+
+#[test]
+fn sigterm_during_start_up_is_a_clean_exit() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let d = tempfile::tempdir().unwrap();
+    let (_route, _bank) = setup(d.path());
+    let ns = format!("placed-fault-c-{}", std::process::id());
+    let cfg = config(d.path(), &ns);
+    let mut p = Proc::spawn(
+        "placed",
+        Command::new(bin("placed")).arg("--config").arg(&cfg),
+        &d.path().join("placed"),
+    );
+    // While it opens the bank and warms its buffers up.
+    std::thread::sleep(Duration::from_millis(100));
+    p.signal(libc::SIGTERM);
+    assert_eq!(
+        p.wait_for(Duration::from_secs(20)).map(|s| s.success()),
+        Some(true),
+        "{}",
+        std::fs::read_to_string(d.path().join("placed.err")).unwrap_or_default()
+    );
+}
