@@ -50,6 +50,9 @@ enum Command {
     Replay(cmd::replay::ReplayArgs),
     /// A client of the daemon: print, save (CSV) or draw (PNG) the boxes it publishes.
     Watch(cmd::watch::WatchArgs),
+    /// The daemon as a process under a long load: the route replayed in a loop, clients
+    /// killed and restarted; checks memory, shared memory and that every frame is accounted for.
+    Soak(cmd::soak::SoakArgs),
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
@@ -65,6 +68,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Places(a) => cmd::places::run(&a),
         Command::Replay(a) => cmd::replay::run(&a),
         Command::Watch(a) => cmd::watch::run(&a),
+        Command::Soak(a) => cmd::soak::run(&a),
         Command::Experiment(a) => cmd::experiment::run(&a),
     }
 }

@@ -167,3 +167,51 @@ pub fn python_has_iceoryx2() -> bool {
         .status()
         .is_ok_and(|s| s.success())
 }
+
+/// A synthetic route of `frames` frames per lap (`placectl dataset synth`) in `dir/route`, and
+/// in `dir/route.bank` a bank of small pseudo-random 32x64 models, one per frame of lap 1 (no
+/// training: the tests are about the daemon, not accuracy).
+pub fn synth_route_and_bank(dir: &Path, frames: u32) -> (PathBuf, PathBuf) {
+    use placed_model_bank::bank::{BankMeta, PlaceEntry, Pose, TrainingSummary, write_bank};
+    let route = dir.join("route");
+    run_ok(
+        Command::new(bin("placectl"))
+            .args([
+                "dataset",
+                "synth",
+                "--frames-per-lap",
+                &frames.to_string(),
+                "--out",
+            ])
+            .arg(&route),
+    );
+    let g = placed_detector::params::ModelGeometry::caltech();
+    let n = g.cells_w() * g.cells_h() * 10;
+    let meta = BankMeta::new(&g, 10, [0.0, 0.11, 0.11], "test", -2.0);
+    let places: Vec<(PlaceEntry, Vec<f32>)> = (1..=frames)
+        .map(|f| {
+            (
+                PlaceEntry {
+                    frame: f,
+                    lap: 1,
+                    t: f as f64,
+                    pose: Some(Pose {
+                        x: f as f64,
+                        y: 0.0,
+                        yaw: 0.0,
+                    }),
+                    appearance: vec![],
+                    bias: -2.0,
+                    summary: TrainingSummary::default(),
+                    crc: 0,
+                },
+                (0..n)
+                    .map(|i| ((i * 31 + f as usize) % 17) as f32 * 1e-3 - 8e-3)
+                    .collect(),
+            )
+        })
+        .collect();
+    let bank = dir.join("route.bank");
+    write_bank(&bank, meta, &vec![0.001; n], &places).unwrap();
+    (route, bank)
+}

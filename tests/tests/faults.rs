@@ -4,7 +4,6 @@
 
 use placed_client::{ServiceNames, Transport};
 use placed_e2e::*;
-use placed_model_bank::bank::{BankMeta, PlaceEntry, Pose, TrainingSummary, write_bank};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -16,49 +15,8 @@ const FRAMES: u32 = 20;
 /// The tests here count files in /dev/shm: run them one at a time.
 static SERIAL: Mutex<()> = Mutex::new(());
 
-/// A synthetic route (20 frames per lap) and a bank whose places are lap 1's frames.
 fn setup(dir: &Path) -> (PathBuf, PathBuf) {
-    let route = dir.join("route");
-    run_ok(
-        Command::new(bin("placectl"))
-            .args([
-                "dataset",
-                "synth",
-                "--frames-per-lap",
-                &FRAMES.to_string(),
-                "--out",
-            ])
-            .arg(&route),
-    );
-    let g = placed_detector::params::ModelGeometry::caltech();
-    let n = g.cells_w() * g.cells_h() * 10;
-    let meta = BankMeta::new(&g, 10, [0.0, 0.11, 0.11], "test", -2.0);
-    let places: Vec<(PlaceEntry, Vec<f32>)> = (1..=FRAMES)
-        .map(|f| {
-            (
-                PlaceEntry {
-                    frame: f,
-                    lap: 1,
-                    t: f as f64,
-                    pose: Some(Pose {
-                        x: f as f64,
-                        y: 0.0,
-                        yaw: 0.0,
-                    }),
-                    appearance: vec![],
-                    bias: -2.0,
-                    summary: TrainingSummary::default(),
-                    crc: 0,
-                },
-                (0..n)
-                    .map(|i| ((i * 31 + f as usize) % 17) as f32 * 1e-3 - 8e-3)
-                    .collect(),
-            )
-        })
-        .collect();
-    let bank = dir.join("route.bank");
-    write_bank(&bank, meta, &vec![0.001; n], &places).unwrap();
-    (route, bank)
+    synth_route_and_bank(dir, FRAMES)
 }
 
 fn config(dir: &Path, ns: &str) -> PathBuf {

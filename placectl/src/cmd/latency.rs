@@ -731,7 +731,7 @@ fn swap_passes(bank: &Path, w: u32, h: u32) -> Result<Value> {
     }))
 }
 
-fn machine() -> Value {
+pub(crate) fn machine() -> Value {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| {

@@ -11,5 +11,6 @@ pub mod latency;
 pub mod model;
 pub mod places;
 pub mod replay;
+pub mod soak;
 pub mod train;
 pub mod watch;

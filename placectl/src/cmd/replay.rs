@@ -65,7 +65,7 @@ pub struct ReplayArgs {
 }
 
 /// The map frame for each frame of the replayed lap.
-fn map_frames(route: &Route, frames: &[&RouteFrame], map_lap: u32) -> Vec<u64> {
+pub(crate) fn map_frames(route: &Route, frames: &[&RouteFrame], map_lap: u32) -> Vec<u64> {
     let map = route.frames_of_lap(map_lap);
     frames
         .iter()
