@@ -64,6 +64,17 @@ pub struct LatencyArgs {
     /// Skip the swap and route passes.
     #[arg(long)]
     pub no_swap: bool,
+    /// Measure a daemon that is already running (systemd, or `placed --config ...`) on this
+    /// service namespace, instead of starting one in this process. Its own config decides its
+    /// wait mode, pinning and priority: pass the `--wait` it uses (the baseline and the
+    /// clients follow it) and a `--resolution` within its `max_width`/`max_height`. With
+    /// `--bank` (its bank) the harness walks the route with localisation events and runs the
+    /// swap passes on that bank in this process; without, it sends no events and skips them.
+    #[arg(long, value_name = "NAMESPACE")]
+    pub attach: Option<String>,
+    /// The attached daemon's camera name.
+    #[arg(long, default_value = "cam0")]
+    pub camera: String,
 }
 
 fn parse_res(s: &str) -> Result<(u32, u32)> {
@@ -482,11 +493,85 @@ fn place_route(bank: &Path) -> Result<Vec<u64>> {
     Ok(b.entries().iter().map(|e| e.frame as u64).collect())
 }
 
-/// The daemon in this process, the publisher and the clients.
+/// The daemon under test: started in this process on a bank, or one already running.
+enum Target<'a> {
+    /// Start the daemon in this process (a namespace of its own) on this bank.
+    InProcess(&'a Path),
+    /// A daemon already running on this namespace and camera; its bank, when known.
+    Attached {
+        namespace: &'a str,
+        camera: &'a str,
+        bank: Option<&'a Path>,
+    },
+}
+
+/// The daemon's counters as its stats service publishes them.
+fn counters_of(s: &placed_client::Stats) -> placed_daemon::Counters {
+    placed_daemon::Counters {
+        frames_in: s.frames_in,
+        frames_out: s.frames_out,
+        frames_dropped: s.frames_dropped,
+        frames_rejected: s.frames_rejected,
+        model_hits: s.model_hits,
+        model_misses: s.model_misses,
+        model_swaps: s.model_swaps,
+        model_prefetches: s.model_prefetches,
+        ..placed_daemon::Counters::default()
+    }
+}
+
+/// `after - before`, counter by counter (a daemon restarted meanwhile shows as a wrap: refused).
+fn counters_delta(
+    before: &placed_daemon::Counters,
+    after: &placed_daemon::Counters,
+) -> Result<placed_daemon::Counters> {
+    let d = |a: u64, b: u64| {
+        a.checked_sub(b)
+            .context("the attached daemon's counters went backwards: it restarted during the run")
+    };
+    Ok(placed_daemon::Counters {
+        frames_in: d(after.frames_in, before.frames_in)?,
+        frames_out: d(after.frames_out, before.frames_out)?,
+        frames_dropped: d(after.frames_dropped, before.frames_dropped)?,
+        frames_rejected: d(after.frames_rejected, before.frames_rejected)?,
+        model_hits: d(after.model_hits, before.model_hits)?,
+        model_misses: d(after.model_misses, before.model_misses)?,
+        model_swaps: d(after.model_swaps, before.model_swaps)?,
+        model_prefetches: d(after.model_prefetches, before.model_prefetches)?,
+        ..placed_daemon::Counters::default()
+    })
+}
+
+/// The newest stats an attached daemon has published, waiting up to `wait` for one newer than
+/// `after_seq`.
+fn latest_stats(
+    sub: &placed_client::Subscriber<placed_client::Stats>,
+    after_seq: Option<u64>,
+    wait: Duration,
+) -> Result<Option<placed_client::Stats>> {
+    let t = Instant::now();
+    let mut newest = None;
+    loop {
+        while let Some(s) = sub.try_receive()? {
+            newest = Some(*s);
+        }
+        if let Some(s) = newest
+            && after_seq.is_none_or(|q| s.sequence > q)
+        {
+            return Ok(Some(s));
+        }
+        if t.elapsed() > wait {
+            return Ok(newest);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// The daemon (in this process, or attached), the publisher and the clients.
 #[allow(clippy::too_many_arguments)]
 fn run_placed(
     ns: &str,
-    bank: &Path,
+    target: &Target,
     w: u32,
     h: u32,
     rate: f64,
@@ -495,34 +580,106 @@ fn run_placed(
     clients: usize,
     swap_every: u64,
 ) -> Result<RunOut> {
-    let names = ServiceNames::new(ns, "cam0")?;
-    let last_core = cores().saturating_sub(1);
-    let cfg_text = format!(
-        "[service]\nnamespace = \"{ns}\"\ncamera = \"cam0\"\n[bank]\npath = \"{}\"\n[detector]\nmax_width = {w}\nmax_height = {h}\n[runtime]\nwait = \"{}\"\nworker_core = {last_core}\n",
-        bank.display(),
-        if poll { "poll" } else { "event" }
-    );
-    let cfg = placed_daemon::Config::parse(&cfg_text, "bench latency")?;
-    let route = place_route(bank)?;
-    let stop_daemon = Arc::new(AtomicBool::new(false));
-    let (tx, rx) = std::sync::mpsc::channel();
-    let daemon = {
-        let stop = stop_daemon.clone();
-        std::thread::spawn(move || -> Result<placed_daemon::Counters> {
-            placed_daemon::runtime::apply(&cfg.runtime).map_err(|e| anyhow::anyhow!(e))?;
-            let mut d = placed_daemon::Daemon::new(&cfg)?;
-            let _ = tx.send(());
-            d.run_until(&stop)?;
-            Ok(*d.engine().counters())
-        })
+    let run = |names: &ServiceNames,
+               route: &[u64],
+               finish: &mut dyn FnMut() -> Result<placed_daemon::Counters>| {
+        drive(
+            names, w, h, rate, duration, poll, clients, swap_every, route, finish,
+        )
     };
-    if rx.recv_timeout(Duration::from_secs(60)).is_err() {
-        stop_daemon.store(true, Ordering::Relaxed);
-        return match daemon.join() {
-            Ok(Err(e)) => Err(e),
-            _ => Err(anyhow::anyhow!("the daemon did not start")),
-        };
+    match target {
+        Target::InProcess(bank) => {
+            let names = ServiceNames::new(ns, "cam0")?;
+            let last_core = cores().saturating_sub(1);
+            let cfg_text = format!(
+                "[service]\nnamespace = \"{ns}\"\ncamera = \"cam0\"\n[bank]\npath = \"{}\"\n[detector]\nmax_width = {w}\nmax_height = {h}\n[runtime]\nwait = \"{}\"\nworker_core = {last_core}\n",
+                bank.display(),
+                if poll { "poll" } else { "event" }
+            );
+            let cfg = placed_daemon::Config::parse(&cfg_text, "bench latency")?;
+            let route = place_route(bank)?;
+            let stop_daemon = Arc::new(AtomicBool::new(false));
+            let (tx, rx) = std::sync::mpsc::channel();
+            let daemon = {
+                let stop = stop_daemon.clone();
+                std::thread::spawn(move || -> Result<placed_daemon::Counters> {
+                    placed_daemon::runtime::apply(&cfg.runtime).map_err(|e| anyhow::anyhow!(e))?;
+                    let mut d = placed_daemon::Daemon::new(&cfg)?;
+                    let _ = tx.send(());
+                    d.run_until(&stop)?;
+                    Ok(*d.engine().counters())
+                })
+            };
+            if rx.recv_timeout(Duration::from_secs(60)).is_err() {
+                stop_daemon.store(true, Ordering::Relaxed);
+                return match daemon.join() {
+                    Ok(Err(e)) => Err(e),
+                    _ => Err(anyhow::anyhow!("the daemon did not start")),
+                };
+            }
+            let mut daemon = Some(daemon);
+            run(&names, &route, &mut || {
+                stop_daemon.store(true, Ordering::Relaxed);
+                daemon
+                    .take()
+                    .context("daemon already stopped")?
+                    .join()
+                    .map_err(|_| anyhow::anyhow!("daemon panicked"))?
+            })
+        }
+        Target::Attached {
+            namespace,
+            camera,
+            bank,
+        } => {
+            let names = ServiceNames::new(namespace, camera)?;
+            let route = match bank {
+                Some(b) => place_route(b)?,
+                None => Vec::new(),
+            };
+            let tr = Transport::new("latency-attach")?;
+            let stats = tr.stats_subscriber(&names)?;
+            let before = latest_stats(&stats, None, Duration::from_secs(10))?.with_context(|| {
+                format!("--attach: no daemon publishes stats on {names} (is `placed` running with this namespace and camera?)")
+            })?;
+            let c0 = counters_of(&before);
+            let sent = (duration * rate).round().max(1.0) as u64;
+            run(&names, &route, &mut || {
+                // This run's counters: stats published once every frame was handled, waiting
+                // at most a few seconds (a frame still in flight shows as unaccounted).
+                let t = Instant::now();
+                let mut seq = None;
+                loop {
+                    let s = latest_stats(&stats, seq, Duration::from_secs(2))?
+                        .context("the attached daemon stopped publishing stats")?;
+                    seq = Some(s.sequence);
+                    let d = counters_delta(&c0, &counters_of(&s))?;
+                    if d.frames_out + d.frames_dropped >= sent
+                        || t.elapsed() > Duration::from_secs(5)
+                    {
+                        return Ok(d);
+                    }
+                }
+            })
+        }
     }
+}
+
+/// Publishes frames (and localisation events along `route`) to the daemon on `names`, with the
+/// clients receiving; `finish` then returns the daemon's counters for the run.
+#[allow(clippy::too_many_arguments)]
+fn drive(
+    names: &ServiceNames,
+    w: u32,
+    h: u32,
+    rate: f64,
+    duration: f64,
+    poll: bool,
+    clients: usize,
+    swap_every: u64,
+    route: &[u64],
+    finish: &mut dyn FnMut() -> Result<placed_daemon::Counters>,
+) -> Result<RunOut> {
     let stop = Arc::new(AtomicBool::new(false));
     let ready = Arc::new(Barrier::new(clients + 1));
     let t0 = monotonic_ns();
@@ -541,13 +698,13 @@ fn run_placed(
     let cpu0 = cpu_seconds();
     let wall = Instant::now();
     let (sent, late) = publish_frames(
-        &names,
+        names,
         &tr,
         w,
         h,
         rate,
         duration,
-        Some((swap_every.max(1), &route)),
+        Some((swap_every.max(1), route)),
     )?;
     // Let the daemon finish what is queued (one frame's compute is well under a second).
     std::thread::sleep(Duration::from_millis(500));
@@ -556,10 +713,7 @@ fn run_placed(
         .into_iter()
         .map(|h| h.join().map_err(|_| anyhow::anyhow!("client panicked"))?)
         .collect::<Result<_>>()?;
-    stop_daemon.store(true, Ordering::Relaxed);
-    let c = daemon
-        .join()
-        .map_err(|_| anyhow::anyhow!("daemon panicked"))??;
+    let c = finish()?;
     let cpu = (cpu_seconds() - cpu0) / wall.elapsed().as_secs_f64();
     let mut recs = recs.into_iter();
     let first = recs.next().context("no client")?;
@@ -780,13 +934,23 @@ pub fn bench_latency(a: &LatencyArgs) -> Result<Value> {
         "--clients in 1..=8"
     );
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let bank = match &a.bank {
-        Some(b) => b.clone(),
-        None => {
+    let bank = match (&a.bank, &a.attach) {
+        (Some(b), _) => Some(b.clone()),
+        (None, Some(_)) => None,
+        (None, None) => {
             let p = a.out.join("synthetic.bank");
             synthetic_bank(&p, 200)?;
-            p
+            Some(p)
         }
+    };
+    let target = match (&a.attach, &bank) {
+        (Some(ns), b) => Target::Attached {
+            namespace: ns,
+            camera: &a.camera,
+            bank: b.as_deref(),
+        },
+        (None, Some(b)) => Target::InProcess(b),
+        (None, None) => unreachable!("a bank is made when not attaching"),
     };
     let mach = machine();
     let mut runs = Vec::new();
@@ -823,7 +987,7 @@ pub fn bench_latency(a: &LatencyArgs) -> Result<Value> {
                 };
                 let pl = run_placed(
                     &ns,
-                    &bank,
+                    &target,
                     w,
                     h,
                     rate,
@@ -946,15 +1110,28 @@ pub fn bench_latency(a: &LatencyArgs) -> Result<Value> {
         }
     }
     let _ = &mut spectra;
-    let swap = if a.no_swap {
-        Value::Null
-    } else {
-        eprintln!("bench latency: swap pass (cold misses, hits) and route pass (prefetch on/off)");
-        swap_passes(&bank, w, h)?
+    let swap = match &bank {
+        Some(b) if !a.no_swap => {
+            eprintln!(
+                "bench latency: swap pass (cold misses, hits) and route pass (prefetch on/off)"
+            );
+            swap_passes(b, w, h)?
+        }
+        _ => Value::Null,
+    };
+    let daemon_desc = match &a.attach {
+        Some(ns) => format!(
+            "attached to the daemon running on namespace {ns:?}, camera {:?} (its config sets its wait mode and pinning)",
+            a.camera
+        ),
+        None => format!(
+            "in this process, its worker pinned to core {}",
+            cores().saturating_sub(1)
+        ),
     };
     let report = json!({
         "machine": mach, "resolution": a.resolution, "duration_s": a.duration,
-        "bank": bank, "swap_every": a.swap_every, "runs": runs, "swap": swap,
+        "bank": bank, "daemon": daemon_desc, "swap_every": a.swap_every, "runs": runs, "swap": swap,
     });
     std::fs::write(
         a.out.join("latency.json"),
@@ -962,14 +1139,16 @@ pub fn bench_latency(a: &LatencyArgs) -> Result<Value> {
     )?;
     std::fs::write(a.out.join("latency.csv"), &csv)?;
     let mut md = format!(
-        "# placed latency, {}\n\nMachine: {}, {} cores, governor {}, load average at start {}; {}.\nBank: {}. A localisation event every {} frames. Each run {} s. Values in microseconds, p50 / p99 / p99.9 / max.\n\n",
+        "# placed latency, {}\n\nMachine: {}, {} cores, governor {}, load average at start {}; {}.\nDaemon: {daemon_desc}. Bank: {}. A localisation event every {} frames. Each run {} s. Values in microseconds, p50 / p99 / p99.9 / max.\n\n",
         a.resolution,
         mach["cpu"].as_str().unwrap_or(""),
         mach["cores"],
         mach["governor"].as_str().unwrap_or(""),
         mach["loadavg_at_start"].as_str().unwrap_or(""),
         mach["pinning"].as_str().unwrap_or(""),
-        bank.display(),
+        bank.as_ref()
+            .map(|b| b.display().to_string())
+            .unwrap_or_else(|| "unknown (attached, no --bank: no localisation events)".into()),
         a.swap_every,
         a.duration
     );
