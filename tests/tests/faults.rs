@@ -218,3 +218,57 @@ fn sigterm_during_start_up_is_a_clean_exit() {
         std::fs::read_to_string(d.path().join("placed.err")).unwrap_or_default()
     );
 }
+
+/// Least privilege: every shared-memory file, event socket and service file the daemon and a
+/// client create is owner-only (iceoryx2 0.10 creates them so, whatever the umask), so another
+/// user can neither read frames and boxes nor inject them.
+#[test]
+fn shared_memory_and_sockets_are_owner_only() {
+    use std::collections::BTreeSet;
+    use std::os::unix::fs::PermissionsExt;
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let list = || -> BTreeSet<PathBuf> {
+        ["/dev/shm", "/tmp/iceoryx2", "/tmp/iceoryx2/services"]
+            .iter()
+            .filter_map(|d| std::fs::read_dir(d).ok())
+            .flat_map(|d| d.filter_map(|e| e.ok()).map(|e| e.path()))
+            .filter(|p| {
+                p.file_name()
+                    .is_some_and(|n| n.to_string_lossy().starts_with("iox2_"))
+            })
+            .collect()
+    };
+    let d = tempfile::tempdir().unwrap();
+    let (route, _bank) = setup(d.path());
+    let before = list();
+    let ns = format!("placed-fault-d-{}", std::process::id());
+    let cfg = config(d.path(), &ns);
+    let mut daemon = start_daemon(&cfg, &d.path().join("placed"));
+    let (stop, got, h) = client(&ns);
+    let o = run_ok(&mut replay(
+        &route,
+        &ns,
+        &["--rate", "0", "--lockstep", "--limit", "2"],
+    ));
+    let sent: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(sent["results"], 2);
+    let created: Vec<PathBuf> = list().difference(&before).cloned().collect();
+    // The frame, localisation, detections and stats services, their events, the nodes' files.
+    assert!(created.len() >= 8, "{created:?}");
+    for p in &created {
+        if let Ok(m) = std::fs::metadata(p) {
+            let mode = m.permissions().mode() & 0o777;
+            assert_eq!(mode & 0o077, 0, "{} has mode {mode:o}", p.display());
+        }
+    }
+    stop.store(true, Ordering::Relaxed);
+    h.join().unwrap();
+    assert!(got.lock().unwrap().len() >= 2);
+    daemon.signal(libc::SIGTERM);
+    assert_eq!(
+        daemon
+            .wait_for(Duration::from_secs(10))
+            .map(|s| s.success()),
+        Some(true)
+    );
+}

@@ -407,7 +407,9 @@ pub fn soak(a: &SoakArgs) -> Result<Value> {
             .env("RUST_LOG", "warn");
         c
     };
-    let per_cycle = (a.rate * a.client_restart_every / 2.0).floor().max(1.0) as u64;
+    // A tenth of a cycle's frames: enough to prove the client is served, few enough that a
+    // daemon dropping frames under load (counted) still publishes them within the cycle.
+    let per_cycle = (a.rate * a.client_restart_every / 10.0).floor().max(1.0) as u64;
     let per_cycle_s = per_cycle.to_string();
     let mut killed = Kid::spawn("watch", &mut watch(&[]), &out.join("client-killed.log"))?;
     let mut clean = Kid::spawn(
@@ -462,9 +464,6 @@ pub fn soak(a: &SoakArgs) -> Result<Value> {
             next_sample += Duration::from_secs_f64(a.sample_every);
         }
         if now >= next_cycle {
-            // Every client connected: the same point of every cycle.
-            let (files, bytes) = shm_usage();
-            steady.push((soak_start.elapsed().as_secs_f64(), files, bytes));
             cycles += 1;
             killed.signal(libc::SIGKILL);
             killed.wait_for(Duration::from_secs(5));
@@ -486,6 +485,11 @@ pub fn soak(a: &SoakArgs) -> Result<Value> {
                 clean.signal(libc::SIGTERM);
                 clean.wait_for(Duration::from_secs(5));
             }
+            // The same state at every cycle: the daemon, the driver, the client that never
+            // restarts, and the files of the client just killed (the next node to start
+            // cleans them up).
+            let (files, bytes) = shm_usage();
+            steady.push((soak_start.elapsed().as_secs_f64(), files, bytes));
             killed = Kid::spawn("watch", &mut watch(&[]), &out.join("client-killed.log"))?;
             clean = Kid::spawn(
                 "watch",
@@ -625,27 +629,36 @@ pub fn soak(a: &SoakArgs) -> Result<Value> {
         }
         None => check("daemon heap flat", false, "no sample after warm-up".into()),
     }
-    match (steady.first(), steady.last()) {
-        (Some(f), Some(l)) => check(
+    // Touched pages of the preallocated segments grow during warm-up; after it, nothing in
+    // the second half of the run may exceed what the first half reached.
+    let st_after: Vec<&(f64, u64, u64)> = steady.iter().filter(|s| s.0 >= warm_s).collect();
+    if st_after.len() >= 2 {
+        let half = st_after.len() / 2;
+        let (first, second) = st_after.split_at(half.max(1));
+        let max1 = |f: fn(&(f64, u64, u64)) -> u64, v: &[&(f64, u64, u64)]| {
+            v.iter().map(|s| f(s)).max().unwrap_or(0)
+        };
+        let (f1, b1) = (max1(|s| s.1, first), max1(|s| s.2, first));
+        let (f2, b2) = (max1(|s| s.1, second), max1(|s| s.2, second));
+        check(
             "shared memory flat",
-            l.1 <= f.1 && l.2 <= f.2,
+            f2 <= f1 && b2 <= b1,
             format!(
-                "at every cycle's restart ({} cycles), every client connected: {} files / {:.1} MiB at {:.0} s, {} files / {:.1} MiB at {:.0} s; max {} files",
-                steady.len(),
-                f.1,
-                f.2 as f64 / 1048576.0,
-                f.0,
-                l.1,
-                l.2 as f64 / 1048576.0,
-                l.0,
-                steady.iter().map(|s| s.1).max().unwrap_or(0)
+                "sampled at each of {} cycles after warm-up, in the same state (restarted clients just gone): first half at most {f1} files / {:.2} MiB touched, second half at most {f2} files / {:.2} MiB",
+                st_after.len(),
+                b1 as f64 / 1048576.0,
+                b2 as f64 / 1048576.0
             ),
-        ),
-        _ => check(
+        );
+    } else {
+        check(
             "shared memory flat",
             false,
-            "the run was shorter than one client cycle".into(),
-        ),
+            format!(
+                "{} client cycles after warm-up ({warm_s:.0} s): too few to compare (run longer or restart clients more often)",
+                st_after.len()
+            ),
+        );
     }
     check(
         "shared memory released",
@@ -664,6 +677,7 @@ pub fn soak(a: &SoakArgs) -> Result<Value> {
 
     let report = json!({
         "command": std::env::args().collect::<Vec<_>>().join(" "),
+        "loadavg_at_end": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().split_whitespace().take(3).collect::<Vec<_>>().join(" "),
         "machine": crate::cmd::latency::machine(),
         "route": a.data.display().to_string(),
         "bank": bank.display().to_string(),
@@ -748,11 +762,12 @@ fn write_outputs(out: &Path, report: &Value, samples: &[Sample]) -> Result<()> {
     .save_png(out.join("soak-memory.png"), 900, 500)?;
     let mut md = String::from("# placed soak\n\n");
     md.push_str(&format!(
-        "`{}`\n\nMachine: {}, {} cores, load average at start {}. Route {} lap {} ({} frames) at {} Hz for {:.0} s, clients restarted every {} s.\n\n",
+        "`{}`\n\nMachine: {}, {} cores, load average at start {}, at end {}. Route {} lap {} ({} frames) at {} Hz for {:.0} s, clients restarted every {} s.\n\n",
         report["command"].as_str().unwrap_or(""),
         report["machine"]["cpu"].as_str().unwrap_or("?"),
         report["machine"]["cores"],
         report["machine"]["loadavg_at_start"].as_str().unwrap_or("?"),
+        report["loadavg_at_end"].as_str().unwrap_or("?"),
         report["route"].as_str().unwrap_or(""),
         report["lap"],
         report["lap_frames"],
