@@ -10,36 +10,13 @@ use proptest::prelude::*;
 use std::fs;
 use std::path::Path;
 
+#[path = "../../tests/shared/mutate.rs"]
+mod mutate;
+use mutate::{alphabet, mutate};
+
 const ROUTE: &str =
     "frame,lap,t,x,y,yaw\n1,1,0,0,0,0\n2,1,0.5,0.5,0,0.1\n3,2,10,0.1,0.3,0.2\n4,2,9.5,,,\n";
 const GT: &str = "frame,x,y,w,h,ignore,track\n1,1,2,3.5,8,0,7\n1,0,0,2,4,1,8\n3,2,2,2,5,0,7\n";
-
-/// Replace, insert or delete characters from CSV's own alphabet.
-fn mutate(text: &str, edits: &[(usize, u8, char)]) -> String {
-    let mut b: Vec<char> = text.chars().collect();
-    for &(pos, op, c) in edits {
-        if b.is_empty() {
-            b.push(c);
-            continue;
-        }
-        let i = pos % b.len();
-        match op % 3 {
-            0 => b[i] = c,
-            1 => b.insert(i, c),
-            _ => {
-                b.remove(i);
-            }
-        }
-    }
-    b.into_iter().collect()
-}
-
-fn alphabet() -> impl Strategy<Value = char> {
-    prop::sample::select(vec![
-        ',', '\n', '\r', '-', '.', 'e', '+', '0', '1', '2', '5', '9', ' ', 'N', 'a', 'i', 'n', 'f',
-        '"', '\u{feff}', '\t',
-    ])
-}
 
 /// A temporary dataset with four 8x6 frames.
 fn dataset() -> tempfile::TempDir {

@@ -9,38 +9,14 @@ use placed_eval::{Detection, EvalOptions, GtBox, evaluate};
 use proptest::prelude::*;
 use std::path::Path;
 
+#[path = "../../tests/shared/mutate.rs"]
+mod mutate;
+use mutate::{alphabet, mutate};
+
 const GT: &str =
     "frame,x,y,w,h,ignore,track\n1,10.5,20,30,60,0,1\n1,100,20,30,60,1,2\n3,5,5,12.25,30,0,\n";
 const DETS: &str =
     "frame,x,y,w,h,score\n1,11,21,29,58,2.5\n1,300,40,20,50,-0.25\n2,5,5,10,20,1e-3\n";
-
-/// Edits of a valid file: replace, insert or delete a character from CSV's own alphabet (the
-/// characters that change a parse), at byte positions taken modulo the text's length.
-fn mutate(text: &str, edits: &[(usize, u8, char)]) -> String {
-    let mut b: Vec<char> = text.chars().collect();
-    for &(pos, op, c) in edits {
-        if b.is_empty() {
-            b.push(c);
-            continue;
-        }
-        let i = pos % b.len();
-        match op % 3 {
-            0 => b[i] = c,
-            1 => b.insert(i, c),
-            _ => {
-                b.remove(i);
-            }
-        }
-    }
-    b.into_iter().collect()
-}
-
-fn alphabet() -> impl Strategy<Value = char> {
-    prop::sample::select(vec![
-        ',', '\n', '\r', '-', '.', 'e', 'E', '+', '0', '1', '9', ' ', 'N', 'a', 'i', 'n', 'f', '"',
-        '#', '\u{feff}', 'é', '\t',
-    ])
-}
 
 fn check_gt(gt: &[GtBox]) -> Result<(), TestCaseError> {
     for g in gt {

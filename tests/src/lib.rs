@@ -106,6 +106,40 @@ impl Proc {
         }
         None
     }
+
+    /// Sends SIGTERM and asserts a clean exit (status 0) within ten seconds.
+    pub fn terminate_ok(&mut self) {
+        self.signal(libc::SIGTERM);
+        let s = self.wait_for(Duration::from_secs(10));
+        assert_eq!(
+            s.map(|s| s.success()),
+            Some(true),
+            "{} did not exit cleanly on SIGTERM: {s:?}",
+            self.name
+        );
+    }
+}
+
+/// Starts `placed --config cfg` with its output in `<log>.out` / `<log>.err`, and waits (up
+/// to 20 s) until it says it is ready.
+pub fn start_placed(cfg: &Path, log: &Path) -> Proc {
+    let p = Proc::spawn(
+        "placed",
+        Command::new(bin("placed")).arg("--config").arg(cfg),
+        log,
+    );
+    let t = Instant::now();
+    loop {
+        let text = std::fs::read_to_string(log.with_extension("err")).unwrap_or_default();
+        if text.contains("ready") {
+            return p;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(20),
+            "placed did not start:\n{text}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 impl Drop for Proc {

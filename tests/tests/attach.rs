@@ -5,7 +5,6 @@
 
 use placed_e2e::*;
 use std::process::Command;
-use std::time::{Duration, Instant};
 
 #[test]
 fn bench_latency_attaches_to_a_running_daemon_and_accounts_per_run() {
@@ -18,23 +17,7 @@ fn bench_latency_attaches_to_a_running_daemon_and_accounts_per_run() {
         format!("[service]\nnamespace = \"{ns}\"\n[bank]\npath = \"route.bank\"\n[detector]\nmax_width = 640\nmax_height = 480\n[stats]\ninterval_ms = 50\n"),
     )
     .unwrap();
-    let log = d.path().join("placed");
-    let mut daemon = Proc::spawn(
-        "placed",
-        Command::new(bin("placed")).arg("--config").arg(&cfg),
-        &log,
-    );
-    let t = Instant::now();
-    while !std::fs::read_to_string(log.with_extension("err"))
-        .unwrap_or_default()
-        .contains("ready")
-    {
-        assert!(
-            t.elapsed() < Duration::from_secs(20),
-            "placed did not start"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let mut daemon = start_placed(&cfg, &d.path().join("placed"));
     for run in 0..2 {
         let out = d.path().join(format!("lat{run}"));
         let o = Command::new(bin("placectl"))
@@ -86,13 +69,7 @@ fn bench_latency_attaches_to_a_running_daemon_and_accounts_per_run() {
         assert_eq!(v["runs"][0]["raw"]["sent"], 40);
         assert!(v["swap"].is_null());
     }
-    daemon.signal(libc::SIGTERM);
-    assert_eq!(
-        daemon
-            .wait_for(Duration::from_secs(10))
-            .map(|s| s.success()),
-        Some(true)
-    );
+    daemon.terminate_ok();
 }
 
 #[test]

@@ -226,13 +226,7 @@ fn route_through_the_daemon_equals_offline_detection() {
     }
 
     // SIGTERM: finishes, releases its services, exits 0.
-    daemon.signal(libc::SIGTERM);
-    let s = daemon.wait_for(Duration::from_secs(10));
-    assert_eq!(
-        s.map(|s| s.success()),
-        Some(true),
-        "placed did not exit cleanly on SIGTERM"
-    );
+    daemon.terminate_ok();
     let log = std::fs::read_to_string(dir.join("placed.err")).unwrap();
     assert!(log.contains("stopped"), "{log}");
 }

@@ -29,26 +29,6 @@ fn config(dir: &Path, ns: &str) -> PathBuf {
     p
 }
 
-fn start_daemon(cfg: &Path, log: &Path) -> Proc {
-    let p = Proc::spawn(
-        "placed",
-        Command::new(bin("placed")).arg("--config").arg(cfg),
-        log,
-    );
-    let t = Instant::now();
-    loop {
-        let text = std::fs::read_to_string(log.with_extension("err")).unwrap_or_default();
-        if text.contains("ready") {
-            return p;
-        }
-        assert!(
-            t.elapsed() < Duration::from_secs(20),
-            "placed did not start:\n{text}"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
 /// What a client thread collected: (frame id, model frame) per result.
 type Collected = Arc<Mutex<Vec<(u64, u64)>>>;
 
@@ -99,7 +79,7 @@ fn camera_driver_and_client_killed_then_restarted() {
     let (route, _bank) = setup(d.path());
     let ns = format!("placed-fault-a-{}", std::process::id());
     let cfg = config(d.path(), &ns);
-    let mut daemon = start_daemon(&cfg, &d.path().join("placed"));
+    let mut daemon = start_placed(&cfg, &d.path().join("placed"));
     let (stop, got, h) = client(&ns);
     // Another client, killed mid-stream: no one else notices.
     let mut other = Proc::spawn(
@@ -137,13 +117,7 @@ fn camera_driver_and_client_killed_then_restarted() {
         after, want,
         "the restarted driver's frames, all of them, in order"
     );
-    daemon.signal(libc::SIGTERM);
-    assert_eq!(
-        daemon
-            .wait_for(Duration::from_secs(10))
-            .map(|s| s.success()),
-        Some(true)
-    );
+    daemon.terminate_ok();
 }
 
 #[test]
@@ -156,7 +130,7 @@ fn daemon_killed_and_restarted_ten_times_clients_resume_nothing_leaks() {
     let shm_before = shm_files();
     let (stop, got, h) = client(&ns);
     for cycle in 0..10 {
-        let mut daemon = start_daemon(&cfg, &d.path().join(format!("placed{cycle}")));
+        let mut daemon = start_placed(&cfg, &d.path().join(format!("placed{cycle}")));
         let n0 = got.lock().unwrap().len();
         let o = run_ok(&mut replay(
             &route,
@@ -178,14 +152,8 @@ fn daemon_killed_and_restarted_ten_times_clients_resume_nothing_leaks() {
         assert!(daemon.wait_for(Duration::from_secs(5)).is_some());
     }
     // One more start cleans the last dead daemon's resources; then everyone leaves cleanly.
-    let mut daemon = start_daemon(&cfg, &d.path().join("placed-last"));
-    daemon.signal(libc::SIGTERM);
-    assert_eq!(
-        daemon
-            .wait_for(Duration::from_secs(10))
-            .map(|s| s.success()),
-        Some(true)
-    );
+    let mut daemon = start_placed(&cfg, &d.path().join("placed-last"));
+    daemon.terminate_ok();
     stop.store(true, Ordering::Relaxed);
     h.join().unwrap();
     // Ten kill -9s later, nothing of them is left in /dev/shm.
@@ -243,7 +211,7 @@ fn shared_memory_and_sockets_are_owner_only() {
     let before = list();
     let ns = format!("placed-fault-d-{}", std::process::id());
     let cfg = config(d.path(), &ns);
-    let mut daemon = start_daemon(&cfg, &d.path().join("placed"));
+    let mut daemon = start_placed(&cfg, &d.path().join("placed"));
     let (stop, got, h) = client(&ns);
     let o = run_ok(&mut replay(
         &route,
@@ -264,11 +232,5 @@ fn shared_memory_and_sockets_are_owner_only() {
     stop.store(true, Ordering::Relaxed);
     h.join().unwrap();
     assert!(got.lock().unwrap().len() >= 2);
-    daemon.signal(libc::SIGTERM);
-    assert_eq!(
-        daemon
-            .wait_for(Duration::from_secs(10))
-            .map(|s| s.success()),
-        Some(true)
-    );
+    daemon.terminate_ok();
 }

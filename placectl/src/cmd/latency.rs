@@ -387,16 +387,29 @@ fn publish_frames(
     Ok((n, late))
 }
 
-/// Raw iceoryx2: frames → echo → clients.
-fn run_raw(
-    ns: &str,
+/// One configuration's load: frame size, rate, length, wait mode, clients, swaps.
+#[derive(Clone, Copy, Debug)]
+struct Load {
     w: u32,
     h: u32,
     rate: f64,
     duration: f64,
     poll: bool,
     clients: usize,
-) -> Result<RunOut> {
+    swap_every: u64,
+}
+
+/// Raw iceoryx2: frames → echo → clients.
+fn run_raw(ns: &str, load: &Load) -> Result<RunOut> {
+    let Load {
+        w,
+        h,
+        rate,
+        duration,
+        poll,
+        clients,
+        ..
+    } = *load;
     let names = ServiceNames::new(ns, "cam0")?;
     let stop = Arc::new(AtomicBool::new(false));
     let echo_stop = Arc::new(AtomicBool::new(false));
@@ -568,24 +581,19 @@ fn latest_stats(
 }
 
 /// The daemon (in this process, or attached), the publisher and the clients.
-#[allow(clippy::too_many_arguments)]
-fn run_placed(
-    ns: &str,
-    target: &Target,
-    w: u32,
-    h: u32,
-    rate: f64,
-    duration: f64,
-    poll: bool,
-    clients: usize,
-    swap_every: u64,
-) -> Result<RunOut> {
+fn run_placed(ns: &str, target: &Target, load: &Load) -> Result<RunOut> {
+    let Load {
+        w,
+        h,
+        rate,
+        duration,
+        poll,
+        ..
+    } = *load;
     let run = |names: &ServiceNames,
                route: &[u64],
                finish: &mut dyn FnMut() -> Result<placed_daemon::Counters>| {
-        drive(
-            names, w, h, rate, duration, poll, clients, swap_every, route, finish,
-        )
+        drive(names, load, route, finish)
     };
     match target {
         Target::InProcess(bank) => {
@@ -667,19 +675,21 @@ fn run_placed(
 
 /// Publishes frames (and localisation events along `route`) to the daemon on `names`, with the
 /// clients receiving; `finish` then returns the daemon's counters for the run.
-#[allow(clippy::too_many_arguments)]
 fn drive(
     names: &ServiceNames,
-    w: u32,
-    h: u32,
-    rate: f64,
-    duration: f64,
-    poll: bool,
-    clients: usize,
-    swap_every: u64,
+    load: &Load,
     route: &[u64],
     finish: &mut dyn FnMut() -> Result<placed_daemon::Counters>,
 ) -> Result<RunOut> {
+    let Load {
+        w,
+        h,
+        rate,
+        duration,
+        poll,
+        clients,
+        swap_every,
+    } = *load;
     let stop = Arc::new(AtomicBool::new(false));
     let ready = Arc::new(Barrier::new(clients + 1));
     let t0 = monotonic_ns();
@@ -972,30 +982,21 @@ pub fn bench_latency(a: &LatencyArgs) -> Result<Value> {
                     a.duration
                 );
                 let ns = format!("placed-lat-{}-{k}", std::process::id());
-                let raw = if a.no_baseline {
-                    None
-                } else {
-                    Some(run_raw(
-                        &format!("{ns}-raw"),
-                        w,
-                        h,
-                        rate,
-                        a.duration,
-                        poll,
-                        clients,
-                    )?)
-                };
-                let pl = run_placed(
-                    &ns,
-                    &target,
+                let load = Load {
                     w,
                     h,
                     rate,
-                    a.duration,
+                    duration: a.duration,
                     poll,
                     clients,
-                    a.swap_every,
-                )?;
+                    swap_every: a.swap_every,
+                };
+                let raw = if a.no_baseline {
+                    None
+                } else {
+                    Some(run_raw(&format!("{ns}-raw"), &load)?)
+                };
+                let pl = run_placed(&ns, &target, &load)?;
                 let ov = pl.overhead.clone().context("overhead histogram")?;
                 std::fs::write(a.out.join(format!("{tag}-placed-e2e.hgrm")), hgrm(&pl.e2e))?;
                 std::fs::write(a.out.join(format!("{tag}-placed-overhead.hgrm")), hgrm(&ov))?;
