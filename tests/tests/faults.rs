@@ -234,3 +234,43 @@ fn shared_memory_and_sockets_are_owner_only() {
     assert!(got.lock().unwrap().len() >= 2);
     daemon.terminate_ok();
 }
+
+/// Kill -9 the daemon: a client sees it go (its heartbeat, the stats service, falls silent for
+/// three intervals), not a hang; restarted, the same client sees it back and counts a restart,
+/// with nothing re-opened.
+#[test]
+fn a_client_sees_the_daemon_go_and_come_back() {
+    use placed_client::{DaemonState, DaemonWatch};
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let d = tempfile::tempdir().unwrap();
+    let (_route, _bank) = setup(d.path());
+    let ns = format!("placed-fault-e-{}", std::process::id());
+    let cfg = config(d.path(), &ns); // stats every 100 ms
+    let names = ServiceNames::new(&ns, "cam0").unwrap();
+    let tr = Transport::new("fault-watch").unwrap();
+    let mut w = DaemonWatch::new(&tr, &names, Duration::from_millis(100)).unwrap();
+    assert_eq!(w.poll().unwrap(), DaemonState::Unknown);
+    let until = |w: &mut DaemonWatch, what: &str, f: &dyn Fn(DaemonState) -> bool| {
+        let t = Instant::now();
+        loop {
+            let s = w.poll().unwrap();
+            if f(s) {
+                return t.elapsed();
+            }
+            assert!(t.elapsed() < Duration::from_secs(10), "never {what}: {s:?}");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    };
+    let mut daemon = start_placed(&cfg, &d.path().join("placed1"));
+    until(&mut w, "alive", &|s| s == DaemonState::Alive);
+    daemon.signal(libc::SIGKILL);
+    assert!(daemon.wait_for(Duration::from_secs(5)).is_some());
+    let gone_after = until(&mut w, "gone", &|s| matches!(s, DaemonState::Gone { .. }));
+    // Three 100 ms intervals, plus scheduling slack; not a hang.
+    assert!(gone_after < Duration::from_secs(2), "{gone_after:?}");
+    assert_eq!(w.restarts(), 0);
+    let mut daemon = start_placed(&cfg, &d.path().join("placed2"));
+    until(&mut w, "back", &|s| s == DaemonState::Alive);
+    assert_eq!(w.restarts(), 1);
+    daemon.terminate_ok();
+}

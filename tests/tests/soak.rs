@@ -1,5 +1,5 @@
 //! The soak, short: `placectl soak` for 20 s on a synthetic route at 30 Hz, clients restarted
-//! every 4 s (one killed with SIGKILL, one exiting cleanly), the daemon a real process. The
+//! every 2 s (one killed with SIGKILL, one exiting cleanly), the daemon a real process. The
 //! soak's own checks (every frame accounted for, heap and shared memory flat, clean exit)
 //! must all pass; this test also checks its report adds up. The documented ten-minute run is
 //! the same command with `--duration 600` (README, RELIABILITY.md).
@@ -13,7 +13,7 @@ fn a_short_soak_accounts_for_every_frame_and_stays_flat() {
     let (route, bank) = synth_route_and_bank(d.path(), 20);
     let out = d.path().join("soak");
     let o = Command::new(bin("placectl"))
-        .args(["soak", "--duration", "20", "--client-restart-every", "4"])
+        .args(["soak", "--duration", "20", "--client-restart-every", "2"])
         .arg("--data")
         .arg(&route)
         .arg("--bank")
@@ -42,9 +42,9 @@ fn a_short_soak_accounts_for_every_frame_and_stays_flat() {
     assert!(sent >= 500, "20 s at 30 Hz sent only {sent}");
     assert_eq!(published + dropped, sent);
     assert_eq!(report["persistent_client"]["results"], published);
-    // Clients really were restarted: 4 cycles in 20 s, each with a kill and a clean reader.
+    // Clients really were restarted: ~9 cycles in 20 s, each with a kill and a clean reader.
     let clean = report["clean_clients"].as_array().unwrap();
-    assert!(clean.len() >= 4, "{clean:?}");
+    assert!(clean.len() >= 8, "{clean:?}");
     assert_eq!(
         report["killed_clients"].as_u64().unwrap(),
         clean.len() as u64

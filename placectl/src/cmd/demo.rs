@@ -351,6 +351,7 @@ fn online(
         overlay: Some(a.out.join("overlay-lap2")),
         min_score: 0.0,
         quiet: a.quiet,
+        stats_interval_ms: 100,
         lines_to_stderr: true,
     };
     let watcher = std::thread::spawn(move || crate::cmd::watch::watch(&watch_args));

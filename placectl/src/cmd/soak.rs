@@ -157,13 +157,41 @@ fn shm_usage() -> (u64, u64) {
     (n, bytes)
 }
 
+/// The iceoryx2 shared-memory files a process maps (`/proc/PID/maps`), with the bytes mapped
+/// of each: this run's own segments, whatever else runs on the machine.
+fn mapped_shm(pid: &str) -> std::collections::BTreeMap<PathBuf, u64> {
+    let mut m = std::collections::BTreeMap::new();
+    let Ok(text) = std::fs::read_to_string(format!("/proc/{pid}/maps")) else {
+        return m;
+    };
+    for line in text.lines() {
+        let Some(i) = line.find("/dev/shm/iox2_") else {
+            continue;
+        };
+        let path = line[i..].trim_end_matches(" (deleted)");
+        let range = line.split_whitespace().next().unwrap_or("");
+        let len = range
+            .split_once('-')
+            .and_then(|(a, b)| {
+                Some(u64::from_str_radix(b, 16).ok()? - u64::from_str_radix(a, 16).ok()?)
+            })
+            .unwrap_or(0);
+        *m.entry(PathBuf::from(path)).or_insert(0) += len;
+    }
+    m
+}
+
 /// One sample of the time series.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
 struct Sample {
     t_s: f64,
     mem: Mem,
+    /// iceoryx2 files in /dev/shm, all of them (other applications' too).
     shm_files: u64,
     shm_bytes: u64,
+    /// The files the daemon maps, and the bytes it maps of them.
+    daemon_shm_files: u64,
+    daemon_shm_bytes: u64,
     sent: u64,
     published: u64,
     dropped: u64,
@@ -361,6 +389,7 @@ pub fn soak(a: &SoakArgs) -> Result<Value> {
     )?;
     drop(first);
 
+    let machine = crate::cmd::latency::machine();
     let shm_baseline = shm_usage();
     let t0 = Instant::now();
     let mut daemon = Kid::spawn(
@@ -428,6 +457,9 @@ pub fn soak(a: &SoakArgs) -> Result<Value> {
 
     let mut samples: Vec<Sample> = Vec::new();
     let mut steady: Vec<(f64, u64, u64)> = Vec::new();
+    // Every segment this run's processes mapped: none may outlive the run.
+    let mut segments: std::collections::BTreeSet<PathBuf> = std::collections::BTreeSet::new();
+    let pid_s = pid.to_string();
     let mut cycles = 0u64;
     let mut kills = 0u64;
     let mut clean_runs: Vec<Value> = Vec::new();
@@ -451,11 +483,22 @@ pub fn soak(a: &SoakArgs) -> Result<Value> {
         if now >= next_sample {
             let st = stats.unwrap_or_default();
             let (files, bytes) = shm_usage();
+            let dm = mapped_shm(&pid_s);
+            segments.extend(dm.keys().cloned());
+            for p in [
+                "self".to_string(),
+                killed.child.id().to_string(),
+                clean.child.id().to_string(),
+            ] {
+                segments.extend(mapped_shm(&p).into_keys());
+            }
             samples.push(Sample {
                 t_s: soak_start.elapsed().as_secs_f64(),
                 mem: proc_mem(pid).unwrap_or_default(),
                 shm_files: files,
                 shm_bytes: bytes,
+                daemon_shm_files: dm.len() as u64,
+                daemon_shm_bytes: dm.values().sum(),
                 sent: sent.load(Ordering::Relaxed),
                 published: st.frames_out,
                 dropped: st.frames_dropped,
@@ -488,8 +531,13 @@ pub fn soak(a: &SoakArgs) -> Result<Value> {
             // The same state at every cycle: the daemon, the driver, the client that never
             // restarts, and the files of the client just killed (the next node to start
             // cleans them up).
-            let (files, bytes) = shm_usage();
-            steady.push((soak_start.elapsed().as_secs_f64(), files, bytes));
+            let dm = mapped_shm(&pid_s);
+            segments.extend(dm.keys().cloned());
+            steady.push((
+                soak_start.elapsed().as_secs_f64(),
+                dm.len() as u64,
+                dm.values().sum(),
+            ));
             killed = Kid::spawn("watch", &mut watch(&[]), &out.join("client-killed.log"))?;
             clean = Kid::spawn(
                 "watch",
@@ -528,6 +576,9 @@ pub fn soak(a: &SoakArgs) -> Result<Value> {
         stats = Some(*s);
     }
     let final_mem = proc_mem(pid).unwrap_or_default();
+    for p in [&pid_s, "self"] {
+        segments.extend(mapped_shm(p).into_keys());
+    }
     stop_client.store(true, Ordering::Relaxed);
     let seen = match client.join() {
         Ok(Ok(s)) => s,
@@ -545,12 +596,14 @@ pub fn soak(a: &SoakArgs) -> Result<Value> {
     drop(killed);
     drop(clean);
     // A node that just left may take a moment to remove its files.
-    let mut shm_end = shm_usage();
+    let left = || -> Vec<PathBuf> { segments.iter().filter(|p| p.exists()).cloned().collect() };
+    let mut left_over = left();
     let t_end = Instant::now();
-    while shm_end.0 > shm_baseline.0 && t_end.elapsed() < Duration::from_secs(3) {
+    while !left_over.is_empty() && t_end.elapsed() < Duration::from_secs(3) {
         std::thread::sleep(Duration::from_millis(100));
-        shm_end = shm_usage();
+        left_over = left();
     }
+    let shm_end = shm_usage();
     let st = stats.unwrap_or_default();
 
     // The checks.
@@ -629,25 +682,36 @@ pub fn soak(a: &SoakArgs) -> Result<Value> {
         }
         None => check("daemon heap flat", false, "no sample after warm-up".into()),
     }
-    // Touched pages of the preallocated segments grow during warm-up; after it, nothing in
-    // the second half of the run may exceed what the first half reached.
+    // After warm-up, what the daemon maps may not grow from the first half of the run to the
+    // second: a segment or connection leaked per client restart raises both the floor and the
+    // ceiling of the samples. (A connection to a client just killed lingers until iceoryx2
+    // notices, so single samples vary by one file; that moves one of them, not both.)
     let st_after: Vec<&(f64, u64, u64)> = steady.iter().filter(|s| s.0 >= warm_s).collect();
     if st_after.len() >= 2 {
         let half = st_after.len() / 2;
         let (first, second) = st_after.split_at(half.max(1));
-        let max1 = |f: fn(&(f64, u64, u64)) -> u64, v: &[&(f64, u64, u64)]| {
-            v.iter().map(|s| f(s)).max().unwrap_or(0)
+        let range = |f: fn(&(f64, u64, u64)) -> u64, v: &[&(f64, u64, u64)]| {
+            let it = v.iter().map(|s| f(s));
+            (it.clone().min().unwrap_or(0), it.max().unwrap_or(0))
         };
-        let (f1, b1) = (max1(|s| s.1, first), max1(|s| s.2, first));
-        let (f2, b2) = (max1(|s| s.1, second), max1(|s| s.2, second));
+        let (f1, b1) = (range(|s| s.1, first), range(|s| s.2, first));
+        let (f2, b2) = (range(|s| s.1, second), range(|s| s.2, second));
+        let grew = |a: (u64, u64), b: (u64, u64)| b.0 > a.0 && b.1 > a.1;
+        let mib = |b: u64| b as f64 / 1048576.0;
         check(
             "shared memory flat",
-            f2 <= f1 && b2 <= b1,
+            !grew(f1, f2) && !grew(b1, b2),
             format!(
-                "sampled at each of {} cycles after warm-up, in the same state (restarted clients just gone): first half at most {f1} files / {:.2} MiB touched, second half at most {f2} files / {:.2} MiB",
+                "what the daemon maps, sampled at each of {} client cycles after warm-up: {}-{} files / {:.2}-{:.2} MiB in the first half, {}-{} files / {:.2}-{:.2} MiB in the second",
                 st_after.len(),
-                b1 as f64 / 1048576.0,
-                b2 as f64 / 1048576.0
+                f1.0,
+                f1.1,
+                mib(b1.0),
+                mib(b1.1),
+                f2.0,
+                f2.1,
+                mib(b2.0),
+                mib(b2.1)
             ),
         );
     } else {
@@ -662,10 +726,17 @@ pub fn soak(a: &SoakArgs) -> Result<Value> {
     }
     check(
         "shared memory released",
-        shm_end.0 <= shm_baseline.0,
+        left_over.is_empty() && !segments.is_empty(),
         format!(
-            "iox2 files in /dev/shm: {} before the soak, {} after everyone left",
-            shm_baseline.0, shm_end.0
+            "{} of the {} segments this run's processes mapped are left after everyone left{}; all iox2 files in /dev/shm (any application's): {} before, {} after",
+            left_over.len(),
+            segments.len(),
+            left_over
+                .first()
+                .map(|p| format!(" (e.g. {})", p.display()))
+                .unwrap_or_default(),
+            shm_baseline.0,
+            shm_end.0
         ),
     );
     check(
@@ -678,7 +749,7 @@ pub fn soak(a: &SoakArgs) -> Result<Value> {
     let report = json!({
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "loadavg_at_end": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().split_whitespace().take(3).collect::<Vec<_>>().join(" "),
-        "machine": crate::cmd::latency::machine(),
+        "machine": machine,
         "route": a.data.display().to_string(),
         "bank": bank.display().to_string(),
         "lap": a.lap, "lap_frames": lap.len(), "rate_hz": a.rate,
@@ -716,11 +787,11 @@ fn write_outputs(out: &Path, report: &Value, samples: &[Sample]) -> Result<()> {
         serde_json::to_string_pretty(report)?.as_bytes(),
     )?;
     let mut csv = String::from(
-        "t_s,rss_kib,anon_kib,file_kib,shmem_kib,shm_files,shm_bytes,sent,published,dropped,persistent_client\n",
+        "t_s,rss_kib,anon_kib,file_kib,shmem_kib,shm_files_all,shm_bytes_all,daemon_shm_files,daemon_shm_bytes,sent,published,dropped,persistent_client\n",
     );
     for s in samples {
         csv.push_str(&format!(
-            "{:.3},{},{},{},{},{},{},{},{},{},{}\n",
+            "{:.3},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             s.t_s,
             s.mem.rss,
             s.mem.anon,
@@ -728,6 +799,8 @@ fn write_outputs(out: &Path, report: &Value, samples: &[Sample]) -> Result<()> {
             s.mem.shmem,
             s.shm_files,
             s.shm_bytes,
+            s.daemon_shm_files,
+            s.daemon_shm_bytes,
             s.sent,
             s.published,
             s.dropped,
@@ -753,8 +826,8 @@ fn write_outputs(out: &Path, report: &Value, samples: &[Sample]) -> Result<()> {
             ),
             ("RssShmem".into(), series(|s| s.mem.shmem as f64 / 1024.0)),
             (
-                "/dev/shm iox2 (all)".into(),
-                series(|s| s.shm_bytes as f64 / 1048576.0),
+                "iox2 shm mapped by the daemon".into(),
+                series(|s| s.daemon_shm_bytes as f64 / 1048576.0),
             ),
         ],
         points: false,

@@ -42,6 +42,10 @@ pub struct WatchArgs {
     /// No line per result.
     #[arg(long)]
     pub quiet: bool,
+    /// The daemon's `[stats] interval_ms`: after three intervals without stats the daemon is
+    /// reported gone (and back when it returns).
+    #[arg(long, default_value_t = 1000)]
+    pub stats_interval_ms: u64,
     /// Print the lines on stderr (when stdout carries something else, e.g. the demo's JSON).
     #[arg(skip)]
     pub lines_to_stderr: bool,
@@ -60,6 +64,8 @@ pub struct WatchSummary {
     pub e2e_p50_us: f64,
     /// Maximum of the above.
     pub e2e_max_us: f64,
+    /// Times the daemon went away (its stats stopped) while watching.
+    pub daemon_gone: u64,
 }
 
 struct FrameCopy {
@@ -138,6 +144,9 @@ pub fn watch(a: &WatchArgs) -> Result<WatchSummary> {
     let names = ServiceNames::new(&a.namespace, &a.camera)?;
     let tr = Transport::new("placectl-watch")?;
     let sub = tr.detections_subscriber(&names)?;
+    let mut daemon =
+        placed_client::DaemonWatch::new(&tr, &names, Duration::from_millis(a.stats_interval_ms))?;
+    let mut daemon_state = placed_client::DaemonState::Unknown;
     let frames = match &a.overlay {
         Some(dir) => {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -171,6 +180,27 @@ pub fn watch(a: &WatchArgs) -> Result<WatchSummary> {
             if !tr.wait(Duration::ZERO) {
                 break;
             }
+            let now = daemon.poll()?;
+            match (daemon_state, now) {
+                (
+                    placed_client::DaemonState::Alive | placed_client::DaemonState::Unknown,
+                    placed_client::DaemonState::Gone { silent_for },
+                ) => {
+                    eprintln!(
+                        "watch: the daemon on {names} is gone (no stats for {:.1} s); waiting for it",
+                        silent_for.as_secs_f64()
+                    );
+                    sum.daemon_gone += 1;
+                }
+                (placed_client::DaemonState::Gone { .. }, placed_client::DaemonState::Alive) => {
+                    eprintln!(
+                        "watch: the daemon on {names} is back ({} restarts seen)",
+                        daemon.restarts()
+                    );
+                }
+                _ => {}
+            }
+            daemon_state = now;
             continue;
         };
         let d: &Detections = &d;
