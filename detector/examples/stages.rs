@@ -7,6 +7,7 @@ use placed_detector::params::{ChnsParams, ModelGeometry, PyramidParams};
 use placed_detector::pyramid::Pyramid;
 use std::time::Instant;
 
+/// Times `f` 15 times after a warm-up: median and minimum wall time.
 fn t<F: FnMut()>(name: &str, mut f: F) {
     f();
     let mut v: Vec<f64> = (0..15)
@@ -49,6 +50,7 @@ fn main() {
         for _ in 0..10 {
             t("pyramid", || pyr.compute(&v, &p).unwrap());
         }
+        phases(&mut pyr, &v, &p);
         return;
     }
     let mut luv = FeatureMap::new();
@@ -80,8 +82,35 @@ fn main() {
     t("shrink x4 (4 planes)", || {
         rs.map_channels(&sm, 0, 3, &mut small, 0, 1.0, &mut row);
     });
+    // One approximated scale's work for one channel: 160x120 cells -> 147x110, then smoothing.
+    {
+        let (wa, ha, wb, hb) = (w / 4, h / 4, w / 4 * 147 / 160, h / 4 * 110 / 120);
+        let src: Vec<f32> = (0..wa * ha).map(|i| (i % 7) as f32 * 0.1).collect();
+        let rs = Resampler::new(wa, ha, wb, hb);
+        let mut dst = vec![0f32; wb * hb];
+        let mut row = vec![0f32; wa + 16];
+        let lv = placed_detector::CpuLevel::detect();
+        t("approx: resample x10", || {
+            for _ in 0..10 {
+                rs.plane_at(lv, &src, &mut dst, 0.9, &mut row)
+            }
+        });
+        let mut sm = vec![0f32; wb * hb];
+        t("approx: smooth r=1 x10", || {
+            for _ in 0..10 {
+                chns::conv_tri_at(lv, &dst, wb, hb, 1.0, &mut sm, &mut scratch)
+            }
+        });
+    }
     let mut ws = ChnsWorkspace::new();
     let mut out = FeatureMap::new();
+    let pc = ChnsParams::default();
+    t("channels from LUV, planes", || {
+        chns::compute_channels_planes(&luv, &pc, &mut ws, &mut out).unwrap()
+    });
+    t("channels from LUV, streamed", || {
+        chns::compute_channels(&luv, &pc, &mut ws, &mut out).unwrap()
+    });
     t("chns_compute", || {
         chns::chns_compute(&v, &ChnsParams::default(), &mut ws, &mut out).unwrap()
     });
@@ -89,4 +118,37 @@ fn main() {
     let mut p = PyramidParams::for_model(&ModelGeometry::inria());
     p.lambdas = Some([0.0, 0.1105, 0.1083]);
     t("pyramid", || pyr.compute(&v, &p).unwrap());
+    phases(&mut pyr, &v, &p);
+}
+
+/// Median of each pyramid phase over 15 frames.
+fn phases(pyr: &mut Pyramid, v: &placed_detector::image::RgbView, p: &PyramidParams) {
+    let mut runs: Vec<[f64; 5]> = (0..15)
+        .map(|_| {
+            pyr.compute(v, p).unwrap();
+            let t = pyr.times();
+            let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
+            [
+                ms(t.luv),
+                ms(t.luv_resample),
+                ms(t.channels),
+                ms(t.approx),
+                ms(t.smooth_pad),
+            ]
+        })
+        .collect();
+    let names = [
+        "luv",
+        "luv resample",
+        "real channels",
+        "approx",
+        "smooth+pad",
+    ];
+    for (k, name) in names.iter().enumerate() {
+        runs.sort_by(|a, b| a[k].total_cmp(&b[k]));
+        println!(
+            "  pyramid: {name:18} median {:7.3} ms",
+            runs[runs.len() / 2][k]
+        );
+    }
 }

@@ -12,11 +12,13 @@
 //! further frames of that resolution without allocating.
 
 use crate::chns::{
-    ChnsError, ChnsWorkspace, Resampler, compute_channels, conv_tri_strided, rgb_to_luv,
+    ChnsError, ChnsWorkspace, LuvSource, Resampler, compute_channels, compute_channels_from,
+    conv_tri_strided, rgb_to_luv,
 };
 use crate::features::FeatureMap;
 use crate::image::RgbView;
 use crate::params::PyramidParams;
+use std::time::Instant;
 
 /// Errors from building a pyramid.
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
@@ -157,6 +159,23 @@ pub struct Pyramid {
     tmp: Vec<f32>,
     scratch: Vec<f32>,
     row: Vec<f32>,
+    times: PyramidTimes,
+}
+
+/// Wall time of each phase of the last [`Pyramid::compute`] (one thread).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PyramidTimes {
+    /// RGB to LUV of the full image.
+    pub luv: std::time::Duration,
+    /// Resampling LUV to the real scales that later octaves are resampled from (the others
+    /// resample their LUV rows inside `channels`).
+    pub luv_resample: std::time::Duration,
+    /// Channels at the real scales.
+    pub channels: std::time::Duration,
+    /// The approximated scales: resampling with the power-law gain, smoothing and padding.
+    pub approx: std::time::Duration,
+    /// Smoothing and padding the real scales.
+    pub smooth_pad: std::time::Duration,
 }
 
 impl Pyramid {
@@ -168,6 +187,11 @@ impl Pyramid {
     /// The scales of the last computed frame, largest first.
     pub fn levels(&self) -> &[Level] {
         &self.levels[..self.n_levels]
+    }
+
+    /// Per-phase wall time of the last frame.
+    pub fn times(&self) -> PyramidTimes {
+        self.times
     }
 
     /// The lambdas used for the last frame (given, or estimated from it).
@@ -318,7 +342,10 @@ impl Pyramid {
         }
         self.n_levels = n;
 
+        let mut times = PyramidTimes::default();
+        let t0 = Instant::now();
         rgb_to_luv(img, width, height, &mut self.luv_full);
+        times.luv = t0.elapsed();
         // Real scales.
         let mut base_is_full = true;
         for k in 0..self.plan.real.len() {
@@ -331,16 +358,40 @@ impl Pyramid {
                     } else {
                         &self.luv_base
                     };
+                    let t = Instant::now();
                     compute_channels(src, &p.chns, &mut self.ws, lvl_raw)?;
+                    times.channels += t.elapsed();
                 }
-                Some(rs) => {
+                Some(rs) if self.plan.becomes_base[i] => {
+                    // This scale's LUV is the source of later octaves: keep it whole.
                     let src = if base_is_full {
                         &self.luv_full
                     } else {
                         &self.luv_base
                     };
+                    let t = Instant::now();
                     rs.map(src, &mut self.luv_scaled, 1.0, &mut self.row);
+                    times.luv_resample += t.elapsed();
+                    let t = Instant::now();
                     compute_channels(&self.luv_scaled, &p.chns, &mut self.ws, lvl_raw)?;
+                    times.channels += t.elapsed();
+                }
+                Some(rs) => {
+                    // LUV rows resampled as the channels need them (never stored whole).
+                    let src = if base_is_full {
+                        &self.luv_full
+                    } else {
+                        &self.luv_base
+                    };
+                    let t = Instant::now();
+                    compute_channels_from(
+                        crate::cpu::CpuLevel::detect(),
+                        &LuvSource::Resampled(rs, src),
+                        &p.chns,
+                        &mut self.ws,
+                        lvl_raw,
+                    )?;
+                    times.channels += t.elapsed();
                 }
             }
             if self.plan.becomes_base[i] {
@@ -393,7 +444,13 @@ impl Pyramid {
                 }
             }
         };
-        // Approximated scales.
+        // Approximated scales: each channel is resampled into a small scratch plane that stays
+        // in cache and smoothed from there straight into the padded level (the same operations
+        // as `approximate` then `smooth_and_pad`, without a full-size intermediate).
+        let t = Instant::now();
+        let (pt, pl) = (p.pad[0] / shrink, p.pad[1] / shrink);
+        let level = crate::cpu::CpuLevel::detect();
+        let types = channel_types(p.chns.n_orients);
         for i in 0..n {
             let Some(rs) = &self.plan.approx_rs[i] else {
                 continue;
@@ -405,29 +462,52 @@ impl Pyramid {
                 self.levels.split_at_mut(r)
             };
             let (src, dst) = if r < i {
-                (&lo[r].raw, &mut hi[0].raw)
+                (&lo[r].raw, &mut hi[0].data)
             } else {
-                (&hi[0].raw, &mut lo[i].raw)
+                (&hi[0].raw, &mut lo[i].data)
             };
-            approximate(
-                rs,
-                src,
-                self.plan.scales[r],
-                self.plan.scales[i],
-                self.lambdas,
-                p.chns.n_orients,
-                dst,
-                &mut self.row,
-            );
+            let (wo, ho) = rs.out_size();
+            let nc = src.channels();
+            dst.reshape(wo + 2 * pl, ho + 2 * pt, nc);
+            if self.tmp.len() < wo * ho {
+                self.tmp.resize(wo * ho, 0.0);
+            }
+            if self.row.len() < src.width() + 16 {
+                self.row.resize(src.width() + 16, 0.0);
+            }
+            for (ty, &(c0, k)) in types.iter().enumerate() {
+                let ratio = ((self.plan.scales[i] / self.plan.scales[r])
+                    .powf(-(self.lambdas[ty] as f64))) as f32;
+                for c in c0..c0 + k {
+                    let plane = &mut self.tmp[..wo * ho];
+                    rs.plane_at(level, src.channel(c), plane, ratio, &mut self.row);
+                    smooth_pad_plane(
+                        level,
+                        plane,
+                        wo,
+                        ho,
+                        p.smooth,
+                        pt,
+                        pl,
+                        c < 3,
+                        dst.channel_mut(c),
+                        &mut self.scratch,
+                    );
+                }
+            }
         }
-        // Smooth and pad every scale.
-        let (pt, pl) = (p.pad[0] / shrink, p.pad[1] / shrink);
+        times.approx = t.elapsed();
+        // Smooth and pad the real scales.
+        let t = Instant::now();
         for i in 0..n {
             let lvl = &mut self.levels[i];
             lvl.scale = self.plan.scales[i];
             lvl.scale_hw = self.plan.hw[i];
             lvl.real = self.plan.real.contains(&i);
             lvl.source = self.plan.source[i];
+            if !lvl.real {
+                continue;
+            }
             smooth_and_pad(
                 &lvl.raw,
                 p.smooth,
@@ -439,6 +519,8 @@ impl Pyramid {
                 &mut self.scratch,
             );
         }
+        times.smooth_pad = t.elapsed();
+        self.times = times;
         Ok(())
     }
 }
@@ -490,43 +572,71 @@ pub fn smooth_and_pad(
     let _ = tmp;
     let level = crate::cpu::CpuLevel::detect();
     for c in 0..nc {
-        let dst = out.channel_mut(c);
-        // Smooth straight into the interior of the padded plane, then fill the border.
-        conv_tri_strided(
+        smooth_pad_plane(
             level,
             raw.channel(c),
             w,
             h,
             smooth,
-            &mut dst[pt * wp + pl..],
-            wp,
+            pt,
+            pl,
+            c < n_replicate,
+            out.channel_mut(c),
             scratch,
         );
-        let replicate = c < n_replicate;
-        for y in pt..pt + h {
-            let row = &mut dst[y * wp..y * wp + wp];
-            let (l, r) = if replicate {
-                (row[pl], row[pl + w - 1])
-            } else {
-                (0.0, 0.0)
-            };
-            row[..pl].fill(l);
-            row[pl + w..].fill(r);
-        }
-        if replicate {
-            let (above, rest) = dst.split_at_mut(pt * wp);
-            let first = &rest[..wp];
-            for chunk in above.chunks_exact_mut(wp) {
-                chunk.copy_from_slice(first);
-            }
-            let (body, below) = dst.split_at_mut((pt + h) * wp);
-            let last = &body[(pt + h - 1) * wp..];
-            for chunk in below[..pt * wp].chunks_exact_mut(wp) {
-                chunk.copy_from_slice(last);
-            }
+    }
+}
+
+/// One plane of [`smooth_and_pad`]: `src` (`w x h`, tight) smoothed into the interior of the
+/// padded `dst` (`(w + 2 pl) x (h + 2 pt)`), its border replicated or zeroed.
+#[allow(clippy::too_many_arguments)]
+fn smooth_pad_plane(
+    level: crate::cpu::CpuLevel,
+    src: &[f32],
+    w: usize,
+    h: usize,
+    smooth: f32,
+    pt: usize,
+    pl: usize,
+    replicate: bool,
+    dst: &mut [f32],
+    scratch: &mut Vec<f32>,
+) {
+    let (wp, hp) = (w + 2 * pl, h + 2 * pt);
+    // Smooth straight into the interior of the padded plane, then fill the border.
+    conv_tri_strided(
+        level,
+        src,
+        w,
+        h,
+        smooth,
+        &mut dst[pt * wp + pl..],
+        wp,
+        scratch,
+    );
+    for y in pt..pt + h {
+        let row = &mut dst[y * wp..y * wp + wp];
+        let (l, r) = if replicate {
+            (row[pl], row[pl + w - 1])
         } else {
-            dst[..pt * wp].fill(0.0);
-            dst[(pt + h) * wp..hp * wp].fill(0.0);
+            (0.0, 0.0)
+        };
+        row[..pl].fill(l);
+        row[pl + w..].fill(r);
+    }
+    if replicate {
+        let (above, rest) = dst.split_at_mut(pt * wp);
+        let first = &rest[..wp];
+        for chunk in above.chunks_exact_mut(wp) {
+            chunk.copy_from_slice(first);
         }
+        let (body, below) = dst.split_at_mut((pt + h) * wp);
+        let last = &body[(pt + h - 1) * wp..];
+        for chunk in below[..pt * wp].chunks_exact_mut(wp) {
+            chunk.copy_from_slice(last);
+        }
+    } else {
+        dst[..pt * wp].fill(0.0);
+        dst[(pt + h) * wp..hp * wp].fill(0.0);
     }
 }

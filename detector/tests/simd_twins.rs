@@ -39,15 +39,26 @@ proptest! {
             chns::gradient_mag_at(level, sm.as_slice(), w, h, 3, &mut m, &mut o, &mut scratch);
             let mut hist = FeatureMap::new();
             chns::grad_hist_at(level, &m, &o, w, h, 2, 6, &mut hist, &mut scratch);
+            // bin 4 (the AVX2 kernel's case), with 6 and with 5 orientations.
+            let mut hist4 = FeatureMap::new();
+            chns::grad_hist_at(level, &m, &o, w, h, 4, 6, &mut hist4, &mut scratch);
+            let mut hist45 = FeatureMap::new();
+            chns::grad_hist_at(level, &m, &o, w, h, 4, 5, &mut hist45, &mut scratch);
             let (wb, hb) = ((w / 3).max(1), (h / 2).max(1));
             let rs = Resampler::new(w, h, wb, hb);
             let mut small = vec![0f32; wb * hb];
             let mut row = vec![0f32; w];
             rs.plane_at(level, &m, &mut small, 0.7, &mut row);
+            // A pyramid-like mild shrink (taps within 16 sources per block of 8).
+            let (wm, hm) = ((w * 4 / 5).max(1), (h * 5 / 6).max(1));
+            let mild = Resampler::new(w, h, wm, hm);
+            let mut mild_out = vec![0f32; wm * hm];
+            let mut long_row = vec![0f32; w + 16];
+            mild.plane_at(level, &m, &mut mild_out, 0.9, &mut long_row);
             let up = Resampler::new(w, h, w * 2 - 1, h + 3);
             let mut big = vec![0f32; (w * 2 - 1) * (h + 3)];
             up.plane_at(level, &m, &mut big, 1.3, &mut row);
-            let outs = vec![luv.as_slice().to_vec(), sm.as_slice().to_vec(), m, o, hist.as_slice().to_vec(), small, big];
+            let outs = vec![luv.as_slice().to_vec(), sm.as_slice().to_vec(), m, o, hist.as_slice().to_vec(), small, big, hist4.as_slice().to_vec(), hist45.as_slice().to_vec(), mild_out];
             match &reference {
                 None => reference = Some(outs),
                 Some(r0) => {

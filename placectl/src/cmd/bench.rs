@@ -16,7 +16,7 @@ use placed_detector::features::FeatureMap;
 use placed_detector::image::RgbImage;
 use placed_detector::nms::{Detection, nms_maxg};
 use placed_detector::params::{ChnsParams, ModelGeometry};
-use placed_detector::pyramid::Pyramid;
+use placed_detector::pyramid::{Pyramid, PyramidTimes};
 use placed_detector::score::{
     PackedModel, output_size, peak::measure_fma_peak, score_map, scorer_flops,
 };
@@ -157,6 +157,21 @@ pub fn timing_model() -> Model {
     }
 }
 
+/// The pyramid's phases (as [`Pyramid::times`] reports them), over the timed runs.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+struct PyramidPhases {
+    /// RGB to LUV at full resolution.
+    luv_ms: Stat,
+    /// LUV resampled to the other real scales.
+    luv_resample_ms: Stat,
+    /// Channels at the real scales.
+    real_channels_ms: Stat,
+    /// Approximated scales (resampled, smoothed and padded).
+    approx_ms: Stat,
+    /// Smoothing and padding the real scales.
+    smooth_pad_ms: Stat,
+}
+
 #[derive(Debug, serde::Serialize)]
 struct FrameResult {
     name: String,
@@ -165,6 +180,7 @@ struct FrameResult {
     scales: usize,
     channels_ms: Stat,
     pyramid_ms: Stat,
+    pyramid_phases: PyramidPhases,
     score_ms: Stat,
     score_scalar_ms: Stat,
     nms_ms: Stat,
@@ -191,7 +207,19 @@ fn bench_frame(
         chns_compute(&view, &ChnsParams::default(), &mut ws, &mut chns).unwrap()
     });
     let mut pyr = Pyramid::new();
-    let pyramid_ms = time(iters, || pyr.compute(&view, &p).unwrap());
+    let mut phases: Vec<PyramidTimes> = Vec::with_capacity(iters + 1);
+    let pyramid_ms = time(iters, || {
+        pyr.compute(&view, &p).unwrap();
+        phases.push(pyr.times());
+    });
+    let phase = |f: fn(&PyramidTimes) -> Duration| stat(phases.iter().skip(1).map(f).collect());
+    let pyramid_phases = PyramidPhases {
+        luv_ms: phase(|t| t.luv),
+        luv_resample_ms: phase(|t| t.luv_resample),
+        real_channels_ms: phase(|t| t.channels),
+        approx_ms: phase(|t| t.approx),
+        smooth_pad_ms: phase(|t| t.smooth_pad),
+    };
     let mut scores = Vec::new();
     let mut flops = 0.0;
     let score_all = |level: CpuLevel, scores: &mut Vec<f32>| {
@@ -242,6 +270,7 @@ fn bench_frame(
         scales: pyr.levels().len(),
         channels_ms,
         pyramid_ms,
+        pyramid_phases,
         score_ms,
         score_scalar_ms,
         nms_ms,
@@ -435,6 +464,10 @@ fn print_report(
         cfg.cpu, a.iters
     );
     println!(
+        "load average at the start of the report: {}",
+        load_average()
+    );
+    println!(
         "FMA peak measured in this run: {:.1} GFLOP/s ({} lanes)",
         peak.gflops(),
         peak.lanes
@@ -471,6 +504,54 @@ fn print_report(
             r.whole_ms.min_ms,
             hog,
             ratio
+        );
+    }
+    println!();
+    println!(
+        "Pyramid phases (median ms): LUV at full size, LUV resampled to the other real scales, \
+         channels at the real scales, approximated scales (resampled, smoothed, padded), \
+         smoothing and padding of the real scales."
+    );
+    println!();
+    println!(
+        "| frame | scales | LUV | LUV resample | real channels | approximated | smooth+pad real | pyramid | target <= 5 ms (640x480, 19 scales) |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for r in rs {
+        let ph = &r.pyramid_phases;
+        // The issue's target is for 640x480 with 19 scales only.
+        let verdict = if (r.width, r.height, r.scales) == (640, 480, 19) {
+            if r.pyramid_ms.median_ms <= 5.0 {
+                "met"
+            } else {
+                "not met"
+            }
+        } else {
+            "-"
+        };
+        println!(
+            "| {} {}x{} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} |",
+            r.name,
+            r.width,
+            r.height,
+            r.scales,
+            ph.luv_ms.median_ms,
+            ph.luv_resample_ms.median_ms,
+            ph.real_channels_ms.median_ms,
+            ph.approx_ms.median_ms,
+            ph.smooth_pad_ms.median_ms,
+            r.pyramid_ms.median_ms,
+            verdict
+        );
+    }
+    println!();
+    let load = load_average();
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    println!("load average: {load} ({cores} cores)");
+    if load.parse::<f64>().is_ok_and(|l| l > cores as f64 * 0.5) {
+        println!(
+            "warning: the machine is busy, so these times (and the 5 ms verdict, which is on the \
+             median) are inflated; compare ratios within this run, minimum times in brackets"
         );
     }
 }
