@@ -36,6 +36,17 @@ fn latency_harness_accounts_for_every_frame() {
         serde_json::from_str(&std::fs::read_to_string(out.join("latency.json")).unwrap()).unwrap();
     let runs = v["runs"].as_array().unwrap();
     assert_eq!(runs.len(), 2);
+    // Every configuration, not only the first, puts the daemon and the echo on the last core
+    // (the runs pin this process's threads, which must not shrink what the next one sees).
+    let online = String::from_utf8(Command::new("nproc").arg("--all").output().unwrap().stdout)
+        .unwrap()
+        .trim()
+        .parse::<u64>()
+        .unwrap();
+    for r in runs {
+        assert_eq!(r["cores"]["machine"], online, "{}", r["cores"]);
+        assert_eq!(r["cores"]["daemon_and_echo"], online.saturating_sub(1));
+    }
     for r in runs {
         let p = &r["placed"];
         let sent = p["sent"].as_u64().unwrap();

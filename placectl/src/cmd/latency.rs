@@ -166,17 +166,40 @@ fn cpu_seconds() -> f64 {
     t(r.ru_utime) + t(r.ru_stime)
 }
 
-fn pin(core: usize) {
-    // SAFETY: a cpu_set_t on the stack, for the calling thread.
+fn pin(core: usize) -> Pinned {
+    // SAFETY: cpu_set_t values on the stack, for the calling thread.
     unsafe {
+        let mut before: libc::cpu_set_t = std::mem::zeroed();
+        libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut before);
         let mut set: libc::cpu_set_t = std::mem::zeroed();
         libc::CPU_SET(core, &mut set);
         libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+        Pinned(before)
     }
 }
 
+/// Restores the thread's previous CPU affinity when dropped: the publisher runs on the
+/// harness's main thread, and threads it spawns later (the next run's daemon) inherit its mask.
+struct Pinned(libc::cpu_set_t);
+
+impl Drop for Pinned {
+    fn drop(&mut self) {
+        // SAFETY: restores a mask read from this same thread.
+        unsafe {
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &self.0);
+        }
+    }
+}
+
+/// The machine's online cores, read once. Not `available_parallelism`: that follows this
+/// thread's affinity, which the runs narrow to one core (and threads spawned later inherit).
 fn cores() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
+    static N: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *N.get_or_init(|| {
+        // SAFETY: sysconf reads a system constant.
+        let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
+        if n >= 1 { n as usize } else { 1 }
+    })
 }
 
 /// What one run gives: its JSON summary and, for the report, the first client's histograms.
@@ -283,7 +306,7 @@ fn client_loop(
     t0: u64,
 ) -> Result<ClientRec> {
     // Clients share core 0 with the publisher; the daemon (or echo) has the last core.
-    pin(0);
+    let _pinned = pin(0);
     let tr = Transport::new("latency-client")?;
     let sub = tr.detections_subscriber(names)?;
     ready.wait();
@@ -424,7 +447,7 @@ fn run_raw(ns: &str, load: &Load) -> Result<RunOut> {
             echoed.clone(),
         );
         std::thread::spawn(move || -> Result<()> {
-            pin(last_core);
+            let _pinned = pin(last_core);
             let tr = Transport::new("latency-echo")?;
             let sub = tr.frame_subscriber(&names)?;
             let publ = tr.detections_publisher(&names)?;
@@ -465,7 +488,7 @@ fn run_raw(ns: &str, load: &Load) -> Result<RunOut> {
         })
         .collect();
     let tr = Transport::new("latency-publisher")?;
-    pin(0);
+    let _pinned = pin(0);
     ready.wait();
     std::thread::sleep(Duration::from_millis(100));
     let cpu0 = cpu_seconds();
@@ -702,7 +725,7 @@ fn drive(
         })
         .collect();
     let tr = Transport::new("latency-publisher")?;
-    pin(0);
+    let _pinned = pin(0);
     ready.wait();
     std::thread::sleep(Duration::from_millis(100));
     let cpu0 = cpu_seconds();
@@ -962,6 +985,17 @@ pub fn bench_latency(a: &LatencyArgs) -> Result<Value> {
         (None, Some(b)) => Target::InProcess(b),
         (None, None) => unreachable!("a bank is made when not attaching"),
     };
+    // Before any run pins this thread (which narrows what `cores()` sees).
+    let daemon_desc = match &a.attach {
+        Some(ns) => format!(
+            "attached to the daemon running on namespace {ns:?}, camera {:?} (its config sets its wait mode and pinning)",
+            a.camera
+        ),
+        None => format!(
+            "in this process, its worker pinned to core {}",
+            cores().saturating_sub(1)
+        ),
+    };
     let mach = machine();
     let mut runs = Vec::new();
     let mut csv = String::from(
@@ -1105,6 +1139,7 @@ pub fn bench_latency(a: &LatencyArgs) -> Result<Value> {
                 verdicts.push(verdict.clone());
                 runs.push(json!({
                     "mode": mode, "rate_hz": rate, "clients": clients,
+                    "cores": {"publisher_and_clients": 0, "daemon_and_echo": cores().saturating_sub(1), "machine": cores()},
                     "raw": raw.as_ref().map(|r| r.json.clone()), "placed": pl.json, "verdict": verdict,
                 }));
             }
@@ -1119,16 +1154,6 @@ pub fn bench_latency(a: &LatencyArgs) -> Result<Value> {
             swap_passes(b, w, h)?
         }
         _ => Value::Null,
-    };
-    let daemon_desc = match &a.attach {
-        Some(ns) => format!(
-            "attached to the daemon running on namespace {ns:?}, camera {:?} (its config sets its wait mode and pinning)",
-            a.camera
-        ),
-        None => format!(
-            "in this process, its worker pinned to core {}",
-            cores().saturating_sub(1)
-        ),
     };
     let report = json!({
         "machine": mach, "resolution": a.resolution, "duration_s": a.duration,
