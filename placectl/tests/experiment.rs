@@ -241,5 +241,18 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
     );
     let md2 = std::fs::read_to_string(rep.join("report.md")).unwrap();
     assert!(md2.contains("Baseline: copy"), "{md2}");
+    // Other training options are other banks: N=1 with another C is built again, not taken
+    // from the cache of the default-trained one.
+    let mut args = common.to_vec();
+    args.extend(["--n", "1", "--map-laps", "1", "--c", "1"]);
+    placectl(&args);
+    let report3 = read_json(&rep.join("report.json"));
+    let b3 = report3["banks"].as_array().unwrap();
+    assert_eq!(b3.len(), 1);
+    assert!(b3[0]["built_now"].as_u64().unwrap() > 0, "{}", b3[0]);
+    assert_ne!(
+        by_name(&report3, "time-n1-lap2")["summary"],
+        by_name(&report2, "time-n1-lap2")["summary"]
+    );
     let _ = std::fs::remove_dir_all(&d);
 }

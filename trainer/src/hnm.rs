@@ -509,13 +509,42 @@ pub fn train_hnm(
     warm: Option<(&[f32], f32)>,
     log: &(dyn Fn(&RoundLog) + Sync),
 ) -> Result<HnmResult, HnmError> {
+    train_hnm_seeded(pos, d, &[], negs, g, lambdas, p, warm, log)
+}
+
+#[allow(clippy::too_many_arguments)]
+/// [`train_hnm`] with extra seed negatives: `seed_negs` (`n x d` features, e.g. random windows
+/// of people-free images, the paper's initial negative set) join the pool in the seed round
+/// beside the random windows of `negs`; mining then runs on `negs` only.
+pub fn train_hnm_seeded(
+    pos: &[f32],
+    d: usize,
+    seed_negs: &[f32],
+    negs: &[NegImage],
+    g: &ModelGeometry,
+    lambdas: [f32; 3],
+    p: &HnmParams,
+    warm: Option<(&[f32], f32)>,
+    log: &(dyn Fn(&RoundLog) + Sync),
+) -> Result<HnmResult, HnmError> {
     check_input(pos, d, negs.len(), g)?;
+    check_seed(seed_negs, d)?;
     // Keep every pyramid between rounds if they fit in CACHE_BYTES (estimated from the first).
     let first = MiningFrame::new(&negs[0], g, lambdas, p.min_height)
         .map_err(|source| HnmError::Detect { index: 0, source })?;
     if first.bytes().saturating_mul(negs.len()) > CACHE_BYTES {
         drop(first);
-        return mine(pos, d, Frames::Streamed(negs), g, lambdas, p, warm, log);
+        return mine(
+            pos,
+            d,
+            seed_negs,
+            Frames::Streamed(negs),
+            g,
+            lambdas,
+            p,
+            warm,
+            log,
+        );
     }
     let mut frames = vec![first];
     frames.extend(
@@ -531,7 +560,49 @@ pub fn train_hnm(
             .collect::<Result<Vec<_>, _>>()?,
     );
     let refs: Vec<&MiningFrame> = frames.iter().collect();
-    train_hnm_frames(pos, d, &refs, g, lambdas, p, warm, log)
+    train_hnm_frames_seeded(pos, d, seed_negs, &refs, g, lambdas, p, warm, log)
+}
+
+/// Random windows of people-free images (`p.seed_windows` per image, avoiding each image's
+/// `avoid` boxes), from the detector's own pyramid, as the seed round draws them: the paper's
+/// initial negative set of a place model (10 random patches of every negative image), to pass
+/// to [`train_hnm_seeded`] / [`train_hnm_frames_seeded`]. Deterministic in `p.seed`.
+pub fn random_negatives(
+    negs: &[NegImage],
+    g: &ModelGeometry,
+    lambdas: [f32; 3],
+    p: &HnmParams,
+) -> Result<Vec<f32>, HnmError> {
+    let pp = detection_pyramid(g, lambdas, p.min_height);
+    let rows: Vec<Result<Vec<f32>, HnmError>> = negs
+        .par_iter()
+        .enumerate()
+        .map_init(Pyramid::new, |scratch, (i, img)| {
+            let mut rng = Rng::new(!p.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            let f = Frames::Streamed(std::slice::from_ref(img));
+            let levels = f.levels(0, &pp, scratch).map_err(|e| match e {
+                HnmError::Detect { source, .. } => HnmError::Detect { index: i, source },
+                e => e,
+            })?;
+            let mut out = Vec::new();
+            seed_windows(&levels, &img.avoid, i, g, &pp, p, &mut rng, &mut out);
+            Ok(out.into_iter().flat_map(|(_, f)| f).collect())
+        })
+        .collect();
+    let mut all = Vec::new();
+    for r in rows {
+        all.extend(r?);
+    }
+    Ok(all)
+}
+
+fn check_seed(seed_negs: &[f32], d: usize) -> Result<(), HnmError> {
+    if !seed_negs.len().is_multiple_of(d) {
+        return Err(HnmError::Input(format!(
+            "seed negatives must be n x {d} features"
+        )));
+    }
+    Ok(())
 }
 
 fn check_input(pos: &[f32], d: usize, n_negs: usize, g: &ModelGeometry) -> Result<(), HnmError> {
@@ -561,7 +632,24 @@ pub fn train_hnm_frames(
     warm: Option<(&[f32], f32)>,
     log: &(dyn Fn(&RoundLog) + Sync),
 ) -> Result<HnmResult, HnmError> {
+    train_hnm_frames_seeded(pos, d, &[], frames, g, lambdas, p, warm, log)
+}
+
+#[allow(clippy::too_many_arguments)]
+/// [`train_hnm_frames`] with extra seed negatives (see [`train_hnm_seeded`]).
+pub fn train_hnm_frames_seeded(
+    pos: &[f32],
+    d: usize,
+    seed_negs: &[f32],
+    frames: &[&MiningFrame],
+    g: &ModelGeometry,
+    lambdas: [f32; 3],
+    p: &HnmParams,
+    warm: Option<(&[f32], f32)>,
+    log: &(dyn Fn(&RoundLog) + Sync),
+) -> Result<HnmResult, HnmError> {
     check_input(pos, d, frames.len(), g)?;
+    check_seed(seed_negs, d)?;
     if let Some(f) = frames
         .iter()
         .find(|f| f.lambdas != lambdas || f.min_height != p.min_height || &f.geometry != g)
@@ -571,13 +659,24 @@ pub fn train_hnm_frames(
             f.lambdas, f.min_height
         )));
     }
-    mine(pos, d, Frames::Cached(frames), g, lambdas, p, warm, log)
+    mine(
+        pos,
+        d,
+        seed_negs,
+        Frames::Cached(frames),
+        g,
+        lambdas,
+        p,
+        warm,
+        log,
+    )
 }
 
 #[allow(clippy::too_many_arguments)]
 fn mine(
     pos: &[f32],
     d: usize,
+    seed_negs: &[f32],
     frames: Frames<'_>,
     g: &ModelGeometry,
     lambdas: [f32; 3],
@@ -597,6 +696,9 @@ fn mine(
     };
     for f in pos.chunks_exact(d) {
         pool.push(f, 1, None);
+    }
+    for f in seed_negs.chunks_exact(d) {
+        pool.push(f, -1, None);
     }
     // Seed round: random windows.
     let t0 = Instant::now();
@@ -830,6 +932,75 @@ mod tests {
             }
             assert_eq!(kept, want);
         }
+    }
+
+    fn noise_image(w: usize, h: usize, seed: u64) -> RgbImage {
+        let mut r = Rng::new(seed);
+        let data: Vec<u8> = (0..w * h * 3).map(|_| r.below(256) as u8).collect();
+        RgbImage::from_raw(w, h, data).unwrap()
+    }
+
+    #[test]
+    fn seed_negatives_join_the_pool_deterministically() {
+        let g = ModelGeometry::caltech();
+        let lambdas = [0.0, 0.15, 0.15];
+        let d = g.cells_w() * g.cells_h() * 10;
+        let negs: Vec<NegImage> = (0..2)
+            .map(|k| NegImage {
+                image: noise_image(120, 100, 7 + k),
+                avoid: Vec::new(),
+            })
+            .collect();
+        let p = HnmParams {
+            seed_windows: 4,
+            max_rounds: 1,
+            min_height: 50.0,
+            ..HnmParams::default()
+        };
+        let seeds = random_negatives(&negs, &g, lambdas, &p).unwrap();
+        assert_eq!(seeds.len(), 2 * 4 * d);
+        assert_eq!(seeds, random_negatives(&negs, &g, lambdas, &p).unwrap());
+        // A box over the whole image, no overlap allowed: no window to draw.
+        let covered = [NegImage {
+            image: negs[0].image.clone(),
+            avoid: vec![[0.0, 0.0, 120.0, 100.0]],
+        }];
+        let strict = HnmParams {
+            avoid_iou: 0.0,
+            ..p.clone()
+        };
+        assert!(
+            random_negatives(&covered, &g, lambdas, &strict)
+                .unwrap()
+                .is_empty()
+        );
+        let pos: Vec<f32> = (0..4).flat_map(|k| vec![0.5 + k as f32; d]).collect();
+        let plain = train_hnm(&pos, d, &negs[..1], &g, lambdas, &p, None, &|_| {}).unwrap();
+        let seeded =
+            train_hnm_seeded(&pos, d, &seeds, &negs[..1], &g, lambdas, &p, None, &|_| {}).unwrap();
+        assert_eq!(
+            seeded.rounds[0].negatives,
+            plain.rounds[0].negatives + 8,
+            "the 8 seed negatives join the seed round's pool"
+        );
+        assert_ne!(seeded.w, plain.w);
+        let none =
+            train_hnm_seeded(&pos, d, &[], &negs[..1], &g, lambdas, &p, None, &|_| {}).unwrap();
+        assert_eq!(none.w, plain.w, "no seed negatives: exactly train_hnm");
+        assert!(
+            train_hnm_seeded(
+                &pos,
+                d,
+                &seeds[..d - 1],
+                &negs[..1],
+                &g,
+                lambdas,
+                &p,
+                None,
+                &|_| {}
+            )
+            .is_err()
+        );
     }
 
     #[test]

@@ -15,7 +15,7 @@ pub struct BankArgs {
 #[derive(Subcommand, Debug)]
 enum BankWhat {
     /// Build a bank: one model per map frame, fitted to its place (resumable, shardable).
-    Build(crate::cmd::build::BuildArgs),
+    Build(crate::cmd::build::BuildCli),
     /// Write the bank from the models of several shards' work folders.
     Merge(crate::cmd::build::MergeArgs),
     /// Geometry, place definition, number of models and their training summaries, as JSON.
@@ -33,7 +33,7 @@ enum BankWhat {
 /// Runs the command.
 pub fn run(a: &BankArgs) -> Result<()> {
     match &a.what {
-        BankWhat::Build(b) => crate::cmd::build::build(b)?,
+        BankWhat::Build(b) => crate::cmd::build::build_with(&b.base, &b.training)?,
         BankWhat::Merge(m) => crate::cmd::build::merge(m)?,
         BankWhat::Info { bank } => {
             let b = Bank::read(bank).with_context(|| format!("opening {}", bank.display()))?;

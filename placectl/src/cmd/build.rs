@@ -13,7 +13,7 @@
 //! `PLACED_BANK_CACHE_MB`, default 2048 MiB); mining rounds score those pyramids, never
 //! recompute them. Memory: the lap's images, the positives, and the pyramid cache.
 
-use crate::cmd::train::{NegImageList, positive_features_of};
+use crate::cmd::train::{NegImageList, positive_features_jittered};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use placed_dataset::{LapSpec, Route, RouteFrame};
@@ -23,7 +23,8 @@ use placed_detector::pyramid::Pyramid;
 use placed_model_bank::ModelFile;
 use placed_model_bank::bank::{BankMeta, PlaceEntry, Pose, TrainingSummary, write_bank};
 use placed_trainer::hnm::{
-    HnmParams, HnmResult, MiningFrame, NegImage, train_hnm, train_hnm_frames,
+    HnmParams, HnmResult, MiningFrame, NegImage, random_negatives, train_hnm_frames_seeded,
+    train_hnm_seeded,
 };
 use placed_trainer::places::{
     DescriptorParams, PlaceKind, PlaceSize, map_frames_from_paths, try_nearest_frames,
@@ -80,6 +81,76 @@ pub struct BuildArgs {
     pub cold: bool,
 }
 
+/// How place models are trained beyond [`BuildArgs`] (`bank build` flags; the defaults are
+/// the builder's historical behaviour: the mapping lap's people as positives, seed negatives
+/// from the place's frames only, C = 100).
+#[derive(Args, Debug, Clone)]
+pub struct PlaceTraining {
+    /// With `--positives`: use the mapping lap's own people as well (both sets).
+    #[arg(long)]
+    pub map_positives: bool,
+    /// Extra jittered copies of every mapping-lap positive (shifted by up to a cell and scaled
+    /// by up to 5%, deterministic), so that a slightly misaligned window of a person still
+    /// scores as one.
+    #[arg(long, default_value_t = 0)]
+    pub jitter: usize,
+    /// People-free images whose random windows (`--seed-windows` each) join every place
+    /// model's seed negatives, as the paper's place models start (10 random patches of every
+    /// INRIA negative image); mining still runs on the place's frames only.
+    #[arg(long)]
+    pub seed_negatives: Option<PathBuf>,
+    /// With `--seed-negatives`: mine those images too, every round, beside the place's frames
+    /// (the generic model's hard negatives joined to the place's).
+    #[arg(long)]
+    pub mine_seed_images: bool,
+    /// Random seed windows per image (place frames and `--seed-negatives` images).
+    #[arg(long, default_value_t = 10)]
+    pub seed_windows: usize,
+    /// SVM cost of the place models (class-balanced; the paper: 100).
+    #[arg(long, default_value_t = 100.0)]
+    pub c: f64,
+    /// Most hard negatives added per frame per mining round.
+    #[arg(long, default_value_t = 25)]
+    pub per_image: usize,
+    /// Smallest person height (pixels) the mining pyramid looks for (default: the model's
+    /// person height, no upsampling). Lower values upsample the place's frames while mining,
+    /// so that parts of its people seen larger than they ever were in the map lap (people
+    /// walking closer to the camera) are mined as negatives too.
+    #[arg(long)]
+    pub mine_min_height: Option<f64>,
+    /// Mine only every K-th frame of each place (in frame order; consecutive frames of a slow
+    /// or static camera are near-duplicates): K times less mining work for large places.
+    #[arg(long, default_value_t = 1)]
+    pub frame_step: usize,
+}
+
+impl Default for PlaceTraining {
+    fn default() -> Self {
+        PlaceTraining {
+            map_positives: false,
+            jitter: 0,
+            seed_negatives: None,
+            mine_seed_images: false,
+            seed_windows: 10,
+            c: 100.0,
+            per_image: 25,
+            mine_min_height: None,
+            frame_step: 1,
+        }
+    }
+}
+
+/// `bank build`'s command line: [`BuildArgs`] and [`PlaceTraining`].
+#[derive(Args, Debug)]
+pub struct BuildCli {
+    /// The bank and its places.
+    #[command(flatten)]
+    pub base: BuildArgs,
+    /// How each place model is trained.
+    #[command(flatten)]
+    pub training: PlaceTraining,
+}
+
 fn work_dir(out: &Path) -> PathBuf {
     let mut s = out.as_os_str().to_owned();
     s.push(".work");
@@ -108,6 +179,11 @@ fn neg_image(route: &Route, f: &RouteFrame) -> Result<NegImage> {
 
 /// Builds (this shard of) a bank; writes the bank when the whole lap is done.
 pub fn build(a: &BuildArgs) -> Result<()> {
+    build_with(a, &PlaceTraining::default())
+}
+
+/// [`build`] with place models trained as `t` says.
+pub fn build_with(a: &BuildArgs, t: &PlaceTraining) -> Result<()> {
     let route = Route::open(&a.data, a.laps.as_ref())
         .with_context(|| format!("opening {}", a.data.display()))?;
     let lap = route.frames_of_lap(a.lap);
@@ -172,15 +248,22 @@ pub fn build(a: &BuildArgs) -> Result<()> {
         })
         .filter(|(_, b)| !b.is_empty())
         .collect();
+    let map_pos = || positive_features_jittered(&all, &crops, &g, &pp, t.jitter, 0);
     let pos = match &a.positives {
-        Some(dir) => crate::cmd::train::positive_features(
-            &crate::cmd::train::images_in(dir)?,
-            &g,
-            &pp,
-            g.object_h / placed_detector::params::ModelGeometry::inria().object_h,
-        )
-        .with_context(|| format!("positives from {}", dir.display()))?,
-        None => positive_features_of(&all, &crops, &g, &pp)?,
+        Some(dir) => {
+            let mut v = crate::cmd::train::positive_features(
+                &crate::cmd::train::images_in(dir)?,
+                &g,
+                &pp,
+                g.object_h / placed_detector::params::ModelGeometry::inria().object_h,
+            )
+            .with_context(|| format!("positives from {}", dir.display()))?;
+            if t.map_positives {
+                v.extend(map_pos()?);
+            }
+            v
+        }
+        None => map_pos()?,
     };
     let d = generic.weights.len();
     anyhow::ensure!(
@@ -208,17 +291,78 @@ pub fn build(a: &BuildArgs) -> Result<()> {
         "--avoid-iou must be in [0, 1), got {}",
         a.avoid_iou
     );
+    anyhow::ensure!(t.c > 0.0 && t.c.is_finite(), "--c must be positive");
+    let mine_min_height = t.mine_min_height.unwrap_or(g.object_h);
+    anyhow::ensure!(
+        mine_min_height.is_finite() && mine_min_height > 0.0,
+        "--mine-min-height must be positive"
+    );
     let params = HnmParams {
         max_rounds: a.rounds,
-        min_height: g.object_h,
+        min_height: mine_min_height,
         avoid_iou: a.avoid_iou,
+        c: t.c,
+        per_image: t.per_image,
+        seed_windows: t.seed_windows,
         ..HnmParams::default()
     };
+    // The paper's seed negatives: random windows of people-free images, shared by every model.
+    let seed_imgs: Vec<NegImage> = match &t.seed_negatives {
+        Some(dir) => crate::cmd::train::images_in(dir)?
+            .iter()
+            .map(|p| {
+                Ok(NegImage {
+                    image: RgbImage::open(p)?,
+                    avoid: Vec::new(),
+                })
+            })
+            .collect::<Result<_>>()?,
+        None => Vec::new(),
+    };
+    anyhow::ensure!(
+        !t.mine_seed_images || t.seed_negatives.is_some(),
+        "--mine-seed-images needs --seed-negatives"
+    );
+    let seed_negs: Vec<f32> = if seed_imgs.is_empty() {
+        Vec::new()
+    } else {
+        random_negatives(&seed_imgs, &g, generic.lambdas, &params).with_context(|| {
+            format!(
+                "seed negatives from {}",
+                t.seed_negatives.as_ref().unwrap().display()
+            )
+        })?
+    };
+    // The people-free images mined beside every place's frames (`--mine-seed-images`).
+    let extra_imgs: Vec<NegImage> = if t.mine_seed_images {
+        seed_imgs
+    } else {
+        Vec::new()
+    };
+    let extra_frames: Vec<MiningFrame> = extra_imgs
+        .par_iter()
+        .map(|img| {
+            MiningFrame::new(img, &g, generic.lambdas, params.min_height)
+                .context("mining pyramid of a seed image")
+        })
+        .collect::<Result<_>>()?;
     let warm = (!a.cold).then_some((generic.weights.as_slice(), generic.bias));
     let places: Vec<Vec<usize>> = todo
         .iter()
         .map(|&i| try_nearest_frames(kind, &map, i, n))
         .collect::<Result<_, _>>()?;
+    anyhow::ensure!(t.frame_step >= 1, "--frame-step must be at least 1");
+    let places: Vec<Vec<usize>> = if t.frame_step == 1 {
+        places
+    } else {
+        places
+            .into_iter()
+            .map(|mut p| {
+                p.sort_unstable();
+                p.into_iter().step_by(t.frame_step).collect()
+            })
+            .collect()
+    };
     let write_model = |i: usize, res: HnmResult| -> Result<()> {
         let meta = [
             ("frame".to_string(), lap[i].frame.to_string()),
@@ -279,8 +423,22 @@ pub fn build(a: &BuildArgs) -> Result<()> {
             // One place larger than the cache: let mining recompute its pyramids.
             cache.clear();
             let i = todo[k];
-            let negs: Vec<NegImage> = places[k].iter().map(|&j| all[j].clone()).collect();
-            let res = train_hnm(&pos, d, &negs, &g, generic.lambdas, &params, warm, &|_| {})?;
+            let negs: Vec<NegImage> = places[k]
+                .iter()
+                .map(|&j| all[j].clone())
+                .chain(extra_imgs.iter().cloned())
+                .collect();
+            let res = train_hnm_seeded(
+                &pos,
+                d,
+                &seed_negs,
+                &negs,
+                &g,
+                generic.lambdas,
+                &params,
+                warm,
+                &|_| {},
+            )?;
             write_model(i, res)?;
             k = end;
             continue;
@@ -302,10 +460,15 @@ pub fn build(a: &BuildArgs) -> Result<()> {
             .collect::<Result<_>>()?;
         cache.extend(fresh);
         (k..end).into_par_iter().try_for_each(|c| -> Result<()> {
-            let frames: Vec<&MiningFrame> = places[c].iter().map(|j| &cache[j]).collect();
-            let res = train_hnm_frames(
+            let frames: Vec<&MiningFrame> = places[c]
+                .iter()
+                .map(|j| &cache[j])
+                .chain(extra_frames.iter())
+                .collect();
+            let res = train_hnm_frames_seeded(
                 &pos,
                 d,
+                &seed_negs,
                 &frames,
                 &g,
                 generic.lambdas,

@@ -33,7 +33,7 @@
 //!    capacity run over a strided subset of map frames is evaluated against `gt/` files holding
 //!    those frames' boxes only (`placectl eval` without `--frames`).
 
-use crate::cmd::build::{BuildArgs, build};
+use crate::cmd::build::{BuildCli, PlaceTraining, build_with};
 use crate::cmd::detect::write_dets;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser};
@@ -90,6 +90,11 @@ pub struct ExperimentArgs {
     /// (default: the mapping lap's own people).
     #[arg(long)]
     pub positives: Option<PathBuf>,
+    /// Passed to `bank build`: how the place models are trained (positives from both sets,
+    /// jitter, seed negatives and mining them, C, hard negatives per frame, upsampled mining,
+    /// frame step); non-default options are part of the bank cache key.
+    #[command(flatten)]
+    pub training: PlaceTraining,
     /// Build a model for every K-th map frame only (test frames localise to the nearest built
     /// one; capacity is measured on the built ones).
     #[arg(long, default_value_t = 1)]
@@ -314,11 +319,87 @@ fn run_build(args: &[String]) -> Result<()> {
     #[derive(Parser)]
     struct W {
         #[command(flatten)]
-        b: BuildArgs,
+        b: BuildCli,
     }
     let w = W::try_parse_from(std::iter::once("build".to_string()).chain(args.iter().cloned()))
         .map_err(|e| anyhow::anyhow!("bank build arguments: {e}"))?;
-    build(&w.b)
+    build_with(&w.b.base, &w.b.training)
+}
+
+/// `bank build` flags for the non-default training options.
+fn training_args(t: &PlaceTraining) -> Vec<String> {
+    let d = PlaceTraining::default();
+    let mut v: Vec<String> = Vec::new();
+    if t.map_positives {
+        v.push("--map-positives".into());
+    }
+    if t.jitter != d.jitter {
+        v.extend(["--jitter".into(), t.jitter.to_string()]);
+    }
+    if let Some(p) = &t.seed_negatives {
+        v.extend(["--seed-negatives".into(), p.to_string_lossy().into()]);
+    }
+    if t.mine_seed_images {
+        v.push("--mine-seed-images".into());
+    }
+    if t.seed_windows != d.seed_windows {
+        v.extend(["--seed-windows".into(), t.seed_windows.to_string()]);
+    }
+    if t.c != d.c {
+        v.extend(["--c".into(), t.c.to_string()]);
+    }
+    if t.per_image != d.per_image {
+        v.extend(["--per-image".into(), t.per_image.to_string()]);
+    }
+    if t.frame_step != d.frame_step {
+        v.extend(["--frame-step".into(), t.frame_step.to_string()]);
+    }
+    if let Some(h) = t.mine_min_height {
+        v.extend(["--mine-min-height".into(), h.to_string()]);
+    }
+    v
+}
+
+/// The part of a bank cache key that the non-default training options add (empty for the
+/// defaults, so existing caches stay valid).
+fn training_key(t: &PlaceTraining) -> Result<String> {
+    let d = PlaceTraining::default();
+    let mut k = String::new();
+    if t.map_positives {
+        k.push_str("-mp");
+    }
+    if t.jitter != d.jitter {
+        k.push_str(&format!("-j{}", t.jitter));
+    }
+    if let Some(p) = &t.seed_negatives {
+        let n = std::fs::read_dir(p)
+            .with_context(|| format!("listing {}", p.display()))?
+            .count();
+        let name = p
+            .file_name()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        k.push_str(&format!("-s{name}{n}"));
+    }
+    if t.mine_seed_images {
+        k.push_str("-ms");
+    }
+    if t.seed_windows != d.seed_windows {
+        k.push_str(&format!("-w{}", t.seed_windows));
+    }
+    if t.c != d.c {
+        k.push_str(&format!("-c{}", t.c));
+    }
+    if t.per_image != d.per_image {
+        k.push_str(&format!("-i{}", t.per_image));
+    }
+    if t.frame_step != d.frame_step {
+        k.push_str(&format!("-f{}", t.frame_step));
+    }
+    if let Some(h) = t.mine_min_height {
+        k.push_str(&format!("-h{h}"));
+    }
+    Ok(k)
 }
 
 fn summary_of(m: &ModelFile) -> TrainingSummary {
@@ -444,6 +525,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
             .unwrap_or_default();
         bank_key.push_str(&format!("-p{name}{n}"));
     }
+    bank_key.push_str(&training_key(&a.training)?);
     let bank_dir = out.join("banks").join(bank_key);
     std::fs::create_dir_all(&bank_dir)?;
 
@@ -1117,6 +1199,7 @@ fn load_bank(
             args.push("--positives".into());
             args.push(p.to_string_lossy().into());
         }
+        args.extend(training_args(&a.training));
         let tb = Instant::now();
         run_build(&args)?;
         built = missing;

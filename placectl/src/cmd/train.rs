@@ -404,6 +404,21 @@ pub fn positive_features_of(
     g: &ModelGeometry,
     p: &PyramidParams,
 ) -> Result<Vec<f32>> {
+    positive_features_jittered(images, crops, g, p, 0, 0)
+}
+
+/// [`positive_features_of`], where with `jitter` > 0 each box also gives `jitter` randomly
+/// shifted (up to one cell of the model in each direction) and scaled (up to 5%) copies, each
+/// with its mirror image; deterministic in `seed`. `jitter = 0` is exactly
+/// [`positive_features_of`].
+pub fn positive_features_jittered(
+    images: &[NegImage],
+    crops: &[(usize, Vec<[f64; 4]>)],
+    g: &ModelGeometry,
+    p: &PyramidParams,
+    jitter: usize,
+    seed: u64,
+) -> Result<Vec<f32>> {
     let d = g.cells_w() * g.cells_h() * p.chns.n_channels();
     let (cw, ch) = (
         (g.window_w * 1.5).round() as u32,
@@ -422,10 +437,27 @@ pub fn positive_features_of(
                 )
                 .context("image buffer")?;
                 let mut out = Vec::new();
+                let mut rng = placed_trainer::rng::SplitMix64::new(
+                    seed ^ (*k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+                );
+                let mut unit = || rng.below(1 << 20) as f64 / (1u64 << 19) as f64 - 1.0;
+                let mut variants = Vec::new();
                 for b in boxes {
-                    let s = g.object_h / b[3];
+                    variants.push((*b, 0.0, 0.0, 1.0));
+                    for _ in 0..jitter {
+                        // Shift in model pixels (up to one cell), scale up to 5%.
+                        let (dx, dy) = (unit() * g.shrink as f64, unit() * g.shrink as f64);
+                        let sc = 1.0 + 0.05 * unit();
+                        variants.push((*b, dx, dy, sc));
+                    }
+                }
+                for (b, dx, dy, sc) in variants {
+                    let s = g.object_h / b[3] * sc;
                     let (w0, h0) = (cw as f64 / s, ch as f64 / s);
-                    let (x0, y0) = (b[0] + b[2] / 2.0 - w0 / 2.0, b[1] + b[3] / 2.0 - h0 / 2.0);
+                    let (x0, y0) = (
+                        b[0] + b[2] / 2.0 - w0 / 2.0 + dx / s,
+                        b[1] + b[3] / 2.0 - h0 / 2.0 + dy / s,
+                    );
                     if x0 < 0.0
                         || y0 < 0.0
                         || x0 + w0 > img.width as f64
