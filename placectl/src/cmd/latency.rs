@@ -191,6 +191,30 @@ impl Drop for Pinned {
     }
 }
 
+/// CPU seconds the whole machine has spent busy (`/proc/stat`: all but idle and iowait), NaN
+/// when unreadable.
+fn machine_busy_seconds() -> f64 {
+    let Some(line) = std::fs::read_to_string("/proc/stat")
+        .ok()
+        .and_then(|t| t.lines().next().map(str::to_string))
+    else {
+        return f64::NAN;
+    };
+    let v: Vec<u64> = line
+        .split_whitespace()
+        .skip(1)
+        .filter_map(|x| x.parse().ok())
+        .collect();
+    if v.len() < 8 {
+        return f64::NAN;
+    }
+    // user nice system idle iowait irq softirq steal
+    let busy = v[0] + v[1] + v[2] + v[5] + v[6] + v[7];
+    // SAFETY: sysconf reads a system constant.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+    busy as f64 / hz
+}
+
 /// The machine's online cores, read once. Not `available_parallelism`: that follows this
 /// thread's affinity, which the runs narrow to one core (and threads spawned later inherit).
 fn cores() -> usize {
@@ -1016,6 +1040,8 @@ pub fn bench_latency(a: &LatencyArgs) -> Result<Value> {
                     a.duration
                 );
                 let ns = format!("placed-lat-{}-{k}", std::process::id());
+                let (busy0, own0, t_config) =
+                    (machine_busy_seconds(), cpu_seconds(), Instant::now());
                 let load = Load {
                     w,
                     h,
@@ -1089,6 +1115,15 @@ pub fn bench_latency(a: &LatencyArgs) -> Result<Value> {
                 let scored = pl.json["daemon"]["scored"].as_u64().unwrap_or(0);
                 let sent = pl.json["sent"].as_u64().unwrap_or(0).max(1);
                 let mut why_not = Vec::new();
+                // Other work on the machine during both runs: its busy CPU time minus ours.
+                let others = ((machine_busy_seconds() - busy0) - (cpu_seconds() - own0))
+                    / t_config.elapsed().as_secs_f64();
+                if others > 0.25 {
+                    why_not.push(format!(
+                        "other processes kept {others:.2} of the {} cores busy during the runs",
+                        cores()
+                    ));
+                }
                 if a.duration < 10.0 {
                     why_not.push(format!("run of {} s is shorter than 10 s", a.duration));
                 }
