@@ -14,11 +14,10 @@ fn placectl(args: &[&str]) -> std::process::Output {
         .unwrap()
 }
 
-#[test]
-fn positives_from_a_crop_directory_change_the_models() {
-    let d = tempfile::tempdir().unwrap();
-    let s = |p: &Path| p.to_str().unwrap().to_string();
-    let demo = d.path().join("demo");
+/// A small offline demo (route, generic model) in `dir/demo`, and `n` 96x160 crops (a bright
+/// figure on grey, as INRIA's train-pos-96x160 holds) in `dir/crops`.
+fn demo_and_crops(dir: &Path, n: u32) -> (std::path::PathBuf, std::path::PathBuf) {
+    let demo = dir.join("demo");
     let o = placectl(&[
         "demo",
         "--offline-only",
@@ -27,16 +26,14 @@ fn positives_from_a_crop_directory_change_the_models() {
         "--rounds",
         "1",
         "--out",
-        &s(&demo),
+        demo.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    // A few 96x160 crops (a bright figure on grey), as INRIA's train-pos-96x160 holds.
-    let crops = d.path().join("crops");
+    let crops = dir.join("crops");
     std::fs::create_dir_all(&crops).unwrap();
-    for k in 0..6u32 {
+    for k in 0..n {
         let img = image::RgbImage::from_fn(96, 160, |x, y| {
-            let inside = (36..60).contains(&x) && (16 + k..150).contains(&y);
-            if inside {
+            if (36..60).contains(&x) && (16 + k..150).contains(&y) {
                 image::Rgb([200, 60 + 20 * k as u8, 40])
             } else {
                 image::Rgb([110, 110, 110])
@@ -44,6 +41,14 @@ fn positives_from_a_crop_directory_change_the_models() {
         });
         img.save(crops.join(format!("{k:03}.png"))).unwrap();
     }
+    (demo, crops)
+}
+
+#[test]
+fn positives_from_a_crop_directory_change_the_models() {
+    let d = tempfile::tempdir().unwrap();
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let (demo, crops) = demo_and_crops(d.path(), 6);
     let build = |out: &Path, extra: &[&str]| {
         let mut a = vec![
             "bank".to_string(),
@@ -83,30 +88,7 @@ fn positives_from_a_crop_directory_change_the_models() {
 fn training_options_each_change_the_models() {
     let d = tempfile::tempdir().unwrap();
     let s = |p: &Path| p.to_str().unwrap().to_string();
-    let demo = d.path().join("demo");
-    let o = placectl(&[
-        "demo",
-        "--offline-only",
-        "--frames-per-lap",
-        "60",
-        "--rounds",
-        "1",
-        "--out",
-        &s(&demo),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let crops = d.path().join("crops");
-    std::fs::create_dir_all(&crops).unwrap();
-    for k in 0..4u32 {
-        let img = image::RgbImage::from_fn(96, 160, |x, y| {
-            if (36..60).contains(&x) && (16 + k..150).contains(&y) {
-                image::Rgb([200, 60 + 20 * k as u8, 40])
-            } else {
-                image::Rgb([110, 110, 110])
-            }
-        });
-        img.save(crops.join(format!("{k:03}.png"))).unwrap();
-    }
+    let (demo, crops) = demo_and_crops(d.path(), 4);
     // People-free images: textured noise.
     let negs = d.path().join("negs");
     std::fs::create_dir_all(&negs).unwrap();
