@@ -639,26 +639,12 @@ pub fn gradient_mag(
     ori: &mut [f32],
     scratch: &mut Vec<f32>,
 ) {
-    gradient_mag_dispatch(CpuLevel::detect(), img, w, h, chans, mag, ori, scratch)
+    gradient_mag_at(CpuLevel::detect(), img, w, h, chans, mag, ori, scratch)
 }
 
 /// [`gradient_mag`] compiled for a given instruction set (bit-identical results).
 #[allow(clippy::too_many_arguments)]
 pub fn gradient_mag_at(
-    level: CpuLevel,
-    img: &[f32],
-    w: usize,
-    h: usize,
-    chans: usize,
-    mag: &mut [f32],
-    ori: &mut [f32],
-    scratch: &mut Vec<f32>,
-) {
-    gradient_mag_dispatch(level, img, w, h, chans, mag, ori, scratch)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn gradient_mag_dispatch(
     level: CpuLevel,
     img: &[f32],
     w: usize,
