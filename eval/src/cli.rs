@@ -7,7 +7,7 @@ use serde_json::json;
 
 use crate::csv::{read_dets, read_gt};
 use crate::frames::{FrameRange, FrameSelection};
-use crate::metrics::{DEFAULT_IOU, EvalOptions, evaluate};
+use crate::metrics::{DEFAULT_IOU, EvalOptions, evaluate, people_overlap};
 use crate::plot::{Figure, PlotCurve};
 use crate::report::write_report;
 
@@ -36,7 +36,9 @@ pub struct EvalArgs {
     pub name: Option<String>,
     /// Other detection files to evaluate the same way and draw on the same figures
     /// (`compare_pr.png/svg`, `compare_roc.png/svg` in `--plot DIR`), as `NAME=CSV`; their
-    /// summaries go under `"compare"` in the JSON. Repeatable.
+    /// summaries go under `"compare"` in the JSON, each with `"people"`: how many ground-truth
+    /// people both files find, only the main one (`first_only`), only this one, or neither.
+    /// Repeatable.
     #[arg(long, value_name = "NAME=CSV")]
     pub compare: Vec<String>,
 }
@@ -82,7 +84,13 @@ pub fn run_cli(args: &EvalArgs) -> anyhow::Result<serde_json::Value> {
             let d = read_dets(std::path::Path::new(path))
                 .with_context(|| format!("reading {name} detections"))?;
             let r = evaluate(&gt, &d, &opts)?;
-            others.insert(name.to_string(), serde_json::to_value(r.summary())?);
+            let mut o = serde_json::to_value(r.summary())?;
+            // Of the people either finds, which both find (`first` = the main detections).
+            let people = people_overlap(&curves[0].1, &r).map_err(anyhow::Error::msg)?;
+            o.as_object_mut()
+                .expect("summary is an object")
+                .insert("people".into(), serde_json::to_value(people)?);
+            others.insert(name.to_string(), o);
             curves.push((name.to_string(), r));
         }
         if let Some(dir) = &args.plot {

@@ -55,6 +55,6 @@ pub use crate::error::EvalError;
 pub use crate::frames::{FrameRange, FrameSelection};
 pub use crate::matching::{DetResult, Flag, GtResult, match_frame, overlap};
 pub use crate::metrics::{
-    Counts, DEFAULT_IOU, EvalOptions, EvalResult, EvalSummary, PrPoint, RocPoint, ap_11pt_recalls,
-    evaluate, lamr_fppi_refs,
+    Counts, DEFAULT_IOU, EvalOptions, EvalResult, EvalSummary, PeopleOverlap, PrPoint, RocPoint,
+    ap_11pt_recalls, evaluate, lamr_fppi_refs, people_overlap,
 };

@@ -185,6 +185,51 @@ impl EvalResult {
     }
 }
 
+/// Which people two detectors find: of the ground-truth boxes both evaluations scored (the
+/// same ground truth and frames), how many each found at any score (a box is found when one of
+/// the detector's boxes matched it). Ignore boxes are not counted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PeopleOverlap {
+    /// Found by both.
+    pub both: usize,
+    /// Found only by the first.
+    pub first_only: usize,
+    /// Found only by the second.
+    pub second_only: usize,
+    /// Found by neither.
+    pub neither: usize,
+}
+
+/// Compares the people two evaluations of the same ground truth found ([`PeopleOverlap`]).
+/// Errors when they did not score the same ground-truth boxes (different files or frames).
+pub fn people_overlap(a: &EvalResult, b: &EvalResult) -> Result<PeopleOverlap, String> {
+    let flags = |r: &EvalResult| {
+        let mut v: Vec<(usize, Flag)> = r.gt.iter().map(|g| (g.row, g.flag)).collect();
+        v.sort_unstable_by_key(|x| x.0);
+        v
+    };
+    let (fa, fb) = (flags(a), flags(b));
+    if fa.len() != fb.len() || fa.iter().zip(&fb).any(|(x, y)| x.0 != y.0) {
+        return Err("the two evaluations scored different ground-truth boxes".into());
+    }
+    let mut o = PeopleOverlap {
+        both: 0,
+        first_only: 0,
+        second_only: 0,
+        neither: 0,
+    };
+    for ((_, x), (_, y)) in fa.iter().zip(&fb) {
+        match (*x == Flag::Matched, *y == Flag::Matched) {
+            _ if *x == Flag::Ignored => {}
+            (true, true) => o.both += 1,
+            (true, false) => o.first_only += 1,
+            (false, true) => o.second_only += 1,
+            (false, false) => o.neither += 1,
+        }
+    }
+    Ok(o)
+}
+
 /// Evaluates `dets` against `gt` over the frames `opts.frames` selects: per-frame matching
 /// ([`match_frame`]), then the curves and metrics over all frames, as `bbGt('compRoc')` and `acfTest.m`
 /// compute them. Frames are processed in increasing order (the reference's image order), which fixes

@@ -337,3 +337,45 @@ fn cli_entry_point() {
     let e = format!("{:#}", run_cli(&args).unwrap_err());
     assert!(e.contains("bad.csv: line 2"), "{e}");
 }
+
+#[test]
+fn people_overlap_counts_who_finds_whom() {
+    use placed_eval::{PeopleOverlap, people_overlap};
+    // Four people (x = 0, 100, 200, 300) and an ignore box far away.
+    let g = vec![
+        gt(1, 0.0, false),
+        gt(1, 100.0, false),
+        gt(1, 200.0, false),
+        gt(1, 300.0, false),
+        gt(1, 500.0, true),
+    ];
+    let opts = EvalOptions::default();
+    // A finds people 0 and 1 (and the ignore box); B finds 1 and 2, plus a false positive.
+    let a = evaluate(
+        &g,
+        &[dt(1, 0.0, 2.0), dt(1, 100.0, 1.0), dt(1, 500.0, 3.0)],
+        &opts,
+    )
+    .unwrap();
+    let b = evaluate(
+        &g,
+        &[dt(1, 101.0, 0.5), dt(1, 199.0, 0.7), dt(1, 420.0, 9.0)],
+        &opts,
+    )
+    .unwrap();
+    let o = people_overlap(&a, &b).unwrap();
+    assert_eq!(
+        o,
+        PeopleOverlap {
+            both: 1,
+            first_only: 1,
+            second_only: 1,
+            neither: 1
+        }
+    );
+    let swapped = people_overlap(&b, &a).unwrap();
+    assert_eq!((swapped.first_only, swapped.second_only), (1, 1));
+    // Evaluations of different ground truth are refused, not miscounted.
+    let other = evaluate(&g[..3], &[dt(1, 0.0, 1.0)], &opts).unwrap();
+    assert!(people_overlap(&a, &other).is_err());
+}

@@ -142,6 +142,11 @@ fn detect_writes_numbered_frames_and_respects_ranges() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let w: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(w["compare"]["again"]["ap"], v["ap"]);
+    // The same file finds the same people: none found by one only.
+    let people = &w["compare"]["again"]["people"];
+    assert_eq!(people["first_only"], 0, "{people}");
+    assert_eq!(people["second_only"], 0, "{people}");
+    assert_eq!(people["both"], v["counts"]["gt_matched_tp"], "{people}");
     for f in [
         "compare_pr.png",
         "compare_pr.svg",
@@ -368,6 +373,32 @@ fn bank_info_and_verify_catch_corruption() {
             .status
             .success()
     );
+    // `bench detect` times a bank's place model, as `detect --bank` scores with it.
+    let bench = |place: &str| {
+        placectl(&[
+            "bench",
+            "detect",
+            "--bank",
+            path.to_str().unwrap(),
+            "--place",
+            place,
+            "--sizes",
+            "160x128",
+            "--iters",
+            "1",
+            "--hog",
+            "skip",
+        ])
+    };
+    let o = bench("12");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("place 12, 32x64 window"), "{out}");
+    assert!(out.contains("| synthetic 160x128 "), "{out}");
+    let o = bench("99");
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("no place model for map frame 99"), "{e}");
     let bytes = std::fs::read(&path).unwrap();
     let check = |b: &[u8], needle: &str| {
         let p = d.join("bad.bank");

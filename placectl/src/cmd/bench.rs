@@ -5,7 +5,7 @@
 //! core's FMA peak (a plain FMA loop, measured in the same run), the SIMD scorer against the
 //! scalar one, and, as a peer, OpenCV's HOG people detector on the same frames.
 
-use crate::cmd::detect::{cpu_level, load_model};
+use crate::cmd::detect::{cpu_level, load_bank_model, load_model};
 use crate::frames::{FrameRanges, list_frames};
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
@@ -75,8 +75,15 @@ pub struct DetectBench {
     frames: Option<FrameRanges>,
     /// Model file; default a fixed pseudo-random 64x128 model (timing does not depend on the
     /// weights except through the number of windows above threshold).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "bank")]
     model: Option<PathBuf>,
+    /// Take the model from a bank instead (with `--place`), as `placectl detect --bank`: e.g. a
+    /// place model built by `placectl experiment`.
+    #[arg(long, requires = "place")]
+    bank: Option<PathBuf>,
+    /// With `--bank`: the map frame whose place model to time, or `fallback`.
+    #[arg(long, requires = "bank")]
+    place: Option<String>,
     /// Timed repetitions per frame (after one warm-up).
     #[arg(long, default_value_t = 10)]
     iters: usize,
@@ -376,13 +383,13 @@ fn parse_size(s: &str) -> Result<(usize, usize)> {
 }
 
 fn bench_detect(a: &DetectBench) -> Result<()> {
-    let model = match &a.model {
-        Some(p) => load_model(p)?,
-        None => timing_model(),
+    let model = match (&a.model, &a.bank, &a.place) {
+        (Some(p), _, _) => load_model(p)?,
+        (None, Some(b), Some(place)) => load_bank_model(b, place)?,
+        _ => timing_model(),
     };
-    let threshold = a
-        .threshold
-        .unwrap_or(if a.model.is_some() { -1.0 } else { 3.0 });
+    let trained = a.model.is_some() || a.bank.is_some();
+    let threshold = a.threshold.unwrap_or(if trained { -1.0 } else { 3.0 });
     let cfg = DetectorConfig {
         threshold,
         min_height: a.min_height,
@@ -432,6 +439,15 @@ fn bench_detect(a: &DetectBench) -> Result<()> {
         results.push(r);
     }
     let _ = std::fs::remove_dir_all(&tmp);
+    let source = match (&a.model, &a.bank, &a.place) {
+        (Some(p), _, _) => p.display().to_string(),
+        (None, Some(b), Some(place)) => format!("{} place {place}", b.display()),
+        _ => "built-in timing model (pseudo-random weights)".into(),
+    };
+    println!(
+        "model: {source}, {}x{} window, threshold {threshold}",
+        model.geometry.window_w, model.geometry.window_h
+    );
     print_report(&results, &peak, &cfg, a);
     if let Some(p) = &a.json {
         let v = serde_json::json!({
