@@ -6,6 +6,7 @@ use anyhow::Context;
 use serde_json::json;
 
 use crate::csv::{read_dets, read_gt};
+use crate::diagnose::diagnose;
 use crate::frames::{FrameRange, FrameSelection};
 use crate::metrics::{DEFAULT_IOU, EvalOptions, evaluate, people_overlap};
 use crate::plot::{Figure, PlotCurve};
@@ -56,6 +57,7 @@ pub fn run_cli(args: &EvalArgs) -> anyhow::Result<serde_json::Value> {
             .map_or(FrameSelection::Present, FrameSelection::Range),
     };
     let result = evaluate(&gt, &dets, &opts)?;
+    let diagnosis = diagnose(&result);
     let files = match &args.plot {
         Some(dir) => {
             let name = args.name.clone().unwrap_or_else(|| {
@@ -90,6 +92,9 @@ pub fn run_cli(args: &EvalArgs) -> anyhow::Result<serde_json::Value> {
             o.as_object_mut()
                 .expect("summary is an object")
                 .insert("people".into(), serde_json::to_value(people)?);
+            o.as_object_mut()
+                .expect("summary is an object")
+                .insert("diagnosis".into(), serde_json::to_value(diagnose(&r))?);
             others.insert(name.to_string(), o);
             curves.push((name.to_string(), r));
         }
@@ -110,6 +115,7 @@ pub fn run_cli(args: &EvalArgs) -> anyhow::Result<serde_json::Value> {
         }
     }
     let obj = v.as_object_mut().expect("summary is an object");
+    obj.insert("diagnosis".into(), serde_json::to_value(diagnosis)?);
     obj.insert("gt".into(), json!(args.gt));
     obj.insert("dets".into(), json!(args.dets));
     obj.insert("files".into(), json!(files));

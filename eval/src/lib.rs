@@ -19,6 +19,9 @@
 //! - **Reports** of one evaluation ([`report`]): the JSON summary, curve and per-box CSV files, and
 //!   [`plot`]s (PR, and log-log miss rate vs FPPI as in Dollar's figures) as PNG and SVG, several named
 //!   curves on one figure, solid or dotted.
+//! - **Diagnosis** of one evaluation ([`diagnose`]): the recall reached and the AP it allows, the
+//!   highest-scoring false positives by their overlap with people (duplicates, near misses,
+//!   parts, background), and the missed people by whether any box came close.
 //! - The `placectl eval` command's arguments and body ([`cli`]).
 //!
 //! # What it does not do
@@ -40,6 +43,7 @@
 
 pub mod cli;
 mod csv;
+mod diagnose;
 mod error;
 mod frames;
 mod matching;
@@ -51,6 +55,7 @@ pub use crate::csv::{
     Detection, GtBox, parse_dets, parse_gt, read_dets, read_gt, write_det_flags_csv,
     write_gt_flags_csv, write_pr_csv, write_roc_csv,
 };
+pub use crate::diagnose::{Diagnosis, FalsePositives, Misses, diagnose};
 pub use crate::error::EvalError;
 pub use crate::frames::{FrameRange, FrameSelection};
 pub use crate::matching::{DetResult, Flag, GtResult, match_frame, overlap};

@@ -379,3 +379,67 @@ fn people_overlap_counts_who_finds_whom() {
     let other = evaluate(&g[..3], &[dt(1, 0.0, 1.0)], &opts).unwrap();
     assert!(people_overlap(&a, &other).is_err());
 }
+
+#[test]
+fn diagnosis_sorts_false_positives_and_misses_by_overlap() {
+    use placed_eval::{FalsePositives, Misses, diagnose};
+    // Frame 1: people at x = 0 and 100 (10x20 boxes) and an ignore box at 500.
+    // Frame 2: a person at x = 0 that no box comes near, and one at 300 that a box half covers.
+    let g = vec![
+        gt(1, 0.0, false),
+        gt(1, 100.0, false),
+        gt(1, 500.0, true),
+        gt(2, 0.0, false),
+        gt(2, 300.0, false),
+    ];
+    let d = vec![
+        dt(1, 0.0, 9.0),   // finds person 0
+        dt(1, 1.0, 8.0),   // duplicate on person 0 (IoU 0.82)
+        dt(1, 104.0, 7.0), // near miss on person 100: IoU 6/14 = 0.43
+        dt(2, 304.0, 6.0), // near miss on person 300 too
+        dt(1, 500.0, 5.0), // absorbed by the ignore box: not counted
+        dt(1, 108.0, 4.0), // part: IoU 2/18 = 0.11, but below the top 4
+        dt(2, 200.0, 3.0), // background, below the top 4
+    ];
+    let r = evaluate(&g, &d, &EvalOptions::default()).unwrap();
+    let x = diagnose(&r);
+    assert_eq!(x.people, 4);
+    assert_eq!(x.top, 4, "as many detections as people");
+    assert_eq!(
+        x.top_false,
+        FalsePositives {
+            duplicate: 1,
+            near_miss: 2,
+            partial: 0,
+            background: 0
+        }
+    );
+    assert_eq!(
+        x.missed,
+        Misses {
+            poorly_placed: 2,
+            unseen: 1
+        }
+    );
+    // One of four people found: recall 0.25 reaches the 11-point samples 0, 0.1 and 0.2.
+    assert_eq!(x.max_recall, 0.25);
+    assert!((x.ap_ceiling - 3.0 / 11.0).abs() < 1e-12);
+    assert!(r.ap <= x.ap_ceiling);
+    // The lower-ranked false positives are counted when the top reaches them.
+    let g2: Vec<GtBox> = (0..7)
+        .map(|k| gt(3, 1000.0 + 50.0 * k as f64, false))
+        .collect();
+    let r2 = evaluate(&[g.clone(), g2].concat(), &d, &EvalOptions::default()).unwrap();
+    let x2 = diagnose(&r2);
+    assert_eq!(x2.top, 6, "every counted detection");
+    assert_eq!(x2.top_false.partial, 1);
+    assert_eq!(x2.top_false.background, 1);
+    assert_eq!(x2.missed.unseen, 1 + 7);
+    // No detection: nothing reached, nothing to rank.
+    let empty = diagnose(&evaluate(&g, &[], &EvalOptions::default()).unwrap());
+    assert_eq!(
+        (empty.top, empty.ap_ceiling, empty.max_recall),
+        (0, 0.0, 0.0)
+    );
+    assert_eq!(empty.missed.unseen, 4);
+}

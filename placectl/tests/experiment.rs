@@ -85,7 +85,14 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
         "2",
     ];
     let mut args = common.to_vec();
-    args.extend(["--n", "1,5,lap"]);
+    args.extend([
+        "--n",
+        "1,5,lap",
+        "--target",
+        "ap=0.99,lamr=0.01",
+        "--target",
+        "f1=0.99",
+    ]);
     let stdout = placectl(&args);
     let summary: Value = serde_json::from_str(&stdout).expect("JSON summary on stdout");
     assert!(summary["report"].as_str().unwrap().ends_with("report.md"));
@@ -151,6 +158,19 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
             );
         }
         assert_eq!(s["n_frames"].as_u64().unwrap(), r.n_frames, "{}", e["name"]);
+        // What limits it, as the evaluator's diagnosis of the same files says.
+        let want = placed_eval::diagnose(&r);
+        let mut got: placed_eval::Diagnosis =
+            serde_json::from_value(e["diagnosis"].clone()).unwrap();
+        for (g, w) in [
+            (&mut got.max_recall, want.max_recall),
+            (&mut got.ap_ceiling, want.ap_ceiling),
+        ] {
+            // Up to serde_json's float parsing, as above.
+            assert!((*g - w).abs() <= 1e-12, "{}: {g} vs {w}", e["name"]);
+            *g = w;
+        }
+        assert_eq!(got, want, "{}", e["name"]);
         assert_eq!(
             s["counts"]["dt_total"].as_u64().unwrap() as usize,
             r.counts.dt_total
@@ -201,6 +221,27 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
         assert!(stages.contains(&s), "{stages:?}");
     }
     assert!(md.contains("converged / hit cap") && md.contains("Wall time per stage"));
+    // The targets are reported against, every model, per test lap, with the reasons.
+    assert_eq!(
+        md.matches("### Against the targets (AP >= 0.990, LAMR <= 0.010, max F1 >= 0.990)")
+            .count(),
+        2,
+        "{md}"
+    );
+    assert!(
+        md.contains("missed by") && md.contains("Why the best place model"),
+        "{md}"
+    );
+    assert_eq!(md.matches("### What limits the numbers").count(), 2);
+    assert_eq!(report["config"]["targets"]["lamr"], 0.01);
+    // A typo in a target is a clear error before any work.
+    let typo = Command::new(env!("CARGO_BIN_EXE_placectl"))
+        .args(["experiment", "--data", r, "--out", o, "--target", "apx=0.9"])
+        .output()
+        .unwrap();
+    assert_eq!(typo.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&typo.stderr);
+    assert!(e.contains("unknown metric \"apx\""), "{e}");
     for f in [
         "lap2-all-pr.png",
         "lap2-all-roc.svg",

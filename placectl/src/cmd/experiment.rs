@@ -45,7 +45,9 @@ use placed_detector::params::PyramidParams;
 use placed_detector::pyramid::Pyramid;
 use placed_detector::score::PackedModel;
 use placed_eval::plot::{Figure, PlotCurve};
-use placed_eval::{EvalOptions, EvalResult, FrameRange, FrameSelection, GtBox, evaluate};
+use placed_eval::{
+    Diagnosis, EvalOptions, EvalResult, FrameRange, FrameSelection, GtBox, diagnose, evaluate,
+};
 use placed_model_bank::bank::{PlaceEntry, Pose, TrainingSummary, write_bank};
 use placed_model_bank::{Bank, BankMeta, ModelFile};
 use rayon::prelude::*;
@@ -122,6 +124,51 @@ pub struct ExperimentArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Targets to report against, `METRIC=VALUE` for `ap`, `lamr` and `f1` (comma-separated or
+    /// repeated), e.g. `ap=0.89,lamr=0.25,f1=0.93`: the report then says, for every model on
+    /// each test lap, which are met and by how much the others are missed, and why.
+    #[arg(long = "target", value_name = "METRIC=VALUE", value_delimiter = ',')]
+    pub target: Vec<String>,
+}
+
+/// What the report measures models against (`--target`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+struct Targets {
+    /// AP at least this.
+    ap: Option<f64>,
+    /// LAMR at most this.
+    lamr: Option<f64>,
+    /// Max F1 at least this.
+    f1: Option<f64>,
+}
+
+impl Targets {
+    fn parse(specs: &[String]) -> Result<Targets> {
+        let mut t = Targets::default();
+        for spec in specs.iter().map(|x| x.trim()).filter(|x| !x.is_empty()) {
+            let (k, v) = spec
+                .split_once('=')
+                .with_context(|| format!("--target {spec:?} is not METRIC=VALUE"))?;
+            let x: f64 = v
+                .trim()
+                .parse()
+                .ok()
+                .filter(|x: &f64| (0.0..=1.0).contains(x))
+                .with_context(|| format!("--target {spec:?}: the value must be in 0..=1"))?;
+            let slot = match k.trim() {
+                "ap" => &mut t.ap,
+                "lamr" => &mut t.lamr,
+                "f1" | "max_f1" => &mut t.f1,
+                other => bail!("--target {spec:?}: unknown metric {other:?} (ap, lamr, f1)"),
+            };
+            *slot = Some(x);
+        }
+        Ok(t)
+    }
+
+    fn any(&self) -> bool {
+        self.ap.is_some() || self.lamr.is_some() || self.f1.is_some()
+    }
 }
 
 /// A place size as the experiment sees it.
@@ -438,6 +485,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
     let mut stages: Vec<(String, f64)> = Vec::new();
     let sizes = parse_sizes(&a.n)?;
     let places = parse_places(&a.place)?;
+    let targets = Targets::parse(&a.target)?;
     anyhow::ensure!(a.stride >= 1, "--stride must be at least 1");
     anyhow::ensure!(
         a.min_height.is_finite() && a.min_height > 0.0,
@@ -948,6 +996,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
             "frames": e.frames.map(|r| r.to_string()),
             "frames_scored": e.frames_scored,
             "summary": serde_json::to_value(e.result.summary())?,
+            "diagnosis": serde_json::to_value(diagnose(&e.result))?,
         }))
     };
     let bank_json: Vec<Value> = banks
@@ -985,6 +1034,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
             "min_height": a.min_height, "generic": generic_path, "generic_hash": gen_hash,
             "map_laps": map_laps, "lap_frames": laps.iter().map(|l| (l.to_string(), lap_frames[l].len())).collect::<BTreeMap<_,_>>(),
             "threads": pool.current_num_threads(),
+            "targets": targets,
         },
         "localisation": {
             "method": localise,
@@ -1000,7 +1050,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
     });
     // The report.
     let md = report_md(
-        a, &v, &evals, &banks, &bank_of, &sizes, &places, &map_laps, &laps, localise,
+        a, &v, &evals, &banks, &bank_of, &sizes, &places, &map_laps, &laps, localise, &targets,
     )?;
     placed_model_bank::atomic::write_atomic(&out.join("report.md"), md.as_bytes())?;
     // Headline numbers (also on stdout).
@@ -1324,6 +1374,153 @@ fn fmt3(x: f64) -> String {
     format!("{x:.3}")
 }
 
+/// A row's name in the targets and diagnosis tables.
+fn row_label(e: &Evaluated) -> String {
+    match e.kind.as_str() {
+        "place" => format!("P.D. model: N={}", e.size.as_deref().unwrap_or("?")),
+        _ => format!("Baseline: {}", display_name(e)),
+    }
+}
+
+/// `0.857 (missed by 0.033)` or `0.912 (met)`; `higher` = the metric should be at least the
+/// target.
+fn against(x: f64, target: Option<f64>, higher: bool) -> String {
+    match target {
+        None => fmt3(x),
+        Some(t) => {
+            let gap = if higher { t - x } else { x - t };
+            if gap <= 0.0 {
+                format!("{} (met)", fmt3(x))
+            } else {
+                format!("{} (missed by {})", fmt3(x), fmt3(gap))
+            }
+        }
+    }
+}
+
+/// The targets table and, for the best row by AP, why the missed targets were missed.
+fn targets_md(s: &mut String, t: &Targets, rows: &[&Evaluated]) {
+    let show = |x: Option<f64>| x.map_or("-".to_string(), fmt3);
+    let _ = writeln!(
+        s,
+        "\n### Against the targets (AP >= {}, LAMR <= {}, max F1 >= {})\n",
+        show(t.ap),
+        show(t.lamr),
+        show(t.f1)
+    );
+    let _ = writeln!(s, "| model | AP | LAMR | max F1 |");
+    let _ = writeln!(s, "|---|---|---|---|");
+    for e in rows {
+        let r = &e.result;
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} |",
+            row_label(e),
+            against(r.ap, t.ap, true),
+            against(r.lamr, t.lamr, false),
+            against(r.max_f1, t.f1, true)
+        );
+    }
+    let Some(best) = rows
+        .iter()
+        .filter(|e| e.kind == "place")
+        .max_by(|a, b| a.result.ap.total_cmp(&b.result.ap))
+    else {
+        return;
+    };
+    let (r, d) = (&best.result, diagnose(&best.result));
+    let missed_ap = t.ap.is_some_and(|x| r.ap < x);
+    let missed_lamr = t.lamr.is_some_and(|x| r.lamr > x);
+    let missed_f1 = t.f1.is_some_and(|x| r.max_f1 < x);
+    if !(missed_ap || missed_lamr || missed_f1) {
+        let _ = writeln!(
+            s,
+            "\nThe best place model ({}) meets every target.",
+            row_label(best)
+        );
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "\nWhy the best place model by AP ({}) misses:\n",
+        row_label(best)
+    );
+    if missed_ap {
+        let samples: Vec<String> = r.pr_precision_at_ref.iter().map(|p| fmt3(*p)).collect();
+        let _ = writeln!(
+            s,
+            "- AP {} < {}: its detections reach recall {}, so the 11-point AP can be at most {}; its precision at recall 0, 0.1, ..., 1 is {}.",
+            fmt3(r.ap),
+            fmt3(t.ap.unwrap_or(0.0)),
+            fmt3(d.max_recall),
+            fmt3(d.ap_ceiling),
+            samples.join(", ")
+        );
+    }
+    if missed_lamr || missed_f1 {
+        let f = &d.top_false;
+        let _ = writeln!(
+            s,
+            "- {}: of its {} highest-scoring boxes (as many as there are people), {} are false: {} near misses (IoU 0.3-0.5 with a person), {} duplicates, {} on parts of people (IoU 0.1-0.3), {} on background.",
+            match (missed_lamr, missed_f1) {
+                (true, true) => format!("LAMR {} and max F1 {}", fmt3(r.lamr), fmt3(r.max_f1)),
+                (true, false) => format!("LAMR {}", fmt3(r.lamr)),
+                _ => format!("max F1 {}", fmt3(r.max_f1)),
+            },
+            d.top,
+            f.total(),
+            f.near_miss,
+            f.duplicate,
+            f.partial,
+            f.background
+        );
+        let _ = writeln!(
+            s,
+            "- {} of the {} people are never found: {} with a box within IoU 0.3 (poorly placed), {} unseen.",
+            d.missed.poorly_placed + d.missed.unseen,
+            d.people,
+            d.missed.poorly_placed,
+            d.missed.unseen
+        );
+    }
+}
+
+/// What limits each row: recall reached and the AP it allows, the top false positives by
+/// overlap with people, and the missed people.
+fn diagnosis_md(s: &mut String, rows: &[&Evaluated]) {
+    let _ = writeln!(s, "\n### What limits the numbers\n");
+    let _ = writeln!(
+        s,
+        "| model | max recall | AP ceiling | false among the top boxes | duplicate / near miss / part / background | people missed | poorly placed / unseen |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+    for e in rows {
+        let d: Diagnosis = diagnose(&e.result);
+        let f = &d.top_false;
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} of {} | {} / {} / {} / {} | {} of {} | {} / {} |",
+            row_label(e),
+            fmt3(d.max_recall),
+            fmt3(d.ap_ceiling),
+            f.total(),
+            d.top,
+            f.duplicate,
+            f.near_miss,
+            f.partial,
+            f.background,
+            d.missed.poorly_placed + d.missed.unseen,
+            d.people,
+            d.missed.poorly_placed,
+            d.missed.unseen
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nTop boxes: the highest-scoring detections, as many as there are people; a false one is a duplicate (IoU >= 0.5 with a person another box found), a near miss (0.3-0.5), on a part of a person (0.1-0.3) or on background (< 0.1). Missed people: found by no box at any score; poorly placed when some box overlaps them by IoU >= 0.3. The AP ceiling is the 11-point AP's maximum at that recall."
+    );
+}
+
 #[allow(clippy::too_many_arguments)]
 fn report_md(
     a: &ExperimentArgs,
@@ -1336,6 +1533,7 @@ fn report_md(
     map_laps: &[u32],
     laps: &[u32],
     localise: &str,
+    targets: &Targets,
 ) -> Result<String> {
     let other = |l: u32| if l == laps[0] { laps[1] } else { laps[0] };
     let mut s = String::new();
@@ -1550,6 +1748,20 @@ fn report_md(
                 .collect();
             let _ = writeln!(s, "- HNM: {}", caps.join("; "));
         }
+        // What limits the numbers, and the targets.
+        let rows: Vec<&Evaluated> = evals
+            .iter()
+            .filter(|e| e.lap == tl && (e.kind == "generic" || e.kind == "baseline"))
+            .chain(
+                sizes
+                    .iter()
+                    .filter_map(|n| find("place", tl, main_place, &n.label)),
+            )
+            .collect();
+        if targets.any() {
+            targets_md(&mut s, targets, &rows);
+        }
+        diagnosis_md(&mut s, &rows);
         let _ = writeln!(
             s,
             "\nFigures: `plots/lap{tl}-all-pr.png`, `plots/lap{tl}-all-roc.png` (every model; capacity dotted), and one pair per place definition (`plots/lap{tl}-<place>-pr.png`). Curves: `curves/<name>.pr.csv`, `curves/<name>.roc.csv`.\n"
