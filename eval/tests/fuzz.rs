@@ -68,5 +68,15 @@ proptest! {
             prop_assert!(v.is_nan() || (0.0..=1.0).contains(&v), "{s:?}");
         }
         prop_assert_eq!(s.counts.gt_total, gt.len());
+        // The diagnosis accounts for every person and every top false positive, and its AP
+        // ceiling bounds the AP.
+        let d = placed_eval::diagnose(&r);
+        let people = s.counts.gt_matched_tp + s.counts.gt_missed_fn;
+        prop_assert_eq!(d.people, people);
+        prop_assert_eq!(d.missed.poorly_placed + d.missed.unseen, s.counts.gt_missed_fn);
+        prop_assert_eq!(d.top, people.min(s.counts.dt_tp + s.counts.dt_fp));
+        prop_assert!(d.top_false.total() <= d.top);
+        prop_assert!((0.0..=1.0).contains(&d.ap_ceiling));
+        prop_assert!(s.ap.is_nan() || s.ap <= d.ap_ceiling + 1e-12, "{s:?} {d:?}");
     }
 }

@@ -32,5 +32,11 @@ fuzz_target!(|data: &[u8]| {
         for v in [s.ap, s.max_f1, s.lamr] {
             assert!(v.is_nan() || (0.0..=1.0).contains(&v), "{s:?}");
         }
+        let d = placed_eval::diagnose(&r);
+        assert_eq!(
+            d.missed.poorly_placed + d.missed.unseen,
+            s.counts.gt_missed_fn
+        );
+        assert!(d.top_false.total() <= d.top && (0.0..=1.0).contains(&d.ap_ceiling));
     }
 });
