@@ -11,6 +11,7 @@ use crate::image::RgbView;
 use crate::nms::{Detection, nms_maxg};
 use crate::params::{ModelGeometry, PyramidParams};
 use crate::pyramid::{Pyramid, PyramidError};
+use crate::score::quant::{QuantKernel, QuantMap, QuantModel, score_map_quant};
 use crate::score::{PackedModel, ScoreError, output_size, score_map};
 use std::time::{Duration, Instant};
 
@@ -57,6 +58,12 @@ pub struct DetectorConfig {
     /// Use the model's early-rejection cascade when it has one (faster; its AP cost is
     /// measured per model). Off by default: dense scoring is exact.
     pub cascade: bool,
+    /// Screen every window with the 8-bit scorer (`score::quant`) and compute the exact score
+    /// only of those whose screened score is above `threshold - margin`; `None` (the default)
+    /// scores every window exactly. Every reported score is exact either way; a window the
+    /// screen rules out wrongly is lost (counted by `StageTimes::rescored` only as the work
+    /// done; its cost in AP is measured, see the README).
+    pub quant_margin: Option<f32>,
 }
 
 impl Default for DetectorConfig {
@@ -68,6 +75,7 @@ impl Default for DetectorConfig {
             max_candidates: 20_000,
             cpu: CpuLevel::detect(),
             cascade: false,
+            quant_margin: None,
         }
     }
 }
@@ -106,6 +114,8 @@ pub struct StageTimes {
     pub nms: Duration,
     /// Windows above threshold before NMS.
     pub candidates: usize,
+    /// With the quantised screen: windows scored exactly after it.
+    pub rescored: usize,
 }
 
 /// Keeps the higher-scoring half of `v` (unordered) and returns the lowest score kept.
@@ -141,17 +151,8 @@ pub fn dense_candidates<'a>(
     scores: &mut Vec<f32>,
     out: &mut Vec<Detection>,
 ) -> Result<(), DetectError> {
-    let step = g.stride / g.shrink;
-    let shift_x = (g.window_w - g.object_w) / 2.0 - pad[1] as f64;
-    let shift_y = (g.window_h - g.object_h) / 2.0 - pad[0] as f64;
-    let cap = cfg.max_candidates.max(2);
-    let mut threshold = cfg.threshold;
+    let mut sink = Sink::new(g, pad, cfg);
     for (li, lvl) in levels.into_iter().enumerate() {
-        let (sh, sw) = (lvl.scale_hw[0], lvl.scale_hw[1]);
-        let (bw, bh) = (
-            (g.object_w / lvl.scale) as f32,
-            (g.object_h / lvl.scale) as f32,
-        );
         let Some((ow, oh)) = output_size(&lvl.view, model) else {
             continue;
         };
@@ -159,37 +160,88 @@ pub fn dense_candidates<'a>(
             scores.resize(ow * oh, 0.0);
         }
         score_map(cfg.cpu, &lvl.view, model, &mut scores[..ow * oh])?;
-        for r in (0..oh).step_by(step) {
+        let at = sink.level(li, &lvl);
+        for r in (0..oh).step_by(sink.step) {
             let row = &scores[r * ow..r * ow + ow];
-            for c in (0..ow).step_by(step) {
-                let s = row[c];
-                if s <= threshold {
-                    continue;
-                }
-                if out.len() >= cap {
-                    // Full: keep the better half and raise the bar to its weakest score
-                    // (amortised O(1) per window, no allocation).
-                    threshold = halve(out);
-                    if s <= threshold {
-                        continue;
-                    }
-                }
-                let x = ((c * g.shrink) as f64 + shift_x) / sw;
-                let y = ((r * g.shrink) as f64 + shift_y) / sh;
-                out.push(Detection {
-                    x: x as f32,
-                    y: y as f32,
-                    w: bw,
-                    h: bh,
-                    score: s,
-                    level: li as u32,
-                    row: r as u32,
-                    col: c as u32,
-                });
+            for c in (0..ow).step_by(sink.step) {
+                sink.push(out, &at, r, c, row[c]);
             }
         }
     }
     Ok(())
+}
+
+/// Where the windows of one level go in the image: its index, box size and per-axis scale.
+struct LevelMap {
+    li: u32,
+    bw: f32,
+    bh: f32,
+    sh: f64,
+    sw: f64,
+}
+
+/// The one candidate filter of every scoring path: windows above the threshold, boxes mapped
+/// back to the image as `acfDetect.m` maps them, at most `cfg.max_candidates` kept (the better
+/// half when full, raising the threshold to the weakest kept).
+struct Sink<'g> {
+    g: &'g ModelGeometry,
+    /// Window step in cells.
+    step: usize,
+    shift_x: f64,
+    shift_y: f64,
+    cap: usize,
+    threshold: f32,
+}
+
+impl<'g> Sink<'g> {
+    fn new(g: &'g ModelGeometry, pad: [usize; 2], cfg: &DetectorConfig) -> Sink<'g> {
+        Sink {
+            g,
+            step: g.stride / g.shrink,
+            shift_x: (g.window_w - g.object_w) / 2.0 - pad[1] as f64,
+            shift_y: (g.window_h - g.object_h) / 2.0 - pad[0] as f64,
+            cap: cfg.max_candidates.max(2),
+            threshold: cfg.threshold,
+        }
+    }
+
+    fn level(&self, li: usize, lvl: &LevelInput<'_>) -> LevelMap {
+        LevelMap {
+            li: li as u32,
+            bw: (self.g.object_w / lvl.scale) as f32,
+            bh: (self.g.object_h / lvl.scale) as f32,
+            sh: lvl.scale_hw[0],
+            sw: lvl.scale_hw[1],
+        }
+    }
+
+    /// Offers the window at cell `(r, c)` with score `s` (the caller walks the step).
+    #[inline]
+    fn push(&mut self, out: &mut Vec<Detection>, at: &LevelMap, r: usize, c: usize, s: f32) {
+        if s <= self.threshold {
+            return;
+        }
+        if out.len() >= self.cap {
+            // Full: keep the better half and raise the bar to its weakest score (amortised
+            // O(1) per window, no allocation).
+            self.threshold = halve(out);
+            if s <= self.threshold {
+                return;
+            }
+        }
+        let x = ((c * self.g.shrink) as f64 + self.shift_x) / at.sw;
+        let y = ((r * self.g.shrink) as f64 + self.shift_y) / at.sh;
+        out.push(Detection {
+            x: x as f32,
+            y: y as f32,
+            w: at.bw,
+            h: at.bh,
+            score: s,
+            level: at.li,
+            row: r as u32,
+            col: c as u32,
+        });
+    }
 }
 
 /// The engine for one stream of frames.
@@ -199,6 +251,8 @@ pub struct Detector {
     scores: Vec<f32>,
     keep: Vec<bool>,
     cands: Vec<(u32, u32, f32)>,
+    qmodel: QuantModel,
+    qmap: QuantMap,
 }
 
 impl Detector {
@@ -261,23 +315,68 @@ impl Detector {
         self.pyramid.compute(img, p)?;
         t.pyramid = t0.elapsed();
         let t1 = Instant::now();
-        let step = g.stride / g.shrink;
-        let shift_x = (g.window_w - g.object_w) / 2.0 - p.pad[1] as f64;
-        let shift_y = (g.window_h - g.object_h) / 2.0 - p.pad[0] as f64;
-        let cap = cfg.max_candidates.max(2);
-        let mut threshold = cfg.threshold;
+        let levels = self.pyramid.levels().iter().map(|l| LevelInput {
+            view: l.data.view(),
+            scale: l.scale,
+            scale_hw: l.scale_hw,
+        });
         let cascade = if cfg.cascade {
             model.cascade.as_ref()
         } else {
             None
         };
-        let Some(cas) = cascade else {
+        let mut sink = Sink::new(g, p.pad, cfg);
+        if let Some(cas) = cascade {
+            // The cascade: sparse candidates per level.
+            for (li, lvl) in levels.enumerate() {
+                let at = sink.level(li, &lvl);
+                self.cands.clear();
+                cas.score(
+                    cfg.cpu,
+                    &lvl.view,
+                    sink.threshold,
+                    &mut self.scores,
+                    &mut self.cands,
+                )?;
+                for &(c, r, s) in &self.cands {
+                    let (r, c) = (r as usize, c as usize);
+                    if r.is_multiple_of(sink.step) && c.is_multiple_of(sink.step) {
+                        sink.push(out, &at, r, c, s);
+                    }
+                }
+            }
+        } else if let Some(margin) = cfg.quant_margin {
+            // The 8-bit screen, then the exact score of every window it does not rule out.
+            self.qmodel.assign(&model.packed);
+            let kernel = QuantKernel::for_level(cfg.cpu);
+            for (li, (lvl, pl)) in levels.zip(self.pyramid.levels()).enumerate() {
+                let Some((ow, oh)) = output_size(&lvl.view, &model.packed) else {
+                    continue;
+                };
+                if self.scores.len() < ow * oh {
+                    self.scores.resize(ow * oh, 0.0);
+                }
+                self.qmap.assign_bounded(&lvl.view, Some(pl.max))?;
+                score_map_quant(
+                    kernel,
+                    &self.qmap,
+                    &self.qmodel,
+                    &mut self.scores[..ow * oh],
+                )?;
+                let at = sink.level(li, &lvl);
+                for r in (0..oh).step_by(sink.step) {
+                    for c in (0..ow).step_by(sink.step) {
+                        if self.scores[r * ow + c] > sink.threshold - margin {
+                            t.rescored += 1;
+                            let s = self.qmodel.exact_score(&lvl.view, c, r);
+                            sink.push(out, &at, r, c, s);
+                        }
+                    }
+                }
+            }
+        } else {
             dense_candidates(
-                self.pyramid.levels().iter().map(|l| LevelInput {
-                    view: l.data.view(),
-                    scale: l.scale,
-                    scale_hw: l.scale_hw,
-                }),
+                levels,
                 &model.packed,
                 g,
                 p.pad,
@@ -285,52 +384,6 @@ impl Detector {
                 &mut self.scores,
                 out,
             )?;
-            t.candidates = out.len();
-            t.score = t1.elapsed();
-            let t2 = Instant::now();
-            nms_maxg(out, cfg.nms_overlap, &mut self.keep);
-            t.nms = t2.elapsed();
-            return Ok(t);
-        };
-        // The cascade: sparse candidates per level, through the same cap and mapping.
-        for (li, lvl) in self.pyramid.levels().iter().enumerate() {
-            let view = lvl.data.view();
-            let (sh, sw) = (lvl.scale_hw[0], lvl.scale_hw[1]);
-            let (bw, bh) = (
-                (g.object_w / lvl.scale) as f32,
-                (g.object_h / lvl.scale) as f32,
-            );
-            let push =
-                |out: &mut Vec<Detection>, threshold: &mut f32, r: usize, c: usize, s: f32| {
-                    if s <= *threshold || !r.is_multiple_of(step) || !c.is_multiple_of(step) {
-                        return;
-                    }
-                    if out.len() >= cap {
-                        // Full: keep the better half and raise the bar to its weakest score
-                        // (amortised O(1) per window, no allocation).
-                        *threshold = halve(out);
-                        if s <= *threshold {
-                            return;
-                        }
-                    }
-                    let x = ((c * g.shrink) as f64 + shift_x) / sw;
-                    let y = ((r * g.shrink) as f64 + shift_y) / sh;
-                    out.push(Detection {
-                        x: x as f32,
-                        y: y as f32,
-                        w: bw,
-                        h: bh,
-                        score: s,
-                        level: li as u32,
-                        row: r as u32,
-                        col: c as u32,
-                    });
-                };
-            self.cands.clear();
-            cas.score(cfg.cpu, &view, threshold, &mut self.scores, &mut self.cands)?;
-            for &(c, r, s) in &self.cands {
-                push(out, &mut threshold, r as usize, c as usize, s);
-            }
         }
         t.candidates = out.len();
         t.score = t1.elapsed();

@@ -122,6 +122,9 @@ pub struct Level {
     pub source: usize,
     /// The channels, smoothed and padded, ready for the scorer.
     pub data: FeatureMap,
+    /// The largest value in `data` (0 if none is positive; NaN is never larger): the 8-bit
+    /// screen's quantisation scale, tracked while each plane is still in cache.
+    pub max: f32,
     raw: FeatureMap,
 }
 
@@ -469,6 +472,7 @@ impl Pyramid {
             let (wo, ho) = rs.out_size();
             let nc = src.channels();
             dst.reshape(wo + 2 * pl, ho + 2 * pt, nc);
+            let mut max = 0.0f32;
             if self.tmp.len() < wo * ho {
                 self.tmp.resize(wo * ho, 0.0);
             }
@@ -493,8 +497,10 @@ impl Pyramid {
                         dst.channel_mut(c),
                         &mut self.scratch,
                     );
+                    max = max.max(crate::score::quant::max_of(dst.channel(c)));
                 }
             }
+            self.levels[i].max = max;
         }
         times.approx = t.elapsed();
         // Smooth and pad the real scales.
@@ -518,6 +524,9 @@ impl Pyramid {
                 &mut self.tmp,
                 &mut self.scratch,
             );
+            lvl.max = (0..lvl.data.channels())
+                .map(|c| crate::score::quant::max_of(lvl.data.channel(c)))
+                .fold(0.0, f32::max);
         }
         times.smooth_pad = t.elapsed();
         self.times = times;

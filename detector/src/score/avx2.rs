@@ -22,6 +22,7 @@ use super::tiled::{self, Geometry, Lanes};
 pub(super) struct Avx2(__m256);
 
 impl Lanes for Avx2 {
+    type Elem = f32;
     const N: usize = 8;
     const ROWS: usize = 6;
     const COLS: usize = 2;

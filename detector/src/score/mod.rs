@@ -80,6 +80,7 @@ use crate::cpu::CpuLevel;
 use crate::features::FeatureView;
 
 pub mod peak;
+pub mod quant;
 mod scalar;
 
 #[cfg(target_arch = "x86_64")]
@@ -702,6 +703,9 @@ mod tiled {
     /// `#[inline(always)]` and are only called from functions compiled with the ISA's target
     /// features (the [`Lanes::tile`] table), where they inline to single instructions.
     pub(crate) trait Lanes: Copy {
+        /// What one lane of the input holds: an `f32` for the float kernels, four packed bytes
+        /// (`u32`) for the quantised ones (see `super::quant`).
+        type Elem: Copy;
         /// Lanes per vector.
         const N: usize;
         /// Output rows of the tallest register tile (at most [`MAX_ROWS`]).
@@ -715,25 +719,28 @@ mod tiled {
         /// The CPU must support the back end's instruction set.
         unsafe fn splat(x: f32) -> Self;
 
-        /// Loads `N` floats from `p` (no alignment needed).
+        /// Loads `N` elements from `p` (no alignment needed).
         ///
         /// # Safety
-        /// The CPU must support the back end; `p..p + N` must be readable `f32`s.
-        unsafe fn load(p: *const f32) -> Self;
+        /// The CPU must support the back end; `p..p + N` must be readable.
+        unsafe fn load(p: *const Self::Elem) -> Self;
 
         /// All lanes `*p`.
         ///
         /// # Safety
-        /// The CPU must support the back end; `p` must be a readable `f32`.
-        unsafe fn broadcast(p: *const f32) -> Self;
+        /// The CPU must support the back end; `p` must be readable.
+        unsafe fn broadcast(p: *const Self::Elem) -> Self;
 
-        /// `self + a * b` lane-wise, fused (one rounding).
+        /// `self + a * b` lane-wise: fused (one rounding) for floats; for the quantised lanes
+        /// `a` is the broadcast weight word and `b` the feature words, multiplied byte by byte
+        /// and summed exactly.
         ///
         /// # Safety
         /// The CPU must support the back end.
         unsafe fn mul_add(self, a: Self, b: Self) -> Self;
 
-        /// Stores the `N` lanes to `p` (no alignment needed).
+        /// Stores the `N` lanes to `p` as `f32`s (no alignment needed; integer lanes are
+        /// converted, rounding to nearest).
         ///
         /// # Safety
         /// The CPU must support the back end; `p..p + N` must be writable `f32`s.
@@ -744,20 +751,20 @@ mod tiled {
         /// # Safety
         /// The CPU must support the back end, `1 <= rows <= ROWS`, `1 <= cols <= COLS`, and the
         /// arguments must satisfy [`tile`]'s contract.
-        unsafe fn tile(rows: usize, cols: usize, g: &Geometry, r0: usize, x0: usize);
+        unsafe fn tile(rows: usize, cols: usize, g: &Geometry<Self::Elem>, r0: usize, x0: usize);
     }
 
     /// A validated job as raw pointers and sizes (the kernels' only input).
-    pub(crate) struct Geometry {
+    pub(crate) struct Geometry<E = f32> {
         /// Feature element `(0, 0, 0)`.
-        f: *const f32,
+        f: *const E,
         stride: usize,
         plane: usize,
         channels: usize,
         cw: usize,
         ch: usize,
-        /// Canonical weights, `channels * ch * cw` of them.
-        w: *const f32,
+        /// Packed weights, `channels * ch * cw` of them.
+        w: *const E,
         bias: f32,
         /// Output element `(0, 0)`; row stride `out_w`.
         out: *mut f32,
@@ -765,24 +772,60 @@ mod tiled {
         out_h: usize,
     }
 
+    impl<E: Copy> Geometry<E> {
+        /// The pointers and sizes of a job that was validated elsewhere: `f` holds every
+        /// element `(c, y, x)` at `c * plane + y * stride + x` for `c < channels`,
+        /// `y < out_h + ch - 1`, `x < out_w + cw - 1`; `w` holds the `channels * ch * cw`
+        /// packed weights (`[dx][c * ch + dy]`); `out` holds `out_w * out_h` elements. Valid
+        /// for as long as the borrows are, and `out` must not be used otherwise meanwhile.
+        #[allow(clippy::too_many_arguments)]
+        pub(crate) fn from_parts(
+            f: &[E],
+            stride: usize,
+            plane: usize,
+            channels: usize,
+            (cw, ch): (usize, usize),
+            w: &[E],
+            bias: f32,
+            out: &mut [f32],
+            (out_w, out_h): (usize, usize),
+        ) -> Geometry<E> {
+            debug_assert!(channels >= 1 && cw >= 1 && ch >= 1 && out_w >= 1 && out_h >= 1);
+            debug_assert!(
+                f.len() > (channels - 1) * plane + (out_h + ch - 2) * stride + out_w + cw - 2
+            );
+            debug_assert!(w.len() >= channels * ch * cw && out.len() >= out_w * out_h);
+            Geometry {
+                f: f.as_ptr(),
+                stride,
+                plane,
+                channels,
+                cw,
+                ch,
+                w: w.as_ptr(),
+                bias,
+                out: out.as_mut_ptr(),
+                out_w,
+                out_h,
+            }
+        }
+    }
+
     impl Geometry {
         /// The pointers and sizes of `job` writing to `out`. The result is valid for as long as
         /// `job`'s borrows and `out` are, and `out` must not be used otherwise meanwhile.
         pub(crate) fn new(job: &Job<'_>, out: &mut [f32]) -> Geometry {
-            debug_assert!(out.len() >= job.out_w * job.out_h);
-            Geometry {
-                f: job.view.data.as_ptr(),
-                stride: job.view.stride,
-                plane: job.view.plane,
-                channels: job.view.channels,
-                cw: job.model.cells_w,
-                ch: job.model.cells_h,
-                w: job.model.as_slice().as_ptr(),
-                bias: job.model.bias,
-                out: out.as_mut_ptr(),
-                out_w: job.out_w,
-                out_h: job.out_h,
-            }
+            Geometry::from_parts(
+                job.view.data,
+                job.view.stride,
+                job.view.plane,
+                job.view.channels,
+                (job.model.cells_w, job.model.cells_h),
+                job.model.as_slice(),
+                job.model.bias,
+                out,
+                (job.out_w, job.out_h),
+            )
         }
     }
 
@@ -796,7 +839,7 @@ mod tiled {
     /// The CPU must support `V`'s instruction set; `g` must come from [`Geometry::new`] on a
     /// validated job whose borrows are still live; `g.out_w >= V::N`.
     #[inline(always)]
-    pub(crate) unsafe fn drive<V: Lanes>(g: &Geometry) {
+    pub(crate) unsafe fn drive<V: Lanes>(g: &Geometry<V::Elem>) {
         let l = V::N;
         debug_assert!(g.out_w >= l && V::ROWS <= MAX_ROWS);
         let max_rows = V::ROWS.min(g.ch);
@@ -861,7 +904,7 @@ mod tiled {
     /// `x0 + K * V::N <= out_w`.
     #[inline(always)]
     pub(crate) unsafe fn tile<V: Lanes, const R: usize, const K: usize>(
-        g: &Geometry,
+        g: &Geometry<V::Elem>,
         r0: usize,
         x0: usize,
     ) {
@@ -930,8 +973,8 @@ mod tiled {
     }
 
     /// The packed weights (`[dx][t]`, see [`super::PackedModel`]) as the steps see them.
-    struct Kernel {
-        w: *const f32,
+    struct Kernel<E> {
+        w: *const E,
         /// `channels * cells_h`: the packed stride between window columns.
         terms: usize,
         cw: usize,
@@ -950,9 +993,9 @@ mod tiled {
     #[allow(clippy::needless_range_loop)]
     unsafe fn step<V: Lanes, const R: usize, const K: usize, const A: usize, const B: usize>(
         acc: &mut [[V; K]; R],
-        fa: *const f32,
-        fb: *const f32,
-        k: &Kernel,
+        fa: *const V::Elem,
+        fb: *const V::Elem,
+        k: &Kernel<V::Elem>,
         t: usize,
     ) {
         for dx in 0..k.cw {
@@ -998,6 +1041,7 @@ mod tiled {
         pub(crate) struct Emu<const N: usize, const R: usize, const C: usize>([f32; N]);
 
         impl<const N: usize, const R: usize, const C: usize> Lanes for Emu<N, R, C> {
+            type Elem = f32;
             const N: usize = N;
             const ROWS: usize = R;
             const COLS: usize = C;
@@ -1193,7 +1237,7 @@ mod tests {
     }
 
     /// Runs the tiled driver with an emulated vector type (scalar if narrower than one vector).
-    fn emulated<V: Lanes>(view: &FeatureView<'_>, m: &PackedModel) -> Vec<f32> {
+    fn emulated<V: Lanes<Elem = f32>>(view: &FeatureView<'_>, m: &PackedModel) -> Vec<f32> {
         let (ow, oh) = output_size(view, m).unwrap();
         let mut out = vec![f32::NAN; ow * oh];
         let job = Job::new(view, m, out.len()).unwrap();

@@ -22,6 +22,7 @@ use super::tiled::{self, Geometry, Lanes};
 pub(super) struct Neon(float32x4_t);
 
 impl Lanes for Neon {
+    type Elem = f32;
     const N: usize = 4;
     const ROWS: usize = 4;
     const COLS: usize = 4;

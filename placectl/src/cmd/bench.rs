@@ -17,9 +17,13 @@ use placed_detector::image::RgbImage;
 use placed_detector::nms::{Detection, nms_maxg};
 use placed_detector::params::{ChnsParams, ModelGeometry};
 use placed_detector::pyramid::{Pyramid, PyramidTimes};
+use placed_detector::score::quant::{QuantKernel, QuantMap, QuantModel, score_map_quant};
 use placed_detector::score::{
     PackedModel, output_size, peak::measure_fma_peak, score_map, scorer_flops,
 };
+
+/// The screen's margin when `--quant-margin` is not given (score units).
+const DEFAULT_QUANT_MARGIN: f32 = 0.5;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -107,6 +111,10 @@ pub struct DetectBench {
     /// Use the model's early-rejection cascade for the whole-frame timing.
     #[arg(long)]
     cascade: bool,
+    /// Margin of the 8-bit screen (`detect --quant-margin`) timed and measured beside dense
+    /// scoring [default: 0.5].
+    #[arg(long, allow_hyphen_values = true)]
+    quant_margin: Option<f32>,
     /// Also write the results as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -197,6 +205,31 @@ struct FrameResult {
     kernel_gflops: f64,
     hog_ms: Option<f64>,
     hog_detections: Option<usize>,
+    screen: ScreenResult,
+}
+
+/// The 8-bit screen on one frame, against dense f32 scoring of the same pyramid.
+#[derive(Debug, serde::Serialize)]
+struct ScreenResult {
+    kernel: &'static str,
+    margin: f32,
+    /// Quantising every level's features.
+    quantise_ms: Stat,
+    /// Quantising plus screening every level.
+    screen_ms: Stat,
+    /// The whole frame with the screen (pyramid, screen, exact rescoring, NMS).
+    whole_ms: Stat,
+    /// Windows rescored exactly per frame.
+    rescored: usize,
+    /// Largest |screened - exact| over windows whose exact score is above threshold - 1.
+    max_error: f32,
+    /// Windows above the threshold (every stride position, before NMS and the cap) that the
+    /// screen ruled out: what the screen lost.
+    lost: usize,
+    /// Windows above the threshold, dense.
+    above: usize,
+    /// Boxes after NMS equal (same window, same score bits) with and without the screen.
+    same_boxes: bool,
 }
 
 fn bench_frame(
@@ -205,6 +238,7 @@ fn bench_frame(
     model: &Model,
     cfg: &DetectorConfig,
     iters: usize,
+    margin: f32,
 ) -> Result<FrameResult> {
     let view = img.view();
     let p = cfg.pyramid_for(model);
@@ -270,6 +304,7 @@ fn bench_frame(
         work.extend_from_slice(&cands);
         nms_maxg(&mut work, cfg.nms_overlap, &mut keep);
     });
+    let screen = bench_screen(&view, model, cfg, &pyr, iters, &out, margin)?;
     Ok(FrameResult {
         name: name.to_string(),
         width: img.width,
@@ -287,6 +322,101 @@ fn bench_frame(
         kernel_gflops: flops / (score_ms.median_ms * 1e-3) / 1e9,
         hog_ms: None,
         hog_detections: None,
+        screen,
+    })
+}
+
+/// Times the 8-bit screen on the pyramid `pyr` and measures what it costs against dense
+/// scoring: its error near the threshold, the windows above the threshold it rules out, and
+/// whether the boxes after NMS are the same as `dense_boxes`.
+fn bench_screen(
+    view: &placed_detector::image::RgbView,
+    model: &Model,
+    cfg: &DetectorConfig,
+    pyr: &Pyramid,
+    iters: usize,
+    dense_boxes: &[Detection],
+    margin: f32,
+) -> Result<ScreenResult> {
+    let kernel = QuantKernel::for_level(cfg.cpu);
+    let qmodel = QuantModel::from_packed(&model.packed);
+    let mut qmap = QuantMap::new();
+    let mut scores = Vec::new();
+    let quantise_ms = time(iters, || {
+        for lvl in pyr.levels() {
+            qmap.assign_bounded(&lvl.data.view(), Some(lvl.max))
+                .unwrap();
+        }
+    });
+    let screen_ms = time(iters, || {
+        for lvl in pyr.levels() {
+            let v = lvl.data.view();
+            if let Some((w, h)) = output_size(&v, &model.packed) {
+                if scores.len() < w * h {
+                    scores.resize(w * h, 0.0);
+                }
+                qmap.assign_bounded(&v, Some(lvl.max)).unwrap();
+                score_map_quant(kernel, &qmap, &qmodel, &mut scores[..w * h]).unwrap();
+            }
+        }
+    });
+    // Error and loss, level by level, against the dense map.
+    let step = model.geometry.stride / model.geometry.shrink;
+    let (mut max_error, mut lost, mut above) = (0.0f32, 0usize, 0usize);
+    let mut dense = Vec::new();
+    for lvl in pyr.levels() {
+        let v = lvl.data.view();
+        let Some((w, h)) = output_size(&v, &model.packed) else {
+            continue;
+        };
+        scores.resize(scores.len().max(w * h), 0.0);
+        dense.resize(dense.len().max(w * h), 0.0);
+        qmap.assign_bounded(&v, Some(lvl.max))?;
+        score_map_quant(kernel, &qmap, &qmodel, &mut scores[..w * h])?;
+        score_map(cfg.cpu, &v, &model.packed, &mut dense[..w * h])?;
+        for r in (0..h).step_by(step) {
+            for c in (0..w).step_by(step) {
+                let (q, d) = (scores[r * w + c], dense[r * w + c]);
+                if d > cfg.threshold - 1.0 {
+                    max_error = max_error.max((q - d).abs());
+                }
+                if d > cfg.threshold {
+                    above += 1;
+                    if q <= cfg.threshold - margin {
+                        lost += 1;
+                    }
+                }
+            }
+        }
+    }
+    let qcfg = DetectorConfig {
+        quant_margin: Some(margin),
+        ..cfg.clone()
+    };
+    let mut det = Detector::new();
+    let mut out: Vec<Detection> = Vec::new();
+    let mut rescored = 0;
+    let whole_ms = time(iters, || {
+        rescored = det.detect(view, model, &qcfg, &mut out).unwrap().rescored;
+    });
+    // The screen's boxes are exact scores (scalar order); dense ones are the SIMD kernel's:
+    // compare windows, and scores to rounding.
+    let same_boxes = out.len() == dense_boxes.len()
+        && out.iter().zip(dense_boxes).all(|(a, b)| {
+            (a.level, a.row, a.col) == (b.level, b.row, b.col)
+                && (a.score - b.score).abs() <= 1e-4 * (1.0 + b.score.abs())
+        });
+    Ok(ScreenResult {
+        kernel: kernel.name(),
+        margin,
+        quantise_ms,
+        screen_ms,
+        whole_ms,
+        rescored,
+        max_error,
+        lost,
+        above,
+        same_boxes,
     })
 }
 
@@ -426,7 +556,8 @@ fn bench_detect(a: &DetectBench) -> Result<()> {
     let hog = ensure_hog(&a.hog)?;
     let mut results = Vec::new();
     for (name, img, path) in &inputs {
-        let mut r = bench_frame(name, img, &model, &cfg, a.iters)?;
+        let margin = a.quant_margin.unwrap_or(DEFAULT_QUANT_MARGIN);
+        let mut r = bench_frame(name, img, &model, &cfg, a.iters, margin)?;
         if hog {
             let h = run_hog(
                 std::slice::from_ref(path),
@@ -519,6 +650,44 @@ fn print_report(
             r.whole_ms.median_ms,
             r.whole_ms.min_ms,
             hog,
+            ratio
+        );
+    }
+    println!();
+    println!(
+        "The 8-bit screen (`--quant-margin`, `detect --quant-margin`): every window scored with \
+         7-bit features x 8-bit weights, then exactly where the screen is above threshold - margin. \
+         Screen = quantising every level + the integer kernel, against dense f32 scoring of the same \
+         pyramid; lost = windows above the threshold (dense) that the screen ruled out; same boxes = \
+         the boxes after NMS are the dense ones (windows, and scores to rounding)."
+    );
+    println!();
+    println!(
+        "| frame | screen kernel | margin | quantise ms | screen ms | dense scoring / screen | max error near threshold | rescored | lost / above threshold | same boxes | whole frame, screen ms | whole dense / screen | OpenCV HOG / screen |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for r in rs {
+        let q = &r.screen;
+        let ratio = r.hog_ms.map_or("-".into(), |h| {
+            format!("{:.1}x", h / q.whole_ms.median_ms)
+        });
+        println!(
+            "| {} | {} | {} | {:.2} | {:.2} ({:.2}) | {:.2}x | {:.3} | {} | {} / {} | {} | {:.2} ({:.2}) | {:.2}x | {} |",
+            r.name,
+            q.kernel,
+            q.margin,
+            q.quantise_ms.median_ms,
+            q.screen_ms.median_ms,
+            q.screen_ms.min_ms,
+            r.score_ms.median_ms / q.screen_ms.median_ms,
+            q.max_error,
+            q.rescored,
+            q.lost,
+            q.above,
+            if q.same_boxes { "yes" } else { "no" },
+            q.whole_ms.median_ms,
+            q.whole_ms.min_ms,
+            r.whole_ms.median_ms / q.whole_ms.median_ms,
             ratio
         );
     }
