@@ -375,15 +375,7 @@ impl Detector {
                 }
             }
         } else {
-            dense_candidates(
-                levels,
-                &model.packed,
-                g,
-                p.pad,
-                cfg,
-                &mut self.scores,
-                out,
-            )?;
+            dense_candidates(levels, &model.packed, g, p.pad, cfg, &mut self.scores, out)?;
         }
         t.candidates = out.len();
         t.score = t1.elapsed();

@@ -51,6 +51,16 @@ fn frame(w: usize, h: usize, seed: u32) -> Vec<u8> {
 
 #[test]
 fn detect_allocates_nothing_after_warm_up() {
+    no_allocation_after_warm_up(None);
+}
+
+#[test]
+fn screened_detect_allocates_nothing_after_warm_up() {
+    no_allocation_after_warm_up(Some(0.5));
+}
+
+/// Dense scoring (`quant_margin = None`) or the 8-bit screen.
+fn no_allocation_after_warm_up(quant_margin: Option<f32>) {
     let g = ModelGeometry::inria();
     let n = g.cells_w() * g.cells_h() * 10;
     let w: Vec<f32> = (0..n)
@@ -67,6 +77,7 @@ fn detect_allocates_nothing_after_warm_up() {
     let cfg = DetectorConfig {
         threshold: -1.0,
         max_candidates: 3000,
+        quant_margin,
         ..DetectorConfig::default()
     };
     let (fw, fh) = (320, 240);

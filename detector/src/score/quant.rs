@@ -655,11 +655,7 @@ mod x86 {
     /// # Safety
     /// The CPU must support AVX2.
     #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn quantise_row_avx2(
-        out: &mut [u32],
-        rows: [Option<&[f32]>; 4],
-        scale: f32,
-    ) {
+    pub(super) unsafe fn quantise_row_avx2(out: &mut [u32], rows: [Option<&[f32]>; 4], scale: f32) {
         super::quantise_row(out, rows, scale)
     }
 
@@ -912,10 +908,7 @@ mod tests {
         ));
         let mut v = c.view();
         v.data = &v.data[..100];
-        assert!(matches!(
-            qm.assign(&v),
-            Err(ScoreError::InvalidView { .. })
-        ));
+        assert!(matches!(qm.assign(&v), Err(ScoreError::InvalidView { .. })));
         // An all-zero map and model quantise without dividing by zero.
         let zero = vec![0.0f32; 3 * 16 * 16];
         let zv = FeatureView {

@@ -668,9 +668,9 @@ fn print_report(
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in rs {
         let q = &r.screen;
-        let ratio = r.hog_ms.map_or("-".into(), |h| {
-            format!("{:.1}x", h / q.whole_ms.median_ms)
-        });
+        let ratio = r
+            .hog_ms
+            .map_or("-".into(), |h| format!("{:.1}x", h / q.whole_ms.median_ms));
         println!(
             "| {} | {} | {} | {:.2} | {:.2} ({:.2}) | {:.2}x | {:.3} | {} | {} / {} | {} | {:.2} ({:.2}) | {:.2}x | {} |",
             r.name,
