@@ -90,6 +90,9 @@ pub struct DetectorSection {
     pub max_candidates: usize,
     /// Scorer instruction set: `auto`, `scalar`, `avx2`, `neon`.
     pub cpu: String,
+    /// Screen windows with the 8-bit scorer and score exactly those within this margin of the
+    /// threshold (absent: score every window exactly). See the README's Speed section.
+    pub quant_margin: Option<f32>,
     /// Largest frame accepted (buffers are sized for it at start); larger frames are refused.
     pub max_width: u32,
     /// Largest frame height accepted.
@@ -104,6 +107,7 @@ impl Default for DetectorSection {
             min_height: 50.0,
             max_candidates: 20_000,
             cpu: "auto".into(),
+            quant_margin: None,
             max_width: 1280,
             max_height: 720,
         }
@@ -313,6 +317,14 @@ impl Config {
         if !(d.min_height.is_finite() && d.min_height >= 8.0) {
             return bad("detector.min_height", "must be at least 8 pixels".into());
         }
+        if let Some(m) = d.quant_margin
+            && !(m.is_finite() && (0.0..=10.0).contains(&m))
+        {
+            return bad(
+                "detector.quant_margin",
+                "must be in 0..=10 (score units; absent for exact scoring)".into(),
+            );
+        }
         if d.max_candidates < 2 || d.max_candidates > 10_000_000 {
             return bad("detector.max_candidates", "must be in 2..=10000000".into());
         }
@@ -416,6 +428,16 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("detector.cpu"), "{e}");
+        let e = Config::parse("[bank]\npath = \"a\"\n[detector]\nquant_margin = -1\n", "t")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("detector.quant_margin"), "{e}");
+        let c = Config::parse(
+            "[bank]\npath = \"a\"\n[detector]\nquant_margin = 1.0\n",
+            "t",
+        )
+        .unwrap();
+        assert_eq!(c.detector.quant_margin, Some(1.0));
         assert!(Config::parse("[service]\ncamera = \"a\"\n", "t").is_err()); // no [bank]
         let e = Config::parse("[bank]\npath = \"a\"\n[service]\ncamera = \"a b\"\n", "t")
             .unwrap_err()

@@ -245,7 +245,7 @@ impl Engine {
             max_candidates: cfg.detector.max_candidates,
             cpu,
             cascade: false,
-            quant_margin: None,
+            quant_margin: cfg.detector.quant_margin,
         };
         let (mw, mh) = (cfg.detector.max_width, cfg.detector.max_height);
         Ok(Engine {

@@ -197,14 +197,15 @@ impl QuantModel {
 
     /// The `f32` score of the window whose top-left cell is `(row, col)`, from the unquantised
     /// weights and features: the linear model's score up to rounding (the terms are summed in
-    /// 16 interleaved partial sums, not in the dense kernels' order; see the tests for the
-    /// bound). The window must lie inside `view`, whose channels must be the model's.
+    /// interleaved partial sums, not in the dense kernels' order; see the tests for the
+    /// bound). AVX2 + FMA when the CPU has them, else portable. The window must lie inside `view`, whose channels must be the model's.
     pub fn exact_score(&self, view: &FeatureView<'_>, col: usize, row: usize) -> f32 {
         debug_assert!(view.channels == self.channels && col + self.cells_w <= view.width);
         debug_assert!(row + self.cells_h <= view.height);
         #[cfg(target_arch = "x86_64")]
-        if QuantKernel::Avx2.is_supported() {
-            // SAFETY: AVX2 was detected at run time.
+        if CpuLevel::Avx2Fma.is_supported() {
+            // SAFETY: AVX2 and FMA were detected at run time; the caller keeps the window
+            // inside the view (the slices below are bounds-checked all the same).
             return unsafe { x86::exact_score_avx2(self, view, col, row) };
         }
         exact_score_body(self, view, col, row)
@@ -214,9 +215,9 @@ impl QuantModel {
 /// Partial sums of [`QuantModel::exact_score`].
 const EXACT_LANES: usize = 16;
 
-/// [`QuantModel::exact_score`]'s arithmetic: term `i` of each window row goes to partial sum
-/// `i % 16` (unfused multiply and add), the partial sums are added pairwise, then the bias.
-/// Compiled twice (portable and with AVX2), with the same operations in the same order.
+/// [`QuantModel::exact_score`]'s portable arithmetic: term `i` of each window row goes to
+/// partial sum `i % 16` (unfused multiply and add), the partial sums are added pairwise, then
+/// the bias.
 #[inline(always)]
 fn exact_score_body(m: &QuantModel, view: &FeatureView<'_>, col: usize, row: usize) -> f32 {
     let (cw, ch) = (m.cells_w, m.cells_h);
@@ -504,9 +505,9 @@ mod x86 {
     //! The two x86-64 screens: the tiled kernel of [`super::tiled`] over `i32` lanes of packed
     //! byte words.
     use std::arch::x86_64::{
-        __m256i, _mm256_add_epi32, _mm256_cvtepi32_ps, _mm256_dpbusd_epi32, _mm256_loadu_si256,
-        _mm256_madd_epi16, _mm256_maddubs_epi16, _mm256_set1_epi16, _mm256_set1_epi32,
-        _mm256_storeu_ps,
+        __m256i, _mm256_add_epi32, _mm256_cvtepi32_ps, _mm256_dpbusd_epi32, _mm256_loadu_ps,
+        _mm256_loadu_si256, _mm256_madd_epi16, _mm256_maddubs_epi16, _mm256_set1_epi16,
+        _mm256_set1_epi32, _mm256_storeu_ps,
     };
 
     use super::tiled::{self, Geometry, Lanes};
@@ -636,18 +637,57 @@ mod x86 {
         unsafe { tiled::tile::<VnniQ, R, K>(g, r0, x0) }
     }
 
-    /// [`super::exact_score_body`] compiled with AVX2 (the same arithmetic, so the same bits).
+    /// [`super::QuantModel::exact_score`] with AVX2 + FMA: each window row's terms in chunks of
+    /// 8 fused multiply-adds into four rotating accumulators (independent chains), the last
+    /// `cells_w % 8` terms unfused into a scalar sum; the accumulators added pairwise, then the
+    /// bias. Agrees with [`super::exact_score_body`] to rounding (tested).
     ///
     /// # Safety
-    /// The CPU must support AVX2.
-    #[target_feature(enable = "avx2")]
+    /// The CPU must support AVX2 and FMA; the window must lie inside `view` (which must be
+    /// valid) and its channels must be the model's.
+    #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn exact_score_avx2(
         m: &super::QuantModel,
         view: &crate::features::FeatureView<'_>,
         col: usize,
         row: usize,
     ) -> f32 {
-        super::exact_score_body(m, view, col, row)
+        use std::arch::x86_64::{
+            _mm_add_ps, _mm_cvtss_f32, _mm_hadd_ps, _mm256_add_ps, _mm256_castps256_ps128,
+            _mm256_extractf128_ps, _mm256_fmadd_ps, _mm256_setzero_ps,
+        };
+        let (cw, ch) = (m.cells_w, m.cells_h);
+        let n8 = cw / 8 * 8;
+        let mut acc = [_mm256_setzero_ps(); 4];
+        let mut k = 0;
+        let mut tail = 0.0f32;
+        for c in 0..m.channels {
+            for dy in 0..ch {
+                let f = &view.data[c * view.plane + (row + dy) * view.stride + col..][..cw];
+                let w = &m.canon[(c * ch + dy) * cw..][..cw];
+                let mut x = 0;
+                while x < n8 {
+                    // SAFETY: x + 8 <= cw, and both slices are cw long.
+                    unsafe {
+                        let (fv, wv) = (
+                            _mm256_loadu_ps(f.as_ptr().add(x)),
+                            _mm256_loadu_ps(w.as_ptr().add(x)),
+                        );
+                        acc[k] = _mm256_fmadd_ps(wv, fv, acc[k]);
+                    }
+                    k = (k + 1) & 3;
+                    x += 8;
+                }
+                for x in n8..cw {
+                    tail += w[x] * f[x];
+                }
+            }
+        }
+        let s = _mm256_add_ps(_mm256_add_ps(acc[0], acc[1]), _mm256_add_ps(acc[2], acc[3]));
+        let q = _mm_add_ps(_mm256_castps256_ps128(s), _mm256_extractf128_ps::<1>(s));
+        let q = _mm_hadd_ps(q, q);
+        let q = _mm_hadd_ps(q, q);
+        m.bias + (_mm_cvtss_f32(q) + tail)
     }
 
     /// [`super::quantise_row`] compiled with AVX2 (the same arithmetic, so the same words).
@@ -792,9 +832,9 @@ mod tests {
             for r in 0..oh {
                 for x in 0..ow {
                     let exact = q.exact_score(&view, x, r);
-                    // The portable build gives the same bits; the dense reference agrees to
-                    // rounding in a sum of magnitude sum |w * F|.
-                    prop_assert_eq!(exact.to_bits(), exact_score_body(&q, &view, x, r).to_bits());
+                    // The portable twin and the dense reference agree to rounding in a sum
+                    // of magnitude sum |w * F|.
+                    let portable = exact_score_body(&q, &view, x, r);
                     let mut magnitude = q.bias.abs() as f64;
                     for ci in 0..nc {
                         for dy in 0..ch {
@@ -804,10 +844,12 @@ mod tests {
                             }
                         }
                     }
-                    prop_assert!(
-                        ((exact - dense[r * ow + x]) as f64).abs() <= 1e-5 * magnitude + 1e-6,
-                        "exact {} dense {}", exact, dense[r * ow + x]
-                    );
+                    for other in [dense[r * ow + x], portable] {
+                        prop_assert!(
+                            ((exact - other) as f64).abs() <= 1e-5 * magnitude + 1e-6,
+                            "exact {} against {}", exact, other
+                        );
+                    }
                     let mut bound = 0.0f64;
                     for g in 0..q.groups {
                         for dy in 0..ch {

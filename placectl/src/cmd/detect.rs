@@ -48,6 +48,10 @@ pub struct DetectArgs {
     /// Use the model's early-rejection cascade (faster; see `train cascade`).
     #[arg(long)]
     pub cascade: bool,
+    /// Screen every window with the 8-bit scorer and score exactly only those within this
+    /// margin of the threshold (faster; see the README's Speed section for what it costs).
+    #[arg(long, conflicts_with = "cascade")]
+    pub quant_margin: Option<f32>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -127,8 +131,13 @@ pub fn run(a: &DetectArgs) -> Result<()> {
         min_height: a.min_height,
         cpu: cpu_level(a.cpu.as_deref())?,
         cascade: a.cascade,
+        quant_margin: a.quant_margin,
         ..DetectorConfig::default()
     };
+    anyhow::ensure!(
+        a.quant_margin.is_none_or(|m| m.is_finite()),
+        "--quant-margin must be finite"
+    );
     anyhow::ensure!(
         !a.cascade || model.cascade.is_some(),
         "--cascade: the model has no cascade (calibrate one with `placectl train cascade`)"
