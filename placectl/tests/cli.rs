@@ -98,6 +98,34 @@ fn detect_writes_numbered_frames_and_respects_ranges() {
             "frame {frame}: best box centre {cx}, bar at {bar}"
         );
     }
+    // The 8-bit screen with a wide margin finds the same boxes, with the same scores to
+    // rounding.
+    let screened = d.join("screened.csv");
+    let o = placectl(&[
+        "detect",
+        "--model",
+        model.to_str().unwrap(),
+        "--images",
+        imgs.to_str().unwrap(),
+        "--out",
+        screened.to_str().unwrap(),
+        "--min-height",
+        "100",
+        "--quant-margin",
+        "2",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let srows: Vec<Vec<f64>> = std::fs::read_to_string(&screened)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(srows.len(), rows.len());
+    for (a, b) in rows.iter().zip(&srows) {
+        assert_eq!(a[..5], b[..5], "{a:?} {b:?}");
+        assert!((a[5] - b[5]).abs() <= 1e-3 * (1.0 + a[5].abs()), "{a:?} {b:?}");
+    }
     // --frames keeps only the range.
     let o = placectl(&[
         "detect",
