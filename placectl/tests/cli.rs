@@ -124,7 +124,10 @@ fn detect_writes_numbered_frames_and_respects_ranges() {
     assert_eq!(srows.len(), rows.len());
     for (a, b) in rows.iter().zip(&srows) {
         assert_eq!(a[..5], b[..5], "{a:?} {b:?}");
-        assert!((a[5] - b[5]).abs() <= 1e-3 * (1.0 + a[5].abs()), "{a:?} {b:?}");
+        assert!(
+            (a[5] - b[5]).abs() <= 1e-3 * (1.0 + a[5].abs()),
+            "{a:?} {b:?}"
+        );
     }
     // --frames keeps only the range.
     let o = placectl(&[
