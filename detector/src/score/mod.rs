@@ -185,6 +185,23 @@ pub enum ScoreError {
     },
 }
 
+impl FeatureView<'_> {
+    /// `Ok` if [`FeatureView::is_valid`], else [`ScoreError::InvalidView`] naming its fields.
+    pub fn check(&self) -> Result<(), ScoreError> {
+        if self.is_valid() {
+            return Ok(());
+        }
+        Err(ScoreError::InvalidView {
+            width: self.width,
+            height: self.height,
+            channels: self.channels,
+            stride: self.stride,
+            plane: self.plane,
+            len: self.data.len(),
+        })
+    }
+}
+
 /// Floats per 64-byte block of packed storage.
 const BLOCK: usize = 16;
 
@@ -625,16 +642,7 @@ impl<'a> Job<'a> {
         model: &'a PackedModel,
         out_len: usize,
     ) -> Result<Job<'a>, ScoreError> {
-        if !view.is_valid() {
-            return Err(ScoreError::InvalidView {
-                width: view.width,
-                height: view.height,
-                channels: view.channels,
-                stride: view.stride,
-                plane: view.plane,
-                len: view.data.len(),
-            });
-        }
+        view.check()?;
         if view.channels != model.channels {
             return Err(ScoreError::ChannelMismatch {
                 map: view.channels,

@@ -290,16 +290,7 @@ impl QuantMap {
         view: &FeatureView<'_>,
         max: Option<f32>,
     ) -> Result<(), ScoreError> {
-        if !view.is_valid() {
-            return Err(ScoreError::InvalidView {
-                width: view.width,
-                height: view.height,
-                channels: view.channels,
-                stride: view.stride,
-                plane: view.plane,
-                len: view.data.len(),
-            });
-        }
+        view.check()?;
         let (w, h, nc) = (view.width, view.height, view.channels);
         let groups = nc.div_ceil(4);
         self.width = w;
