@@ -122,6 +122,12 @@ pub struct PlaceTraining {
     /// or static camera are near-duplicates): K times less mining work for large places.
     #[arg(long, default_value_t = 1)]
     pub frame_step: usize,
+    /// Most negatives a place model's mining pool holds; past it, the negatives the current
+    /// model scores lowest are dropped. A round that mines this many or more (frames x
+    /// `--per-image`) replaces the whole pool, so HNM can no longer converge: size it to the
+    /// largest place (see the README's long-lap experiment).
+    #[arg(long, default_value_t = 30_000)]
+    pub max_negatives: usize,
 }
 
 impl Default for PlaceTraining {
@@ -136,6 +142,7 @@ impl Default for PlaceTraining {
             per_image: 25,
             mine_min_height: None,
             frame_step: 1,
+            max_negatives: 30_000,
         }
     }
 }
@@ -304,8 +311,10 @@ pub fn build_with(a: &BuildArgs, t: &PlaceTraining) -> Result<()> {
         c: t.c,
         per_image: t.per_image,
         seed_windows: t.seed_windows,
+        max_negatives: t.max_negatives,
         ..HnmParams::default()
     };
+    anyhow::ensure!(t.max_negatives >= 1, "--max-negatives must be at least 1");
     // The paper's seed negatives: random windows of people-free images, shared by every model.
     let seed_imgs: Vec<NegImage> = match &t.seed_negatives {
         Some(dir) => crate::cmd::train::images_in(dir)?

@@ -401,6 +401,9 @@ fn training_args(t: &PlaceTraining) -> Vec<String> {
     if t.frame_step != d.frame_step {
         v.extend(["--frame-step".into(), t.frame_step.to_string()]);
     }
+    if t.max_negatives != d.max_negatives {
+        v.extend(["--max-negatives".into(), t.max_negatives.to_string()]);
+    }
     if let Some(h) = t.mine_min_height {
         v.extend(["--mine-min-height".into(), h.to_string()]);
     }
@@ -442,6 +445,9 @@ fn training_key(t: &PlaceTraining) -> Result<String> {
     }
     if t.frame_step != d.frame_step {
         k.push_str(&format!("-f{}", t.frame_step));
+    }
+    if t.max_negatives != d.max_negatives {
+        k.push_str(&format!("-n{}", t.max_negatives));
     }
     if let Some(h) = t.mine_min_height {
         k.push_str(&format!("-h{h}"));
@@ -1817,6 +1823,56 @@ mod tests {
     use super::*;
     use placed_detector::detect::Detector;
     use placed_detector::params::ModelGeometry;
+
+    /// Every non-default training option reaches `bank build` and the bank cache key, and
+    /// different options give different keys (so a cached bank is never reused wrongly).
+    #[test]
+    fn training_options_reach_the_builder_and_the_cache_key() {
+        let d = PlaceTraining::default();
+        assert_eq!(training_key(&d).unwrap(), "");
+        assert!(training_args(&d).is_empty());
+        let variants = [
+            PlaceTraining {
+                max_negatives: 100_000,
+                ..PlaceTraining::default()
+            },
+            PlaceTraining {
+                per_image: 10,
+                ..PlaceTraining::default()
+            },
+            PlaceTraining {
+                frame_step: 4,
+                ..PlaceTraining::default()
+            },
+            PlaceTraining {
+                c: 0.01,
+                ..PlaceTraining::default()
+            },
+        ];
+        let keys: Vec<String> = variants.iter().map(|t| training_key(t).unwrap()).collect();
+        for (i, k) in keys.iter().enumerate() {
+            assert!(!k.is_empty());
+            assert!(keys[..i].iter().all(|o| o != k), "{keys:?}");
+        }
+        let args = training_args(&variants[0]);
+        assert_eq!(args, ["--max-negatives", "100000"]);
+        #[derive(Parser)]
+        struct W {
+            #[command(flatten)]
+            b: BuildCli,
+        }
+        let base = [
+            "build", "--data", "d", "--lap", "1", "--n", "10", "--place", "time",
+        ];
+        let w = W::try_parse_from(
+            base.into_iter()
+                .map(String::from)
+                .chain(["--generic", "g", "--out", "o"].map(String::from))
+                .chain(args),
+        )
+        .unwrap();
+        assert_eq!(w.b.training.max_negatives, 100_000);
+    }
 
     /// Scoring a shared pyramid gives exactly the engine's boxes.
     #[test]
