@@ -594,5 +594,31 @@ fn bank_build_resumes_after_a_kill_and_shards_merge_to_the_same_bank() {
         reference,
         "merged shards differ from a single build"
     );
+    // A pool smaller than one round's mining (3 frames x 25 per frame) is warned about.
+    let small = d.join("small.bank");
+    let o = placectl(&[
+        "bank",
+        "build",
+        "--data",
+        route.to_str().unwrap(),
+        "--n",
+        "3",
+        "--rounds",
+        "1",
+        "--limit",
+        "1",
+        "--max-negatives",
+        "50",
+        "--generic",
+        generic.to_str().unwrap(),
+        "--out",
+        small.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains("warning: a mining round can add 75 negatives"),
+        "{e}"
+    );
     std::fs::remove_dir_all(&d).unwrap();
 }

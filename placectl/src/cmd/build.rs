@@ -372,6 +372,20 @@ pub fn build_with(a: &BuildArgs, t: &PlaceTraining) -> Result<()> {
             })
             .collect()
     };
+    // A round can mine up to `per_image` negatives per mined image; if that reaches the
+    // pool's size, a round replaces the pool and HNM may never converge (README: the long
+    // synthetic lap). Say so before hours of training.
+    let largest = places.iter().map(Vec::len).max().unwrap_or(0) + extra_imgs.len();
+    if largest * t.per_image >= t.max_negatives {
+        eprintln!(
+            "bank: warning: a mining round can add {} negatives ({largest} images x --per-image {}), \
+             at least the pool's {} (--max-negatives): the pool would be replaced and HNM may not \
+             converge; raise --max-negatives or lower --per-image",
+            largest * t.per_image,
+            t.per_image,
+            t.max_negatives
+        );
+    }
     let write_model = |i: usize, res: HnmResult| -> Result<()> {
         let meta = [
             ("frame".to_string(), lap[i].frame.to_string()),
