@@ -12,6 +12,21 @@ fn placectl(args: &[&str]) -> Output {
         .expect("run placectl")
 }
 
+/// `placectl detect --model MODEL --images IMAGES --out OUT EXTRA...`.
+fn detect(model: &Path, images: &Path, out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "detect",
+        "--model",
+        model.to_str().unwrap(),
+        "--images",
+        images.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    placectl(&args)
+}
+
 fn tmpdir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("placectl-cli-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -66,17 +81,7 @@ fn detect_writes_numbered_frames_and_respects_ranges() {
     bar_image(&imgs.join("000010.png"), 100);
     bar_image(&imgs.join("000011.png"), 200);
     let out = d.join("dets.csv");
-    let o = placectl(&[
-        "detect",
-        "--model",
-        model.to_str().unwrap(),
-        "--images",
-        imgs.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--min-height",
-        "100",
-    ]);
+    let o = detect(&model, &imgs, &out, &["--min-height", "100"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let csv = std::fs::read_to_string(&out).unwrap();
     let mut lines = csv.lines();
@@ -101,19 +106,12 @@ fn detect_writes_numbered_frames_and_respects_ranges() {
     // The 8-bit screen with a wide margin finds the same boxes, with the same scores to
     // rounding.
     let screened = d.join("screened.csv");
-    let o = placectl(&[
-        "detect",
-        "--model",
-        model.to_str().unwrap(),
-        "--images",
-        imgs.to_str().unwrap(),
-        "--out",
-        screened.to_str().unwrap(),
-        "--min-height",
-        "100",
-        "--quant-margin",
-        "2",
-    ]);
+    let o = detect(
+        &model,
+        &imgs,
+        &screened,
+        &["--min-height", "100", "--quant-margin", "2"],
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let srows: Vec<Vec<f64>> = std::fs::read_to_string(&screened)
         .unwrap()
@@ -130,17 +128,7 @@ fn detect_writes_numbered_frames_and_respects_ranges() {
         );
     }
     // --frames keeps only the range.
-    let o = placectl(&[
-        "detect",
-        "--model",
-        model.to_str().unwrap(),
-        "--images",
-        imgs.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--frames",
-        "11-11",
-    ]);
+    let o = detect(&model, &imgs, &out, &["--frames", "11-11"]);
     assert!(o.status.success());
     let csv = std::fs::read_to_string(&out).unwrap();
     assert!(csv.lines().skip(1).all(|l| l.starts_with("11,")), "{csv}");
@@ -242,17 +230,7 @@ fn bad_inputs_are_clear_errors_with_exit_2() {
     std::fs::write(&bad, b"\x89PNG\r\n\x1a\n garbage").unwrap();
     check(run(&model, &bad), "bad.png");
     check(run(&model, &d.join("nowhere")), "no such file");
-    let o = placectl(&[
-        "detect",
-        "--model",
-        model.to_str().unwrap(),
-        "--images",
-        img.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--frames",
-        "9-3",
-    ]);
+    let o = detect(&model, &img, &out, &["--frames", "9-3"]);
     assert_eq!(o.status.code(), Some(2));
     std::fs::remove_dir_all(&d).unwrap();
 }

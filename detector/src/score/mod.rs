@@ -1114,7 +1114,7 @@ mod tests {
     const ABS_TOL: f64 = 1e-6;
 
     /// splitmix64, for reproducible data from a proptest-chosen seed.
-    struct Rng(u64);
+    pub(super) struct Rng(pub(super) u64);
 
     impl Rng {
         fn next(&mut self) -> u64 {
@@ -1125,7 +1125,7 @@ mod tests {
             z ^ (z >> 31)
         }
         /// Uniform in `[lo, hi)`.
-        fn uniform(&mut self, lo: f32, hi: f32) -> f32 {
+        pub(super) fn uniform(&mut self, lo: f32, hi: f32) -> f32 {
             lo + (hi - lo) * ((self.next() >> 40) as f32 / (1u64 << 24) as f32)
         }
     }

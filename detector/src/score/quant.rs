@@ -713,18 +713,9 @@ mod x86 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::score::tests::Rng;
     use crate::score::{pack, score_map};
     use proptest::prelude::*;
-
-    /// splitmix64 uniform floats in `[lo, hi)`.
-    fn uniform(state: &mut u64, lo: f32, hi: f32) -> f32 {
-        *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = *state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        lo + (hi - lo) * ((z >> 40) as f32 / (1u64 << 24) as f32)
-    }
 
     /// A planar map with padded rows and planes (features in `[0, 2)`, padding NaN) and a
     /// random model.
@@ -740,20 +731,18 @@ mod tests {
 
     impl Case {
         fn new(w: usize, h: usize, nc: usize, cw: usize, ch: usize, seed: u64) -> Case {
-            let mut st = seed;
+            let mut st = Rng(seed);
             let (stride, plane) = (w + 3, (w + 3) * h + 5);
             let mut data = vec![f32::NAN; nc * plane];
             for c in 0..nc {
                 for y in 0..h {
                     for x in 0..w {
-                        data[c * plane + y * stride + x] = uniform(&mut st, 0.0, 2.0);
+                        data[c * plane + y * stride + x] = st.uniform(0.0, 2.0);
                     }
                 }
             }
-            let weights: Vec<f32> = (0..nc * cw * ch)
-                .map(|_| uniform(&mut st, -0.1, 0.1))
-                .collect();
-            let model = pack(cw, ch, nc, &weights, uniform(&mut st, -1.0, 1.0)).unwrap();
+            let weights: Vec<f32> = (0..nc * cw * ch).map(|_| st.uniform(-0.1, 0.1)).collect();
+            let model = pack(cw, ch, nc, &weights, st.uniform(-1.0, 1.0)).unwrap();
             Case {
                 data,
                 width: w,
@@ -870,8 +859,8 @@ mod tests {
     fn quantising_rounds_clamps_and_has_a_simd_twin() {
         // 5 channels: one full group and one with a single channel.
         let w = 37;
-        let mut st = 3u64;
-        let mut data: Vec<f32> = (0..5 * w).map(|_| uniform(&mut st, -0.5, 3.0)).collect();
+        let mut st = Rng(3);
+        let mut data: Vec<f32> = (0..5 * w).map(|_| st.uniform(-0.5, 3.0)).collect();
         data[3] = f32::NAN;
         data[w + 4] = 10.0; // the level's maximum: quantises to exactly 127
         let view = FeatureView {
