@@ -200,17 +200,7 @@ fn bad_inputs_are_clear_errors_with_exit_2() {
     let img = d.join("a.png");
     bar_image(&img, 50);
     let out = d.join("o.csv");
-    let run = |m: &Path, i: &Path| {
-        placectl(&[
-            "detect",
-            "--model",
-            m.to_str().unwrap(),
-            "--images",
-            i.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-    };
+    let run = |m: &Path, i: &Path| detect(m, i, &out, &[]);
     let check = |o: Output, needle: &str| {
         assert_eq!(o.status.code(), Some(2));
         let e = String::from_utf8_lossy(&o.stderr);

@@ -1131,10 +1131,10 @@ mod tests {
     }
 
     /// A feature map with padded rows and planes, the padding NaN.
-    struct Map {
+    pub(super) struct Map {
         data: Vec<f32>,
-        width: usize,
-        height: usize,
+        pub(super) width: usize,
+        pub(super) height: usize,
         channels: usize,
         stride: usize,
         plane: usize,
@@ -1143,7 +1143,7 @@ mod tests {
     impl Map {
         /// `nonneg` draws features in `[0, 2)` (like real ACF channels), otherwise `[-2, 2)`.
         #[allow(clippy::too_many_arguments)]
-        fn random(
+        pub(super) fn random(
             width: usize,
             height: usize,
             channels: usize,
@@ -1176,7 +1176,7 @@ mod tests {
             }
         }
 
-        fn view(&self) -> FeatureView<'_> {
+        pub(super) fn view(&self) -> FeatureView<'_> {
             FeatureView {
                 data: &self.data,
                 width: self.width,

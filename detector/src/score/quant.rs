@@ -713,56 +713,28 @@ mod x86 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::score::tests::Rng;
+    use crate::score::tests::{Map, Rng};
     use crate::score::{pack, score_map};
     use proptest::prelude::*;
 
-    /// A planar map with padded rows and planes (features in `[0, 2)`, padding NaN) and a
-    /// random model.
+    /// A random map (features in `[0, 2)`, padded rows and planes, padding NaN) and a random
+    /// model.
     struct Case {
-        data: Vec<f32>,
-        width: usize,
-        height: usize,
-        channels: usize,
-        stride: usize,
-        plane: usize,
+        map: Map,
         model: PackedModel,
     }
 
     impl Case {
         fn new(w: usize, h: usize, nc: usize, cw: usize, ch: usize, seed: u64) -> Case {
-            let mut st = Rng(seed);
-            let (stride, plane) = (w + 3, (w + 3) * h + 5);
-            let mut data = vec![f32::NAN; nc * plane];
-            for c in 0..nc {
-                for y in 0..h {
-                    for x in 0..w {
-                        data[c * plane + y * stride + x] = st.uniform(0.0, 2.0);
-                    }
-                }
-            }
+            let map = Map::random(w, h, nc, 3, 5, 0, true, seed);
+            let mut st = Rng(seed ^ 0x5eed);
             let weights: Vec<f32> = (0..nc * cw * ch).map(|_| st.uniform(-0.1, 0.1)).collect();
             let model = pack(cw, ch, nc, &weights, st.uniform(-1.0, 1.0)).unwrap();
-            Case {
-                data,
-                width: w,
-                height: h,
-                channels: nc,
-                stride,
-                plane,
-                model,
-            }
+            Case { map, model }
         }
 
         fn view(&self) -> FeatureView<'_> {
-            FeatureView {
-                data: &self.data,
-                width: self.width,
-                height: self.height,
-                channels: self.channels,
-                stride: self.stride,
-                plane: self.plane,
-            }
+            self.map.view()
         }
     }
 
@@ -793,7 +765,7 @@ mod tests {
             let mut qm = QuantMap::new();
             qm.assign(&view).unwrap();
             let q = QuantModel::from_packed(&c.model);
-            let (ow, oh) = (c.width - cw + 1, c.height - ch + 1);
+            let (ow, oh) = (c.map.width - cw + 1, c.map.height - ch + 1);
             let mut reference = vec![0.0f32; ow * oh];
             score_map_quant(QuantKernel::Scalar, &qm, &q, &mut reference).unwrap();
             for k in kernels() {
@@ -834,7 +806,7 @@ mod tests {
                     for g in 0..q.groups {
                         for dy in 0..ch {
                             for dx in 0..cw {
-                                let f = qm.data[(g * c.height + r + dy) * c.width + x + dx];
+                                let f = qm.data[(g * c.map.height + r + dy) * c.map.width + x + dx];
                                 let w = q.words[dx * q.groups * ch + g * ch + dy];
                                 for j in 0..4 {
                                     bound += 0.5 * byte_s(w, j).abs() as f64
