@@ -30,7 +30,10 @@
 //!   (clothed, plaster skin, no hair), still, in groups of 1-4 at fixed places 2.2-3.2 m from
 //!   the centre line, the same in both laps (`decoys_per_100m`). They are drawn like people but
 //!   are not people, so they get no box: the place-specific, person-like clutter that fools a
-//!   generic detector and that a model fitted to the place learns as background.
+//!   generic detector and that a model fitted to the place learns as background. With
+//!   `decoy_cutouts`, that fraction of the groups are life-size cut-outs of people, coloured
+//!   from the people's palettes and posed as standing people: nothing in one image tells them
+//!   from a person, only the place they stand at.
 //! * **Lighting**: lap 2 gets a global gain, offset and colour tint.
 //!
 //! Frames are rendered in parallel (rayon, one task per frame) and written as PNG.
@@ -78,6 +81,12 @@ pub struct SynthConfig {
     /// that a place model can learn as background. 0 draws none (and leaves every other pixel
     /// as without them).
     pub decoys_per_100m: f64,
+    /// Fraction of decoy groups that are life-size *cut-outs* of people (printed cardboard
+    /// figures, posters on stands): shirt, trousers, skin and hair from the people's own
+    /// palettes, in a standing person's pose, so that no single image tells one from a
+    /// standing person; only where it stands (the same place in both laps) does. 0 (the
+    /// default) draws only statues and mannequins, with the random stream of earlier versions.
+    pub decoy_cutouts: f64,
 }
 
 impl Default for SynthConfig {
@@ -97,6 +106,7 @@ impl Default for SynthConfig {
             lap2_longitudinal_m: 0.2,
             textures: None,
             decoys_per_100m: 60.0,
+            decoy_cutouts: 0.0,
         }
     }
 }
@@ -423,6 +433,9 @@ impl Synth {
         }
         if !(cfg.decoys_per_100m >= 0.0 && cfg.decoys_per_100m.is_finite()) {
             return bad("decoys_per_100m must be >= 0");
+        }
+        if !(0.0..=1.0).contains(&cfg.decoy_cutouts) {
+            return bad("decoy_cutouts must be in [0, 1]");
         }
         if !(cfg.people_per_100m >= 0.0
             && cfg.lap2_lateral_m.is_finite()
@@ -834,11 +847,20 @@ impl Synth {
             let s0 = rng.range(0.0, self.lp.len);
             let side = if rng.f() < 0.5 { 1.0 } else { -1.0 };
             let lateral = side * rng.range(2.2, 3.2f64.min(ml - 1.5).max(2.3));
-            let statue = rng.f() < 0.5;
+            // No extra draw without cut-outs: the default keeps the older stream.
+            let cutout = self.cfg.decoy_cutouts > 0.0 && rng.f() < self.cfg.decoy_cutouts;
+            let statue = !cutout && rng.f() < 0.5;
             let group = 1 + rng.below(4);
             let gap = rng.range(0.6, 1.2);
             for k in 0..group.min(n - v.len()) {
-                let (shirt, trousers, skin, hair) = if statue {
+                let (shirt, trousers, skin, hair) = if cutout {
+                    (
+                        pick(&mut rng, &SHIRTS, 25.0),
+                        pick(&mut rng, &TROUSERS, 15.0),
+                        pick(&mut rng, &SKIN, 10.0),
+                        pick(&mut rng, &HAIR, 10.0),
+                    )
+                } else if statue {
                     let c = pick(&mut rng, &STONE, 12.0);
                     (c, c, c, c)
                 } else {

@@ -386,3 +386,46 @@ fn decoys_are_drawn_in_both_laps_and_never_labelled() {
         .is_err()
     );
 }
+
+#[test]
+fn cutouts_change_only_the_decoys_and_are_checked() {
+    let d = TempDir::new().unwrap();
+    let plain = SynthConfig {
+        decoys_per_100m: 80.0,
+        ..small(12)
+    };
+    let cut = SynthConfig {
+        decoy_cutouts: 1.0,
+        ..plain.clone()
+    };
+    let (a, b, c) = (d.path().join("a"), d.path().join("b"), d.path().join("c"));
+    generate(&plain, &a).unwrap();
+    generate(&cut, &b).unwrap();
+    generate(&cut, &c).unwrap();
+    assert_eq!(files(&b), files(&c), "deterministic");
+    // People, boxes and poses are the same; some frames show other decoys.
+    for f in ["route.csv", "gt.csv"] {
+        assert_eq!(
+            fs::read(a.join(f)).unwrap(),
+            fs::read(b.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    let differ = (1..=80)
+        .filter(|n| {
+            let p = format!("frames/{n:06}.png");
+            load(&a.join(&p)) != load(&b.join(&p))
+        })
+        .count();
+    assert!(differ > 5, "cut-outs changed {differ} frames");
+    for bad in [-0.1, 1.5, f64::NAN] {
+        assert!(
+            Synth::new(&SynthConfig {
+                decoy_cutouts: bad,
+                ..small(1)
+            })
+            .is_err(),
+            "{bad}"
+        );
+    }
+}

@@ -1,5 +1,6 @@
 //! `bank build --positives DIR`: place models take their positives from a directory of
 //! INRIA-style crops instead of the mapping lap's people; a missing directory is a clear error.
+//! `--positives-route R` takes them from another route's people (a missing route is named).
 //! The other training options (both positive sets, jittered positives, seed negatives from
 //! people-free images, mining them too, C, upsampled mining) each change the models, and the
 //! defaults reproduce the plain build byte for byte.
@@ -82,6 +83,13 @@ fn positives_from_a_crop_directory_change_the_models() {
     );
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("nope"));
+    // Another route's people: a route that is not there is named.
+    let o = build(
+        &d.path().join("y.bank"),
+        &["--positives-route", &s(&d.path().join("no-route"))],
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no-route"));
 }
 
 #[test]
@@ -143,6 +151,7 @@ fn training_options_each_change_the_models() {
     };
     let negs_s = s(&negs);
     let crops_s = s(&crops);
+    let world_s = s(&demo.join("training-world"));
     let base = build(&d.path().join("base.bank"), &[]);
     let defaults = build(
         &d.path().join("defaults.bank"),
@@ -160,6 +169,11 @@ fn training_options_each_change_the_models() {
     assert_eq!(base, defaults, "explicit defaults build the same models");
     let variants: Vec<(&str, Vec<&str>)> = vec![
         ("both", vec!["--positives", &crops_s, "--map-positives"]),
+        ("route", vec!["--positives-route", &world_s]),
+        (
+            "route+map",
+            vec!["--positives-route", &world_s, "--map-positives"],
+        ),
         ("jitter", vec!["--jitter", "2"]),
         ("seed", vec!["--seed-negatives", &negs_s]),
         (

@@ -86,9 +86,16 @@ pub struct BuildArgs {
 /// from the place's frames only, C = 100).
 #[derive(Args, Debug, Clone)]
 pub struct PlaceTraining {
-    /// With `--positives`: use the mapping lap's own people as well (both sets).
+    /// With `--positives` or `--positives-route`: use the mapping lap's own people as well.
     #[arg(long)]
     pub map_positives: bool,
+    /// Positives from the people of another route recording (every frame, boxes >= 60 px
+    /// that are not ignore regions, INRIA framing, mirrored), e.g. the generic model's
+    /// synthetic training world: a positive set fixed for every place model and every lap
+    /// length, as the paper's place models all take INRIA's, instead of the mapping lap's own
+    /// people (whose number grows with the lap). With `--positives` too, both are used.
+    #[arg(long)]
+    pub positives_route: Option<PathBuf>,
     /// Extra jittered copies of every mapping-lap positive (shifted by up to a cell and scaled
     /// by up to 5%, deterministic), so that a slightly misaligned window of a person still
     /// scores as one.
@@ -134,6 +141,7 @@ impl Default for PlaceTraining {
     fn default() -> Self {
         PlaceTraining {
             map_positives: false,
+            positives_route: None,
             jitter: 0,
             seed_negatives: None,
             mine_seed_images: false,
@@ -172,6 +180,40 @@ fn parse_shard(s: Option<&str>) -> Result<(usize, usize)> {
     let (i, k): (usize, usize) = (i.trim().parse()?, k.trim().parse()?);
     anyhow::ensure!(k > 0 && i < k, "--shard {s}: need 0 <= i < k");
     Ok((i, k))
+}
+
+/// The people of every frame of the route at `dir` (boxes >= 60 px, not ignore regions), as
+/// positive features in the INRIA framing with their mirror images.
+fn route_positives(
+    dir: &Path,
+    g: &placed_detector::params::ModelGeometry,
+    pp: &PyramidParams,
+) -> Result<Vec<f32>> {
+    let route = Route::open(dir, None)?;
+    let images: Vec<NegImage> = route
+        .frames
+        .par_iter()
+        .map(|f| neg_image(&route, f))
+        .collect::<Result<_>>()?;
+    let crops: NegImageList = route
+        .frames
+        .iter()
+        .enumerate()
+        .map(|(k, f)| {
+            (
+                k,
+                route
+                    .boxes(f.frame)
+                    .iter()
+                    .filter(|b| !b.ignore && b.h >= 60.0)
+                    .map(|b| [b.x, b.y, b.w, b.h])
+                    .collect::<Vec<_>>(),
+            )
+        })
+        .filter(|(_, b)| !b.is_empty())
+        .collect();
+    anyhow::ensure!(!crops.is_empty(), "no person of 60 px or more in any frame");
+    positive_features_jittered(&images, &crops, g, pp, 0, 0)
 }
 
 fn neg_image(route: &Route, f: &RouteFrame) -> Result<NegImage> {
@@ -256,22 +298,29 @@ pub fn build_with(a: &BuildArgs, t: &PlaceTraining) -> Result<()> {
         .filter(|(_, b)| !b.is_empty())
         .collect();
     let map_pos = || positive_features_jittered(&all, &crops, &g, &pp, t.jitter, 0);
-    let pos = match &a.positives {
-        Some(dir) => {
-            let mut v = crate::cmd::train::positive_features(
+    // Positives: other crops and another route's people when given, then the mapping lap's
+    // own people (alone by default, beside the others with `--map-positives`).
+    let mut pos = Vec::new();
+    if let Some(dir) = &a.positives {
+        pos.extend(
+            crate::cmd::train::positive_features(
                 &crate::cmd::train::images_in(dir)?,
                 &g,
                 &pp,
                 g.object_h / placed_detector::params::ModelGeometry::inria().object_h,
             )
-            .with_context(|| format!("positives from {}", dir.display()))?;
-            if t.map_positives {
-                v.extend(map_pos()?);
-            }
-            v
-        }
-        None => map_pos()?,
-    };
+            .with_context(|| format!("positives from {}", dir.display()))?,
+        );
+    }
+    if let Some(dir) = &t.positives_route {
+        pos.extend(
+            route_positives(dir, &g, &pp)
+                .with_context(|| format!("positives from the route {}", dir.display()))?,
+        );
+    }
+    if (a.positives.is_none() && t.positives_route.is_none()) || t.map_positives {
+        pos.extend(map_pos()?);
+    }
     let d = generic.weights.len();
     anyhow::ensure!(
         !pos.is_empty(),

@@ -45,6 +45,13 @@ pub struct SynthArgs {
     /// Directory of png/jpg images blended into the facades.
     #[arg(long)]
     pub textures: Option<PathBuf>,
+    /// Person-shaped decoys (statues, mannequins, cut-outs) per 100 m of route.
+    #[arg(long, default_value_t = 60.0)]
+    pub decoys_per_100m: f64,
+    /// Fraction of decoy groups that are life-size cut-outs of people, coloured from the
+    /// people's own palettes (0 = statues and mannequins only).
+    #[arg(long, default_value_t = 0.0)]
+    pub decoy_cutouts: f64,
 }
 
 /// Arguments of `placectl dataset info`.
@@ -67,6 +74,8 @@ pub fn run(a: &DatasetArgs) -> Result<()> {
                 width: s.width,
                 height: s.height,
                 textures: s.textures.clone(),
+                decoys_per_100m: s.decoys_per_100m,
+                decoy_cutouts: s.decoy_cutouts,
                 ..SynthConfig::default()
             };
             let t0 = Instant::now();

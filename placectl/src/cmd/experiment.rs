@@ -380,6 +380,9 @@ fn training_args(t: &PlaceTraining) -> Vec<String> {
     if t.map_positives {
         v.push("--map-positives".into());
     }
+    if let Some(p) = &t.positives_route {
+        v.extend(["--positives-route".into(), p.to_string_lossy().into()]);
+    }
     if t.jitter != d.jitter {
         v.extend(["--jitter".into(), t.jitter.to_string()]);
     }
@@ -417,6 +420,14 @@ fn training_key(t: &PlaceTraining) -> Result<String> {
     let mut k = String::new();
     if t.map_positives {
         k.push_str("-mp");
+    }
+    if let Some(p) = &t.positives_route {
+        // Another route's people: its name and a hash of its ground truth.
+        let name = p
+            .file_name()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        k.push_str(&format!("-pr{name}{}", file_hash(&p.join("gt.csv"))?));
     }
     if t.jitter != d.jitter {
         k.push_str(&format!("-j{}", t.jitter));
