@@ -1842,6 +1842,32 @@ mod tests {
         let d = PlaceTraining::default();
         assert_eq!(training_key(&d).unwrap(), "");
         assert!(training_args(&d).is_empty());
+        // Another route's people: keyed by its name and its ground truth.
+        let tmp = tempfile::tempdir().unwrap();
+        let world = tmp.path().join("world");
+        std::fs::create_dir_all(&world).unwrap();
+        std::fs::write(world.join("gt.csv"), "frame,x,y,w,h\n1,0,0,10,20\n").unwrap();
+        let routed = PlaceTraining {
+            positives_route: Some(world.clone()),
+            ..PlaceTraining::default()
+        };
+        let k1 = training_key(&routed).unwrap();
+        assert!(k1.starts_with("-prworld"), "{k1}");
+        std::fs::write(world.join("gt.csv"), "frame,x,y,w,h\n1,0,0,10,21\n").unwrap();
+        assert_ne!(
+            training_key(&routed).unwrap(),
+            k1,
+            "other ground truth, other key"
+        );
+        assert_eq!(
+            training_args(&routed),
+            ["--positives-route", world.to_str().unwrap()]
+        );
+        let no_gt = PlaceTraining {
+            positives_route: Some(tmp.path().join("nowhere")),
+            ..PlaceTraining::default()
+        };
+        assert!(training_key(&no_gt).is_err());
         let variants = [
             PlaceTraining {
                 max_negatives: 100_000,
