@@ -18,9 +18,14 @@
 //! is the same either way. The detector's NMS is evaluated lazily, only as far as mining needs
 //! boxes.
 //!
-//! Memory is bounded: the pool of negatives holds at most `max_negatives`; when a round would
-//! exceed it, the negatives the current model scores lowest (the easiest, farthest beyond the
-//! margin, which carry no dual weight) are dropped first.
+//! Memory is bounded: between rounds the pool of negatives holds at most `max_negatives`. A
+//! round takes at most half that many new ones (the highest-scoring; the rest stay unseen and
+//! can be mined again), retrains on the old and the new together (at most 1.5 x
+//! `max_negatives`), and then drops the negatives the *retrained* model scores lowest (the
+//! easiest, farthest beyond the margin, which carry no weight in the solution), as DPM's
+//! feature cache does. A round therefore never throws away the hard negatives of the rounds
+//! before it to make room for its own; HNM still cannot converge when the hard negatives
+//! themselves outnumber the pool.
 
 use crate::primal::{PrimalParams, train_primal};
 use crate::rng::SplitMix64 as Rng;
@@ -217,6 +222,39 @@ impl Pool {
         self.alpha.truncate(j);
         self.keys.truncate(j);
     }
+}
+
+/// Keeps the `limit` highest-scoring of a round's new negatives (ties by key, so the choice is
+/// deterministic whatever order the frames were mined in).
+fn cap_intake(new: &mut Vec<(Key, f32, Vec<f32>)>, limit: usize) {
+    if new.len() > limit {
+        new.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+        new.truncate(limit);
+    }
+}
+
+/// Drops the negatives `w`/`bias` score lowest until at most `max` remain; returns how many
+/// were dropped. Positives are never dropped.
+fn shrink_pool(pool: &mut Pool, w: &[f32], bias: f32, max: usize) -> usize {
+    let over = pool.negatives().saturating_sub(max);
+    if over == 0 {
+        return 0;
+    }
+    let d = pool.d;
+    let mut scored: Vec<(f32, usize)> = (0..pool.n())
+        .filter(|&i| pool.y[i] < 0)
+        .map(|i| {
+            let x = &pool.x[i * d..(i + 1) * d];
+            (x.iter().zip(w).map(|(a, b)| a * b).sum::<f32>() + bias, i)
+        })
+        .collect();
+    scored.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let mut keep = vec![true; pool.n()];
+    for &(_, i) in scored.iter().take(over) {
+        keep[i] = false;
+    }
+    pool.retain(&keep);
+    over
 }
 
 fn model_of(g: &ModelGeometry, w: &[f32], bias: f32) -> Result<PackedModel, HnmError> {
@@ -794,33 +832,23 @@ fn mine(
             converged = true;
             break;
         }
+        // Take at most half a pool of new negatives, the hardest first, so that a round
+        // never trains on more than 1.5 x `max_negatives`.
+        cap_intake(&mut new, (p.max_negatives / 2).max(1));
         let added = new.len();
         for (k, _, f) in &new {
             pool.push(f, -1, Some(*k));
         }
-        // Respect the cap: drop the negatives the current model finds easiest.
-        let mut dropped = 0;
-        let over = pool.negatives().saturating_sub(p.max_negatives);
-        if over > 0 {
-            let mut scored: Vec<(f32, usize)> = (0..pool.n())
-                .filter(|&i| pool.y[i] < 0)
-                .map(|i| {
-                    let x = &pool.x[i * d..(i + 1) * d];
-                    (x.iter().zip(&w).map(|(a, b)| a * b).sum::<f32>() + bias, i)
-                })
-                .collect();
-            scored.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let mut keep = vec![true; pool.n()];
-            for &(_, i) in scored.iter().take(over) {
-                keep[i] = false;
-            }
-            pool.retain(&keep);
-            dropped = over;
-        }
-        let r = retrain(&mut pool, p, Some((&w, bias)), round, added, dropped, t0)?;
+        drop(new);
+        // Train on the old and the new together, then shrink the pool back to the cap by
+        // dropping what the *retrained* model finds easiest (as DPM's cache does): a round
+        // never throws away the hard negatives of the rounds before it.
+        let r = retrain(&mut pool, p, Some((&w, bias)), round, added, 0, t0)?;
         w = r.0;
         bias = r.1;
         round_log = r.2;
+        round_log.dropped = shrink_pool(&mut pool, &w, bias, p.max_negatives);
+        round_log.negatives = pool.negatives();
         if trace_on() {
             eprintln!(
                 "hnm round {round}: mine {t_mine:.3}s, solve {:.3}s, +{added} -> {} samples, {} passes",
@@ -932,6 +960,60 @@ mod tests {
             }
             assert_eq!(kept, want);
         }
+    }
+
+    /// A round's intake keeps the hardest new negatives, whatever order they were found in.
+    #[test]
+    fn intake_keeps_the_hardest_deterministically() {
+        let mk = |k: u32, s: f32| ((k, 0, 0, 0), s, vec![s]);
+        let mut a = vec![mk(0, 0.5), mk(1, 2.0), mk(2, -0.5), mk(3, 2.0), mk(4, 1.0)];
+        let mut b: Vec<_> = a.iter().rev().cloned().collect();
+        cap_intake(&mut a, 3);
+        cap_intake(&mut b, 3);
+        let keys = |v: &[(Key, f32, Vec<f32>)]| v.iter().map(|x| x.0.0).collect::<Vec<_>>();
+        assert_eq!(keys(&a), [1, 3, 4]);
+        assert_eq!(keys(&a), keys(&b));
+        let mut c = vec![mk(0, 0.5)];
+        cap_intake(&mut c, 3);
+        assert_eq!(c.len(), 1, "under the limit nothing is dropped");
+    }
+
+    /// Shrinking drops the negatives the given model scores lowest, never a positive, and
+    /// keeps every sample's features, label, weight and key together.
+    #[test]
+    fn shrink_drops_the_easiest_negatives_only() {
+        let mut pool = Pool {
+            d: 2,
+            x: Vec::new(),
+            y: Vec::new(),
+            alpha: Vec::new(),
+            keys: Vec::new(),
+            seen: HashSet::new(),
+        };
+        // Score = x0 - x1 + 0.5 under w = (1, -1), bias 0.5.
+        let samples = [
+            ([3.0, 0.0], 1i8), // positive, would score 3.5
+            ([-5.0, 0.0], 1),  // positive scoring -4.5: kept all the same
+            ([0.0, 4.0], -1),  // -3.5: easiest negative
+            ([1.0, 0.0], -1),  // 1.5: hardest
+            ([0.0, 1.0], -1),  // -0.5
+            ([0.0, 2.0], -1),  // -1.5
+        ];
+        for (k, (x, y)) in samples.iter().enumerate() {
+            pool.push(x, *y, Some((k as u32, 0, 0, 0)));
+            let last = pool.alpha.len() - 1;
+            pool.alpha[last] = k as f32;
+        }
+        let w = [1.0f32, -1.0];
+        assert_eq!(shrink_pool(&mut pool, &w, 0.5, 4), 0, "under the cap");
+        assert_eq!(shrink_pool(&mut pool, &w, 0.5, 2), 2);
+        assert_eq!(pool.y, [1, 1, -1, -1]);
+        assert_eq!(pool.x, [3.0, 0.0, -5.0, 0.0, 1.0, 0.0, 0.0, 1.0]);
+        assert_eq!(pool.alpha, [0.0, 1.0, 3.0, 4.0]);
+        let keys: Vec<u32> = pool.keys.iter().map(|k| k.unwrap().0).collect();
+        assert_eq!(keys, [0, 1, 3, 4]);
+        // Dropped negatives stay seen: they are not mined again.
+        assert!(pool.seen.contains(&(2, 0, 0, 0)));
     }
 
     fn noise_image(w: usize, h: usize, seed: u64) -> RgbImage {

@@ -129,10 +129,10 @@ pub struct PlaceTraining {
     /// or static camera are near-duplicates): K times less mining work for large places.
     #[arg(long, default_value_t = 1)]
     pub frame_step: usize,
-    /// Most negatives a place model's mining pool holds; past it, the negatives the current
-    /// model scores lowest are dropped. A round that mines this many or more (frames x
-    /// `--per-image`) replaces the whole pool, so HNM can no longer converge: size it to the
-    /// largest place (see the README's long-lap experiment).
+    /// Most negatives a place model's mining pool holds between rounds. A round takes at most
+    /// half this many new ones (the hardest), retrains on old and new together, then drops
+    /// what the retrained model scores lowest. When a place's hard negatives outnumber the
+    /// pool HNM cannot converge: size it to the largest place (README, the long-lap runs).
     #[arg(long, default_value_t = 30_000)]
     pub max_negatives: usize,
 }
@@ -421,17 +421,20 @@ pub fn build_with(a: &BuildArgs, t: &PlaceTraining) -> Result<()> {
             })
             .collect()
     };
-    // A round can mine up to `per_image` negatives per mined image; if that reaches the
-    // pool's size, a round replaces the pool and HNM may never converge (README: the long
-    // synthetic lap). Say so before hours of training.
+    // A round can mine up to `per_image` negatives per mined image but takes at most half a
+    // pool of them (the hardest); past that, HNM needs more rounds to take in a place's hard
+    // negatives and may hit the round cap (README: the long synthetic lap). Say so before
+    // hours of training.
     let largest = places.iter().map(Vec::len).max().unwrap_or(0) + extra_imgs.len();
-    if largest * t.per_image >= t.max_negatives {
+    if largest * t.per_image > (t.max_negatives / 2).max(1) {
         eprintln!(
             "bank: warning: a mining round can add {} negatives ({largest} images x --per-image {}), \
-             at least the pool's {} (--max-negatives): the pool would be replaced and HNM may not \
-             converge; raise --max-negatives or lower --per-image",
+             more than the {} a round takes (half of --max-negatives {}): each round keeps the \
+             hardest, so HNM needs more rounds and may hit the round cap; raise --max-negatives \
+             or lower --per-image",
             largest * t.per_image,
             t.per_image,
+            (t.max_negatives / 2).max(1),
             t.max_negatives
         );
     }
