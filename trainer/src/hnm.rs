@@ -42,6 +42,11 @@ use rayon::prelude::*;
 use std::collections::HashSet;
 use std::time::Instant;
 
+/// The version of the mining procedure: it changes whenever the same inputs would train a
+/// different model (2: a round keeps the pool's hard negatives, see the module doc), so that
+/// caches of trained models (`placectl experiment`'s banks) can be keyed by it.
+pub const MINING_VERSION: u32 = 2;
+
 /// A negative image: every window of it is a negative except those overlapping `avoid`.
 #[derive(Clone, Debug)]
 pub struct NegImage {

@@ -577,7 +577,12 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
     stages.push(("generic model".into(), t.elapsed().as_secs_f64()));
     let gen_hash = file_hash(&generic_path)?;
     let route_hash = route_fingerprint(&route, a)?;
-    let mut bank_key = format!("d{route_hash}-g{gen_hash}-r{}", a.rounds);
+    // The mining procedure's version first: banks trained by another version are not reused.
+    let mut bank_key = format!(
+        "m{}-d{route_hash}-g{gen_hash}-r{}",
+        placed_trainer::hnm::MINING_VERSION,
+        a.rounds
+    );
     if a.avoid_iou != 0.1 {
         bank_key.push_str(&format!("-a{}", a.avoid_iou));
     }
