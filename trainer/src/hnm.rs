@@ -88,6 +88,13 @@ pub struct HnmParams {
     pub cpu: CpuLevel,
 }
 
+impl HnmParams {
+    /// Most new negatives one mining round takes (the hardest): half the pool, at least one.
+    pub fn round_intake(&self) -> usize {
+        (self.max_negatives / 2).max(1)
+    }
+}
+
 impl Default for HnmParams {
     fn default() -> Self {
         HnmParams {
@@ -839,7 +846,7 @@ fn mine(
         }
         // Take at most half a pool of new negatives, the hardest first, so that a round
         // never trains on more than 1.5 x `max_negatives`.
-        cap_intake(&mut new, (p.max_negatives / 2).max(1));
+        cap_intake(&mut new, p.round_intake());
         let added = new.len();
         for (k, _, f) in &new {
             pool.push(f, -1, Some(*k));

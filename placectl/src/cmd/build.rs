@@ -426,7 +426,7 @@ pub fn build_with(a: &BuildArgs, t: &PlaceTraining) -> Result<()> {
     // negatives and may hit the round cap (README: the long synthetic lap). Say so before
     // hours of training.
     let largest = places.iter().map(Vec::len).max().unwrap_or(0) + extra_imgs.len();
-    if largest * t.per_image > (t.max_negatives / 2).max(1) {
+    if largest * t.per_image > params.round_intake() {
         eprintln!(
             "bank: warning: a mining round can add {} negatives ({largest} images x --per-image {}), \
              more than the {} a round takes (half of --max-negatives {}): each round keeps the \
@@ -434,7 +434,7 @@ pub fn build_with(a: &BuildArgs, t: &PlaceTraining) -> Result<()> {
              or lower --per-image",
             largest * t.per_image,
             t.per_image,
-            (t.max_negatives / 2).max(1),
+            params.round_intake(),
             t.max_negatives
         );
     }
