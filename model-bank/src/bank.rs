@@ -6,7 +6,7 @@
 //! | bytes | content |
 //! |---|---|
 //! | 8 | magic `PLCDBANK` |
-//! | 4 | format version (`2`) |
+//! | 4 | format version (`3`) |
 //! | 4 | length `M` of the metadata section |
 //! | 4 | length `I` of the index section |
 //! | 4 | number of models `n` (the place models; the fallback is extra) |
@@ -32,7 +32,9 @@
 //! wrong model silently. Nothing read from the file is trusted before it is bounds-checked.
 //!
 //! Version history: 1 stored the weights in canonical `[channel][cell row][cell column]`
-//! order (never shipped; rejected as unsupported); 2 stores the packed layout.
+//! order (never shipped; rejected as unsupported); 2 stores the packed layout; 3 adds each
+//! model's training errors to its [`TrainingSummary`] (2 is rejected: rebuild, or let
+//! `placectl experiment` rewrite its cached banks from their work folders).
 
 use crate::atomic::write_atomic;
 use placed_detector::params::ModelGeometry;
@@ -43,7 +45,7 @@ use std::path::Path;
 /// File magic.
 pub const MAGIC: &[u8; 8] = b"PLCDBANK";
 /// The format version this build reads and writes.
-pub const VERSION: u32 = 2;
+pub const VERSION: u32 = 3;
 const PREAMBLE: usize = 32;
 const ALIGN: usize = 64;
 const MAX_SECTION: usize = 1 << 30;
@@ -129,6 +131,35 @@ pub struct TrainingSummary {
     pub converged: bool,
     /// Negatives in the final pool.
     pub negatives: u32,
+    /// The final model's errors on its own training set, `[positives, negatives]` (positives
+    /// scored at or below 0, negatives of the final pool above 0); `None` when not recorded.
+    /// Any error means the linear model could not separate its place's training data (the
+    /// paper's loss of class separability).
+    pub train_errors: Option<[u32; 2]>,
+}
+
+impl TrainingSummary {
+    /// The summary a model file's metadata records (`rounds`, `converged`, `negatives`,
+    /// `train_errors` as `positives,negatives`), as `placectl bank build` writes it; a key
+    /// missing or unreadable leaves its field at the default (`train_errors`: `None`).
+    pub fn from_meta(meta: &std::collections::BTreeMap<String, String>) -> TrainingSummary {
+        let get = |k: &str| meta.get(k).and_then(|v| v.parse().ok());
+        let train_errors = meta.get("train_errors").and_then(|v| {
+            let (p, n) = v.split_once(',')?;
+            Some([p.trim().parse().ok()?, n.trim().parse().ok()?])
+        });
+        TrainingSummary {
+            rounds: get("rounds").unwrap_or(0),
+            converged: meta.get("converged").is_some_and(|v| v == "true"),
+            negatives: get("negatives").unwrap_or(0),
+            train_errors,
+        }
+    }
+
+    /// Whether the model separates its training data with no error (`None`: not recorded).
+    pub fn separable(&self) -> Option<bool> {
+        self.train_errors.map(|[p, n]| p == 0 && n == 0)
+    }
 }
 
 /// A robot pose: metres and radians.
@@ -656,6 +687,7 @@ mod tests {
                 rounds: 20,
                 converged: false,
                 negatives: 5000,
+                train_errors: None,
             },
             fallback_crc: 0,
         };
@@ -677,6 +709,7 @@ mod tests {
                         rounds: 3,
                         converged: true,
                         negatives: 100,
+                        train_errors: Some([k as u32, 2]),
                     },
                     crc: 0,
                 };
@@ -687,11 +720,51 @@ mod tests {
     }
 
     #[test]
+    fn summaries_from_model_metadata() {
+        let meta = |kv: &[(&str, &str)]| {
+            kv.iter()
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+                .collect::<std::collections::BTreeMap<_, _>>()
+        };
+        let s = TrainingSummary::from_meta(&meta(&[
+            ("rounds", "7"),
+            ("converged", "true"),
+            ("negatives", "1200"),
+            ("train_errors", "0,3"),
+        ]));
+        assert_eq!(
+            s,
+            TrainingSummary {
+                rounds: 7,
+                converged: true,
+                negatives: 1200,
+                train_errors: Some([0, 3]),
+            }
+        );
+        assert_eq!(s.separable(), Some(false));
+        let old = TrainingSummary::from_meta(&meta(&[("rounds", "2"), ("converged", "false")]));
+        assert_eq!(
+            (old.rounds, old.converged, old.train_errors),
+            (2, false, None)
+        );
+        for bad in ["", "1", "1,x", "-1,0"] {
+            let s = TrainingSummary::from_meta(&meta(&[("train_errors", bad)]));
+            assert_eq!(s.train_errors, None, "{bad:?}");
+        }
+        let ok = TrainingSummary::from_meta(&meta(&[("train_errors", "0,0")]));
+        assert_eq!(ok.separable(), Some(true));
+    }
+
+    #[test]
     fn round_trip_and_alignment() {
         let b = sample(3);
         let bank = Bank::new(b.as_slice()).unwrap();
         assert_eq!(bank.entries().len(), 3);
         assert_eq!(bank.entries()[2].frame, 3);
+        let s = &bank.entries()[2].summary;
+        assert_eq!((s.rounds, s.train_errors), (3, Some([2, 2])));
+        assert_eq!(s.separable(), Some(false));
+        assert_eq!(bank.meta().fallback_summary.separable(), None);
         bank.verify().unwrap();
         let (w, bias) = bank.model(1).unwrap();
         assert_eq!(bias, 1.0);
@@ -783,21 +856,21 @@ mod tests {
     }
 
     #[test]
-    fn version_1_banks_are_unsupported() {
-        let mut b = sample(1);
-        b[8..12].copy_from_slice(&1u32.to_le_bytes());
-        let e = Bank::new(b.as_slice()).unwrap_err();
-        assert!(matches!(
-            e,
-            BankError::Version {
-                got: 1,
-                expected: 2
-            }
-        ));
-        assert!(
-            e.to_string().contains("unsupported bank format version 1"),
-            "{e}"
-        );
+    fn older_versions_are_unsupported() {
+        for old in [1u32, 2] {
+            let mut b = sample(1);
+            b[8..12].copy_from_slice(&old.to_le_bytes());
+            let e = Bank::new(b.as_slice()).unwrap_err();
+            assert!(
+                matches!(e, BankError::Version { got, expected: 3 } if got == old),
+                "{e}"
+            );
+            assert!(
+                e.to_string()
+                    .contains(&format!("unsupported bank format version {old}")),
+                "{e}"
+            );
+        }
     }
 
     /// A block corrupted and given a matching CRC (a faulty writer, or a forged file) is still

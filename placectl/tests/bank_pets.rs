@@ -131,6 +131,12 @@ fn a_pets_bank_verifies_and_its_corruptions_fail_clearly() {
     assert_eq!(v["place"], "time-n3");
     let frames: Vec<u64> = LAP1.map(u64::from).collect();
     assert_eq!(v["frames"], serde_json::json!(frames));
+    // Every model records its training errors, so separated + not = all.
+    assert_eq!(v["training_errors_unrecorded"], 0);
+    assert_eq!(
+        v["separable_models"].as_u64().unwrap() + v["not_separable_models"].as_u64().unwrap(),
+        LAP1.count() as u64
+    );
     let o = placectl(&["bank", "verify", bank.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 

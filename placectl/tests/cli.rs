@@ -354,6 +354,7 @@ fn bank_info_and_verify_catch_corruption() {
                     rounds: 2,
                     converged: k % 2 == 0,
                     negatives: 50,
+                    train_errors: (k > 0).then_some([0, k - 1]),
                 },
                 crc: 0,
             };
@@ -367,6 +368,10 @@ fn bank_info_and_verify_catch_corruption() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["models"], 4);
     assert_eq!(v["converged_models"], 2);
+    // Training errors: frame 10 unrecorded, 11 separable ([0, 0]), 12 and 13 not.
+    assert_eq!(v["separable_models"], 1);
+    assert_eq!(v["not_separable_models"], 2);
+    assert_eq!(v["training_errors_unrecorded"], 1);
     assert!(
         placectl(&["bank", "verify", path.to_str().unwrap()])
             .status

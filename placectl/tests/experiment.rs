@@ -206,6 +206,21 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
         );
         assert_eq!(c + h, m);
         assert_eq!(m, if b["n"] == "lap" { 1 } else { 6 });
+        // Every freshly built model records whether it separates its training set.
+        let (s, ns) = (
+            b["separable"].as_u64().unwrap(),
+            b["not_separable"].as_u64().unwrap(),
+        );
+        assert_eq!(s + ns, m, "{}", b["bank"]);
+        assert_eq!(b["train_errors_unrecorded"], 0, "{}", b["bank"]);
+        let errs = &b["mean_train_errors"];
+        assert!(errs["positives"].as_f64().unwrap() >= 0.0);
+        assert_eq!(
+            ns == 0,
+            errs["positives"].as_f64().unwrap() + errs["negatives"].as_f64().unwrap() == 0.0,
+            "{}: separable iff no error",
+            b["bank"]
+        );
         assert!(
             b["built_now"].as_u64().unwrap() == m,
             "first run builds all"
@@ -221,6 +236,7 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
         assert!(stages.contains(&s), "{stages:?}");
     }
     assert!(md.contains("converged / hit cap") && md.contains("Wall time per stage"));
+    assert!(md.contains("training set separated / not"), "{md}");
     // The targets are reported against, every model, per test lap, with the reasons.
     assert_eq!(
         md.matches("### Against the targets (AP >= 0.990, LAMR <= 0.010, max F1 >= 0.990)")

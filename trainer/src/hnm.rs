@@ -5,7 +5,11 @@
 //! images, add the highest-scoring false positives it finds, and retrain (warm-started from the
 //! previous round's dual variables), until a round finds no new hard negative (converged) or
 //! the round cap is reached. Which of the two happened is recorded: the paper explains the
-//! collapse of models fitted to very large places by mining that never converges.
+//! collapse of models fitted to very large places by mining that never converges. So is the
+//! cause the paper gives for it, directly: the final model's errors on its own training set
+//! ([`HnmResult::train_errors`]; none means the linear model separates what it was trained
+//! on). A miner that skips windows it has already taken, as this one does, stops even when it
+//! cannot separate them; the errors say whether it could.
 //!
 //! Negatives are taken from the detector's own pyramid (`extract_window` at the detection's
 //! level and cell), so a window is trained on exactly the features it is scored with. A window
@@ -151,6 +155,14 @@ pub struct HnmResult {
     pub converged: bool,
     /// Positives trained on.
     pub positives: usize,
+    /// The final model's errors on its own training set, `[positives, negatives]`: positives
+    /// it scores at or below 0 and negatives (of the final pool) it scores above 0. Both 0
+    /// means the linear model separates what it was trained on; an error left means it cannot,
+    /// the paper's loss of class separability. (Mining stops when a round finds no *new* hard
+    /// negative, so a model that cannot separate its place stops at a fixed point with errors;
+    /// a miner that re-adds the windows it has already seen would instead run to the round cap
+    /// on them, which is how the paper reports it.)
+    pub train_errors: [usize; 2],
 }
 
 /// Errors from mining.
@@ -872,13 +884,32 @@ fn mine(
         log(&round_log);
         rounds.push(round_log);
     }
+    let train_errors = training_errors(&pool, &w, bias);
     Ok(HnmResult {
         w,
         bias,
         rounds,
         converged,
         positives: n_pos,
+        train_errors,
     })
+}
+
+/// `[positives scored <= 0, negatives scored > 0]` by `w`/`bias` over the pool (LIBLINEAR's
+/// `predict`: a decision value of 0 is the negative class).
+fn training_errors(pool: &Pool, w: &[f32], bias: f32) -> [usize; 2] {
+    let d = pool.d;
+    let mut e = [0usize; 2];
+    for i in 0..pool.n() {
+        let x = &pool.x[i * d..(i + 1) * d];
+        let s = x.iter().zip(w).map(|(a, b)| a * b).sum::<f32>() + bias;
+        if pool.y[i] > 0 && s <= 0.0 {
+            e[0] += 1;
+        } else if pool.y[i] < 0 && s > 0.0 {
+            e[1] += 1;
+        }
+    }
+    e
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -1026,6 +1057,34 @@ mod tests {
         assert_eq!(keys, [0, 1, 3, 4]);
         // Dropped negatives stay seen: they are not mined again.
         assert!(pool.seen.contains(&(2, 0, 0, 0)));
+    }
+
+    /// Training errors count positives at or below 0 and negatives above 0, as LIBLINEAR's
+    /// `predict` labels them.
+    #[test]
+    fn training_errors_count_each_side_of_zero() {
+        let mut pool = Pool {
+            d: 2,
+            x: Vec::new(),
+            y: Vec::new(),
+            alpha: Vec::new(),
+            keys: Vec::new(),
+            seen: HashSet::new(),
+        };
+        // Score = x0 - x1 under w = (1, -1), bias 0.
+        let samples = [
+            ([2.0, 0.0], 1i8), // 2: right
+            ([0.0, 0.0], 1),   // 0: wrong (0 is the negative class)
+            ([0.0, 3.0], 1),   // -3: wrong
+            ([0.0, 1.0], -1),  // -1: right
+            ([0.0, 0.0], -1),  // 0: right
+            ([1.0, 0.5], -1),  // 0.5: wrong
+        ];
+        for (x, y) in &samples {
+            pool.push(x, *y, None);
+        }
+        assert_eq!(training_errors(&pool, &[1.0, -1.0], 0.0), [2, 1]);
+        assert_eq!(training_errors(&pool, &[1.0, -1.0], -10.0), [3, 0]);
     }
 
     fn noise_image(w: usize, h: usize, seed: u64) -> RgbImage {

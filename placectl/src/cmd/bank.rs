@@ -39,6 +39,12 @@ pub fn run(a: &BankArgs) -> Result<()> {
             let b = Bank::read(bank).with_context(|| format!("opening {}", bank.display()))?;
             let m = b.meta();
             let converged = b.entries().iter().filter(|e| e.summary.converged).count();
+            let separable = |want: Option<bool>| {
+                b.entries()
+                    .iter()
+                    .filter(|e| e.summary.separable() == want)
+                    .count()
+            };
             let v = serde_json::json!({
                 "bank": bank,
                 "models": b.entries().len(),
@@ -49,6 +55,9 @@ pub fn run(a: &BankArgs) -> Result<()> {
                 "place": m.place,
                 "fallback": m.fallback_summary,
                 "converged_models": converged,
+                "separable_models": separable(Some(true)),
+                "not_separable_models": separable(Some(false)),
+                "training_errors_unrecorded": separable(None),
                 "frames": b.entries().iter().map(|e| e.frame).collect::<Vec<_>>(),
             });
             println!("{}", serde_json::to_string_pretty(&v)?);

@@ -444,6 +444,10 @@ pub fn build_with(a: &BuildArgs, t: &PlaceTraining) -> Result<()> {
             ("rounds".to_string(), (res.rounds.len() - 1).to_string()),
             ("converged".to_string(), res.converged.to_string()),
             (
+                "train_errors".to_string(),
+                format!("{},{}", res.train_errors[0], res.train_errors[1]),
+            ),
+            (
                 "negatives".to_string(),
                 res.rounds.last().map_or(0, |r| r.negatives).to_string(),
             ),
@@ -592,12 +596,7 @@ fn merge_lap(
             "{} does not match the generic model's geometry",
             p.display()
         );
-        let get = |k: &str| m.meta.get(k).and_then(|v| v.parse().ok());
-        let summary = TrainingSummary {
-            rounds: get("rounds").unwrap_or(0),
-            converged: m.meta.get("converged").is_some_and(|v| v == "true"),
-            negatives: get("negatives").unwrap_or(0),
-        };
+        let summary = TrainingSummary::from_meta(&m.meta);
         let entry = PlaceEntry {
             frame: f.frame,
             lap: f.lap,
@@ -614,13 +613,16 @@ fn merge_lap(
         };
         places.push((entry, m.weights));
     }
-    let meta = BankMeta::new(
-        &generic.geometry,
-        generic.channels as u32,
-        generic.lambdas,
-        place,
-        generic.bias,
-    );
+    let meta = BankMeta {
+        fallback_summary: TrainingSummary::from_meta(&generic.meta),
+        ..BankMeta::new(
+            &generic.geometry,
+            generic.channels as u32,
+            generic.lambdas,
+            place,
+            generic.bias,
+        )
+    };
     write_bank(out, meta, &generic.weights, &places)?;
     Ok(Some(places.len()))
 }

@@ -178,6 +178,10 @@ fn demo(a: &DemoArgs) -> Result<serde_json::Value> {
         meta: [
             ("kind".to_string(), "demo generic".to_string()),
             ("converged".to_string(), res.converged.to_string()),
+            (
+                "train_errors".to_string(),
+                format!("{},{}", res.train_errors[0], res.train_errors[1]),
+            ),
         ]
         .into(),
     };

@@ -466,15 +466,6 @@ fn training_key(t: &PlaceTraining) -> Result<String> {
     Ok(k)
 }
 
-fn summary_of(m: &ModelFile) -> TrainingSummary {
-    let get = |k: &str| m.meta.get(k).and_then(|v| v.parse().ok());
-    TrainingSummary {
-        rounds: get("rounds").unwrap_or(0),
-        converged: m.meta.get("converged").is_some_and(|v| v == "true"),
-        negatives: get("negatives").unwrap_or(0),
-    }
-}
-
 /// Everything the experiment computed, for the report.
 struct Evaluated {
     name: String,
@@ -1026,6 +1017,8 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
         .map(|b| {
             let conv = b.summaries.iter().filter(|s| s.converged).count();
             let rounds: Vec<u32> = b.summaries.iter().map(|s| s.rounds).collect();
+            let sep = |want: Option<bool>| b.summaries.iter().filter(|s| s.separable() == want).count();
+            let errs: Vec<[u32; 2]> = b.summaries.iter().filter_map(|s| s.train_errors).collect();
             json!({
                 "bank": b.key.stem(),
                 "path": b.path,
@@ -1035,6 +1028,13 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
                 "models": b.summaries.len(),
                 "converged": conv,
                 "hit_round_cap": b.summaries.len() - conv,
+                "separable": sep(Some(true)),
+                "not_separable": sep(Some(false)),
+                "train_errors_unrecorded": sep(None),
+                "mean_train_errors": {
+                    "positives": mean(errs.iter().map(|e| f64::from(e[0]))),
+                    "negatives": mean(errs.iter().map(|e| f64::from(e[1]))),
+                },
                 "mean_rounds": mean(rounds.iter().map(|&r| r as f64)),
                 "mean_negatives": mean(b.summaries.iter().map(|s| s.negatives as f64)),
                 "built_now": b.built,
@@ -1224,7 +1224,10 @@ fn load_bank(
     let full_bank = PathBuf::from(format!("{}.bank", base.display()));
     let have = |p: usize| work.join(format!("frame-{}.model", lap[p].frame)).is_file();
     let missing = positions.iter().filter(|&&p| !have(p)).count();
-    let complete_bank = !global && shards == 1 && full_bank.is_file();
+    // A bank written by an older format (a cache from an older placectl) is not reused; its
+    // models are, from the work folder.
+    let full_ok = is_current_bank(&full_bank);
+    let complete_bank = !global && shards == 1 && full_ok;
     let mut built = 0;
     if missing > 0 && !complete_bank {
         let place = if key.place == "any" {
@@ -1297,7 +1300,7 @@ fn load_bank(
             .fold((0, 0.0), |(m0, s0), (m, s)| (m0 + m, s0 + s));
     // Load: the full bank when the builder wrote one, else the strided subset, written as a
     // bank of its own.
-    let bank_path = if complete_bank || (!global && shards == 1 && full_bank.is_file()) {
+    let bank_path = if complete_bank || (!global && shards == 1 && is_current_bank(&full_bank)) {
         full_bank
     } else {
         let name = if global {
@@ -1306,7 +1309,7 @@ fn load_bank(
             format!("{}-s{}.bank", base.display(), a.stride)
         };
         let p = PathBuf::from(name);
-        if !p.is_file() || built > 0 {
+        if !is_current_bank(&p) || built > 0 {
             let mut places = Vec::new();
             for &pos in &positions {
                 let f = lap[pos];
@@ -1329,18 +1332,21 @@ fn load_bank(
                     }),
                     appearance: Vec::new(),
                     bias: m.bias,
-                    summary: summary_of(&m),
+                    summary: TrainingSummary::from_meta(&m.meta),
                     crc: 0,
                 };
                 places.push((entry, m.weights));
             }
-            let meta = BankMeta::new(
-                &generic.geometry,
-                generic.channels as u32,
-                generic.lambdas,
-                &format!("{}-n{}", key.place, key.n),
-                generic.bias,
-            );
+            let meta = BankMeta {
+                fallback_summary: TrainingSummary::from_meta(&generic.meta),
+                ..BankMeta::new(
+                    &generic.geometry,
+                    generic.channels as u32,
+                    generic.lambdas,
+                    &format!("{}-n{}", key.place, key.n),
+                    generic.bias,
+                )
+            };
             write_bank(&p, meta, &generic.weights, &places)?;
         }
         p
@@ -1390,6 +1396,16 @@ fn load_bank(
         seconds: t.elapsed().as_secs_f64(),
         build_log: (models_timed, seconds_all_runs),
     })
+}
+
+/// Whether `p` is a bank file of the format this build writes (magic and version).
+fn is_current_bank(p: &Path) -> bool {
+    let mut head = [0u8; 12];
+    std::fs::File::open(p)
+        .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut head))
+        .is_ok()
+        && &head[..8] == placed_model_bank::bank::MAGIC
+        && head[8..12] == placed_model_bank::bank::VERSION.to_le_bytes()
 }
 
 fn fmt3(x: f64) -> String {
@@ -1600,6 +1616,20 @@ fn report_md(
         }
         None => "-".into(),
     };
+    // The paper's loss of class separability: models whose final fit still misclassifies
+    // part of its own training set (models trained before this was recorded are counted apart).
+    let separated = |b: Option<&LoadedBank>| match b {
+        Some(b) => {
+            let count = |want| b.summaries.iter().filter(|s| s.separable() == want).count();
+            let unknown = count(None);
+            let mut t = format!("{} / {}", count(Some(true)), count(Some(false)));
+            if unknown > 0 {
+                let _ = write!(t, " ({unknown} not recorded)");
+            }
+            t
+        }
+        None => "-".into(),
+    };
     let main_place = if places.iter().any(|p| p == "time") {
         "time"
     } else {
@@ -1614,9 +1644,9 @@ fn report_md(
         );
         let _ = writeln!(
             s,
-            "| model | AP | LAMR | max F1 | capacity AP | capacity LAMR | capacity F1 | HNM converged / hit cap | detections |"
+            "| model | AP | LAMR | max F1 | capacity AP | capacity LAMR | capacity F1 | HNM converged / hit cap | training set separated / not | detections |"
         );
-        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
         let gen_cap = evals
             .iter()
             .find(|e| e.lap == ml && e.kind == "generic-capacity");
@@ -1627,7 +1657,7 @@ fn report_md(
             let c = gen_cap.filter(|_| e.kind == "generic");
             let _ = writeln!(
                 s,
-                "| Baseline: {} | {} | {} | {} | {} | {} | {} | | `{}` |",
+                "| Baseline: {} | {} | {} | {} | {} | {} | {} | | | `{}` |",
                 display_name(e),
                 fmt3(e.result.ap),
                 fmt3(e.result.lamr),
@@ -1647,7 +1677,7 @@ fn report_md(
             let whole = b.is_some_and(|b| b.key.n == "lap");
             let _ = writeln!(
                 s,
-                "| P.D. model: N={}{} | {} | {} | {} | {} | {} | {} | {} | `dets/{}.csv` |",
+                "| P.D. model: N={}{} | {} | {} | {} | {} | {} | {} | {} | {} | `dets/{}.csv` |",
                 n.label,
                 if whole && n.label != "lap" {
                     " (= whole lap)"
@@ -1661,6 +1691,7 @@ fn report_md(
                 c.map_or("-".into(), |c| fmt3(c.result.lamr)),
                 c.map_or("-".into(), |c| fmt3(c.result.max_f1)),
                 hnm(b),
+                separated(b),
                 e.name
             );
         }
@@ -1670,13 +1701,13 @@ fn report_md(
         );
         let _ = writeln!(
             s,
-            "| model | AP | LAMR | max F1 | capacity AP | HNM converged / hit cap |"
+            "| model | AP | LAMR | max F1 | capacity AP | HNM converged / hit cap | training set separated / not |"
         );
-        let _ = writeln!(s, "|---|---|---|---|---|---|");
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|");
         if let Some(e) = evals.iter().find(|e| e.lap == tl && e.kind == "generic") {
             let _ = writeln!(
                 s,
-                "| Baseline: generic | {} | {} | {} | | |",
+                "| Baseline: generic | {} | {} | {} | | | |",
                 fmt3(e.result.ap),
                 fmt3(e.result.lamr),
                 fmt3(e.result.max_f1)
@@ -1692,7 +1723,7 @@ fn report_md(
                 let shared = b.is_some_and(|b| b.key.place == "any");
                 let _ = writeln!(
                     s,
-                    "| P.D. {place}: N={}{} | {} | {} | {} | {} | {} |",
+                    "| P.D. {place}: N={}{} | {} | {} | {} | {} | {} | {} |",
                     n.label,
                     if shared {
                         " (same for every place)"
@@ -1703,7 +1734,8 @@ fn report_md(
                     fmt3(e.result.lamr),
                     fmt3(e.result.max_f1),
                     c.map_or("-".into(), |c| fmt3(c.result.ap)),
-                    hnm(b)
+                    hnm(b),
+                    separated(b)
                 );
             }
         }
@@ -1764,7 +1796,19 @@ fn report_md(
                 .filter_map(|n| {
                     bank_for(main_place, n, ml).map(|b| {
                         let hit = b.summaries.iter().filter(|s| !s.converged).count();
-                        format!("N={}: {}/{} hit the cap", n.label, hit, b.summaries.len())
+                        let not_sep = b
+                            .summaries
+                            .iter()
+                            .filter(|s| s.separable() == Some(false))
+                            .count();
+                        format!(
+                            "N={}: {}/{} hit the cap, {}/{} cannot separate their training set",
+                            n.label,
+                            hit,
+                            b.summaries.len(),
+                            not_sep,
+                            b.summaries.len()
+                        )
                     })
                 })
                 .collect();
@@ -1792,17 +1836,25 @@ fn report_md(
     let _ = writeln!(s, "## Banks (HNM convergence per model)\n");
     let _ = writeln!(
         s,
-        "| bank | models | converged | hit the round cap | mean rounds | mean negatives | built in this run | seconds (this run) | build seconds, all runs (models) |"
+        "| bank | models | converged | hit the round cap | separated / not (training set) | mean training errors (positives / negatives) | mean rounds | mean negatives | built in this run | seconds (this run) | build seconds, all runs (models) |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
     for b in v["banks"].as_array().into_iter().flatten() {
         let _ = writeln!(
             s,
-            "| `{}` | {} | {} | {} | {:.1} | {:.0} | {} | {:.1} | {:.1} ({}) |",
+            "| `{}` | {} | {} | {} | {} / {}{} | {:.1} / {:.1} | {:.1} | {:.0} | {} | {:.1} | {:.1} ({}) |",
             b["bank"].as_str().unwrap_or(""),
             b["models"],
             b["converged"],
             b["hit_round_cap"],
+            b["separable"],
+            b["not_separable"],
+            match b["train_errors_unrecorded"].as_u64() {
+                Some(0) | None => String::new(),
+                Some(u) => format!(" ({u} not recorded)"),
+            },
+            b["mean_train_errors"]["positives"].as_f64().unwrap_or(0.0),
+            b["mean_train_errors"]["negatives"].as_f64().unwrap_or(0.0),
             b["mean_rounds"].as_f64().unwrap_or(0.0),
             b["mean_negatives"].as_f64().unwrap_or(0.0),
             b["built_now"],

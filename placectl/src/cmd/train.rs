@@ -344,6 +344,10 @@ fn generic(a: &GenericArgs) -> Result<()> {
         ("rounds", (res.rounds.len() - 1).to_string()),
         ("converged", res.converged.to_string()),
         (
+            "train_errors",
+            format!("{},{}", res.train_errors[0], res.train_errors[1]),
+        ),
+        (
             "negatives",
             res.rounds.last().map_or(0, |r| r.negatives).to_string(),
         ),
