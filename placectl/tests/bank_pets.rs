@@ -172,8 +172,8 @@ fn a_pets_bank_verifies_and_its_corruptions_fail_clearly() {
     let mut flipped = bytes.clone();
     flipped[at] ^= 0x10;
     check("flipped.bank", &flipped, "weight block 3 checksum mismatch");
-    // A wrong version: the never-shipped v1 layout, and a future one.
-    for v in [1u32, 3] {
+    // A wrong version: the never-shipped v1 layout, v2 (no training errors), and a future one.
+    for v in [1u32, 2, 4] {
         let mut c = bytes.clone();
         c[8..12].copy_from_slice(&v.to_le_bytes());
         check(

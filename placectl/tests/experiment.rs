@@ -51,6 +51,20 @@ fn reevaluate(e: &Value) -> placed_eval::EvalResult {
     .unwrap()
 }
 
+/// Every file under `dir`, recursively.
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}
+
 fn by_name<'a>(report: &'a Value, name: &str) -> &'a Value {
     report["evaluations"]
         .as_array()
@@ -298,6 +312,28 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
     );
     let md2 = std::fs::read_to_string(rep.join("report.md")).unwrap();
     assert!(md2.contains("Baseline: copy"), "{md2}");
+    // Cached banks of an older format (a cache from an older placectl) are rewritten from
+    // their work folders, not refused and not rebuilt.
+    let mut stale = 0;
+    for e in walk(&rep.join("banks")) {
+        if e.extension().is_some_and(|x| x == "bank") {
+            let mut b = std::fs::read(&e).unwrap();
+            b[8..12].copy_from_slice(&2u32.to_le_bytes());
+            std::fs::write(&e, b).unwrap();
+            stale += 1;
+        }
+    }
+    assert!(stale > 0);
+    placectl(&args);
+    let report2b = read_json(&rep.join("report.json"));
+    for b in report2b["banks"].as_array().unwrap() {
+        assert_eq!(b["built_now"], 0, "{}: rewritten, not rebuilt", b["bank"]);
+        assert_eq!(b["train_errors_unrecorded"], 0, "{}", b["bank"]);
+    }
+    assert_eq!(
+        by_name(&report2b, "time-n5-lap2")["summary"],
+        by_name(&report2, "time-n5-lap2")["summary"]
+    );
     // Other training options are other banks: N=1 with another C is built again, not taken
     // from the cache of the default-trained one.
     let mut args = common.to_vec();
