@@ -216,6 +216,21 @@ pub struct BankMeta {
 }
 
 impl BankMeta {
+    /// Metadata for a bank whose fallback is `generic` (its geometry, channels, lambdas, bias,
+    /// and the summary its metadata records) and whose models were fitted with `place`.
+    pub fn of_generic(generic: &crate::model_file::ModelFile, place: &str) -> BankMeta {
+        BankMeta {
+            fallback_summary: TrainingSummary::from_meta(&generic.meta),
+            ..BankMeta::new(
+                &generic.geometry,
+                generic.channels as u32,
+                generic.lambdas,
+                place,
+                generic.bias,
+            )
+        }
+    }
+
     /// Metadata for a bank of models of geometry `g` (the fallback's summary left empty and the
     /// checksum filled in by the writer).
     pub fn new(

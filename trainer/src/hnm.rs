@@ -1021,18 +1021,22 @@ mod tests {
         assert_eq!(c.len(), 1, "under the limit nothing is dropped");
     }
 
-    /// Shrinking drops the negatives the given model scores lowest, never a positive, and
-    /// keeps every sample's features, label, weight and key together.
-    #[test]
-    fn shrink_drops_the_easiest_negatives_only() {
-        let mut pool = Pool {
-            d: 2,
+    fn empty_pool(d: usize) -> Pool {
+        Pool {
+            d,
             x: Vec::new(),
             y: Vec::new(),
             alpha: Vec::new(),
             keys: Vec::new(),
             seen: HashSet::new(),
-        };
+        }
+    }
+
+    /// Shrinking drops the negatives the given model scores lowest, never a positive, and
+    /// keeps every sample's features, label, weight and key together.
+    #[test]
+    fn shrink_drops_the_easiest_negatives_only() {
+        let mut pool = empty_pool(2);
         // Score = x0 - x1 + 0.5 under w = (1, -1), bias 0.5.
         let samples = [
             ([3.0, 0.0], 1i8), // positive, would score 3.5
@@ -1063,14 +1067,7 @@ mod tests {
     /// `predict` labels them.
     #[test]
     fn training_errors_count_each_side_of_zero() {
-        let mut pool = Pool {
-            d: 2,
-            x: Vec::new(),
-            y: Vec::new(),
-            alpha: Vec::new(),
-            keys: Vec::new(),
-            seen: HashSet::new(),
-        };
+        let mut pool = empty_pool(2);
         // Score = x0 - x1 under w = (1, -1), bias 0.
         let samples = [
             ([2.0, 0.0], 1i8), // 2: right

@@ -613,16 +613,7 @@ fn merge_lap(
         };
         places.push((entry, m.weights));
     }
-    let meta = BankMeta {
-        fallback_summary: TrainingSummary::from_meta(&generic.meta),
-        ..BankMeta::new(
-            &generic.geometry,
-            generic.channels as u32,
-            generic.lambdas,
-            place,
-            generic.bias,
-        )
-    };
+    let meta = BankMeta::of_generic(generic, place);
     write_bank(out, meta, &generic.weights, &places)?;
     Ok(Some(places.len()))
 }

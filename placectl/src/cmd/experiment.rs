@@ -1337,16 +1337,7 @@ fn load_bank(
                 };
                 places.push((entry, m.weights));
             }
-            let meta = BankMeta {
-                fallback_summary: TrainingSummary::from_meta(&generic.meta),
-                ..BankMeta::new(
-                    &generic.geometry,
-                    generic.channels as u32,
-                    generic.lambdas,
-                    &format!("{}-n{}", key.place, key.n),
-                    generic.bias,
-                )
-            };
+            let meta = BankMeta::of_generic(generic, &format!("{}-n{}", key.place, key.n));
             write_bank(&p, meta, &generic.weights, &places)?;
         }
         p
