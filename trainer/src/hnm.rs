@@ -9,7 +9,10 @@
 //! cause the paper gives for it, directly: the final model's errors on its own training set
 //! ([`HnmResult::train_errors`]; none means the linear model separates what it was trained
 //! on). A miner that skips windows it has already taken, as this one does, stops even when it
-//! cannot separate them; the errors say whether it could.
+//! cannot separate them; the errors say whether it could. With
+//! [`HnmParams::remine_false_positives`] it takes a window again (another copy) whenever the
+//! model still scores it above 0, the loop the paper describes, which keeps mining a place it
+//! cannot separate until its false positives are outweighed or the round cap is reached.
 //!
 //! Negatives are taken from the detector's own pyramid (`extract_window` at the detection's
 //! level and cell), so a window is trained on exactly the features it is scored with. A window
@@ -90,6 +93,12 @@ pub struct HnmParams {
     pub seed: u64,
     /// Instruction set for the scorer.
     pub cpu: CpuLevel,
+    /// Take a window already in the pool again when the current model still scores it a
+    /// false positive (above 0): each such round adds another copy, so its weight grows, as
+    /// in a miner that does not remember what it has taken (the paper's loop, as it reports
+    /// it: a place it cannot separate runs to the round cap). Off (the default), a window is
+    /// taken once and mining stops when nothing new is found, even with errors left.
+    pub remine_false_positives: bool,
 }
 
 impl HnmParams {
@@ -115,6 +124,7 @@ impl Default for HnmParams {
             min_height: 100.0,
             seed: 0,
             cpu: CpuLevel::detect(),
+            remine_false_positives: false,
         }
     }
 }
@@ -828,7 +838,7 @@ fn mine(
                         continue;
                     }
                     let key = (i as u32, dt.level, dt.row, dt.col);
-                    if seen.contains(&key) {
+                    if seen.contains(&key) && !(p.remine_false_positives && dt.score > 0.0) {
                         continue;
                     }
                     let lvl = &levels[dt.level as usize];

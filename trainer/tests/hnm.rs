@@ -88,6 +88,67 @@ fn separable_place_converges() {
     assert_eq!(res.rounds[0].round, 0);
     assert_eq!(res.positives, 40);
     assert_eq!(res.rounds.last().unwrap().train_error, 0.0);
+    assert_eq!(res.train_errors, [0, 0], "it separates what it trained on");
+    // Re-mining false positives changes nothing where there are none left.
+    let paper = HnmParams {
+        remine_false_positives: true,
+        ..params()
+    };
+    let again = train_hnm(&pos, d, &negs, &g, lambdas, &paper, None, &|_| {}).unwrap();
+    assert_eq!((again.w, again.bias), (res.w, res.bias));
+    assert!(again.converged);
+}
+
+/// A place whose only negative images are the positives' own crops, unlabelled: windows
+/// identical to positives. A miner that takes each window once runs out of new ones and stops
+/// with errors left (`train_errors` says so); the paper's loop takes its false positives again
+/// and keeps mining after that.
+#[test]
+fn remining_false_positives_keeps_mining_an_inseparable_place() {
+    let g = ModelGeometry::caltech();
+    let lambdas = [0.0, 0.15, 0.15];
+    let mut pp = PyramidParams::for_model(&g);
+    pp.lambdas = Some(lambdas);
+    let pos = positives(&g, &pp, 40);
+    let negs: Vec<NegImage> = (0..3)
+        .map(|i| NegImage {
+            image: scene(
+                48,
+                80,
+                &[(24 + i % 3 - 1, 40 + i % 5 - 2)],
+                50,
+                i as u64 + 1,
+            ),
+            avoid: vec![],
+        })
+        .collect();
+    let d = g.cells_w() * g.cells_h() * 10;
+    let p = HnmParams {
+        max_rounds: 12,
+        ..params()
+    };
+    let once = train_hnm(&pos, d, &negs, &g, lambdas, &p, None, &|_| {}).unwrap();
+    assert!(once.converged, "{:?}", once.rounds);
+    assert!(
+        once.train_errors[1] > 0,
+        "stopped with false positives on its own frames: {:?}",
+        once.train_errors
+    );
+    let paper = HnmParams {
+        remine_false_positives: true,
+        ..p.clone()
+    };
+    let again = train_hnm(&pos, d, &negs, &g, lambdas, &paper, None, &|_| {}).unwrap();
+    let k = once.rounds.len();
+    assert!(again.rounds.len() > k, "{:?}", again.rounds);
+    assert!(
+        again.rounds[k].added > 0,
+        "round {k} took its false positives again"
+    );
+    assert!(
+        again.rounds.last().unwrap().negatives > once.rounds.last().unwrap().negatives,
+        "copies join the pool"
+    );
 }
 
 #[test]

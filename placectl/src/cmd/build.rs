@@ -135,6 +135,13 @@ pub struct PlaceTraining {
     /// pool HNM cannot converge: size it to the largest place (README, the long-lap runs).
     #[arg(long, default_value_t = 30_000)]
     pub max_negatives: usize,
+    /// Mine a window already taken again whenever the model still scores it above 0 (a false
+    /// positive on its own training frames), adding another copy: the paper's loop as it
+    /// reports it, where a place the model cannot separate never converges and runs to the
+    /// round cap. Default: each window is taken once, and mining stops when nothing new is
+    /// found (the bank records the training errors left either way).
+    #[arg(long)]
+    pub remine_false_positives: bool,
 }
 
 impl Default for PlaceTraining {
@@ -151,6 +158,7 @@ impl Default for PlaceTraining {
             mine_min_height: None,
             frame_step: 1,
             max_negatives: 30_000,
+            remine_false_positives: false,
         }
     }
 }
@@ -361,6 +369,7 @@ pub fn build_with(a: &BuildArgs, t: &PlaceTraining) -> Result<()> {
         per_image: t.per_image,
         seed_windows: t.seed_windows,
         max_negatives: t.max_negatives,
+        remine_false_positives: t.remine_false_positives,
         ..HnmParams::default()
     };
     anyhow::ensure!(t.max_negatives >= 1, "--max-negatives must be at least 1");

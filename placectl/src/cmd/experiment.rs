@@ -410,6 +410,9 @@ fn training_args(t: &PlaceTraining) -> Vec<String> {
     if let Some(h) = t.mine_min_height {
         v.extend(["--mine-min-height".into(), h.to_string()]);
     }
+    if t.remine_false_positives {
+        v.push("--remine-false-positives".into());
+    }
     v
 }
 
@@ -462,6 +465,9 @@ fn training_key(t: &PlaceTraining) -> Result<String> {
     }
     if let Some(h) = t.mine_min_height {
         k.push_str(&format!("-h{h}"));
+    }
+    if t.remine_false_positives {
+        k.push_str("-rfp");
     }
     Ok(k)
 }
@@ -1933,6 +1939,10 @@ mod tests {
                 c: 0.01,
                 ..PlaceTraining::default()
             },
+            PlaceTraining {
+                remine_false_positives: true,
+                ..PlaceTraining::default()
+            },
         ];
         let keys: Vec<String> = variants.iter().map(|t| training_key(t).unwrap()).collect();
         for (i, k) in keys.iter().enumerate() {
@@ -1957,6 +1967,17 @@ mod tests {
         )
         .unwrap();
         assert_eq!(w.b.training.max_negatives, 100_000);
+        // The paper's loop reaches the builder too.
+        let args = training_args(variants.last().unwrap());
+        assert_eq!(args, ["--remine-false-positives"]);
+        let w = W::try_parse_from(
+            base.into_iter()
+                .map(String::from)
+                .chain(["--generic", "g", "--out", "o"].map(String::from))
+                .chain(args),
+        )
+        .unwrap();
+        assert!(w.b.training.remine_false_positives);
     }
 
     /// Scoring a shared pyramid gives exactly the engine's boxes.
