@@ -107,6 +107,9 @@ impl Kid {
     }
 }
 
+/// How long past its cycle a clean client may take to read its results and exit.
+const CLEAN_CLIENT_GRACE: Duration = Duration::from_secs(10);
+
 impl Drop for Kid {
     fn drop(&mut self) {
         if let Ok(None) = self.child.try_wait() {
@@ -511,7 +514,10 @@ pub fn soak(a: &SoakArgs) -> Result<Value> {
             killed.signal(libc::SIGKILL);
             killed.wait_for(Duration::from_secs(5));
             kills += 1;
-            let status = clean.wait_for(Duration::ZERO);
+            // A clean client normally finished long before the cycle ends; on a starved
+            // machine its start (a process, a node, a subscription) can take longer than a
+            // cycle, so it gets a grace period to finish rather than being judged on time.
+            let status = clean.wait_for(CLEAN_CLIENT_GRACE);
             let log = out.join(format!("client-clean-{}.log", cycles - 1));
             let text = std::fs::read_to_string(&log).unwrap_or_default();
             let results = text
