@@ -56,6 +56,16 @@ fn positives(g: &ModelGeometry, p: &PyramidParams, n: usize) -> Vec<f32> {
     out
 }
 
+/// The caltech geometry, the pyramid lambdas and `n` positives.
+fn setup(n: usize) -> (ModelGeometry, [f32; 3], Vec<f32>) {
+    let g = ModelGeometry::caltech();
+    let lambdas = [0.0, 0.15, 0.15];
+    let mut pp = PyramidParams::for_model(&g);
+    pp.lambdas = Some(lambdas);
+    let pos = positives(&g, &pp, n);
+    (g, lambdas, pos)
+}
+
 fn params() -> HnmParams {
     HnmParams {
         max_rounds: 4,
@@ -69,12 +79,7 @@ fn params() -> HnmParams {
 
 #[test]
 fn separable_place_converges() {
-    let g = ModelGeometry::caltech();
-    let pp = PyramidParams::for_model(&g);
-    let lambdas = [0.0, 0.15, 0.15];
-    let mut p2 = pp.clone();
-    p2.lambdas = Some(lambdas);
-    let pos = positives(&g, &p2, 40);
+    let (g, lambdas, pos) = setup(40);
     let negs: Vec<NegImage> = (0..6)
         .map(|i| NegImage {
             image: scene(160, 120, &[], 50, 100 + i),
@@ -105,11 +110,7 @@ fn separable_place_converges() {
 /// and keeps mining after that.
 #[test]
 fn remining_false_positives_keeps_mining_an_inseparable_place() {
-    let g = ModelGeometry::caltech();
-    let lambdas = [0.0, 0.15, 0.15];
-    let mut pp = PyramidParams::for_model(&g);
-    pp.lambdas = Some(lambdas);
-    let pos = positives(&g, &pp, 40);
+    let (g, lambdas, pos) = setup(40);
     let negs: Vec<NegImage> = (0..3)
         .map(|i| NegImage {
             image: scene(
@@ -153,11 +154,7 @@ fn remining_false_positives_keeps_mining_an_inseparable_place() {
 
 #[test]
 fn inseparable_place_hits_the_round_cap() {
-    let g = ModelGeometry::caltech();
-    let lambdas = [0.0, 0.15, 0.15];
-    let mut pp = PyramidParams::for_model(&g);
-    pp.lambdas = Some(lambdas);
-    let pos = positives(&g, &pp, 40);
+    let (g, lambdas, pos) = setup(40);
     // The negative images are full of the very pattern the positives show, and nothing marks
     // them as people: mining keeps finding new "hard negatives" identical to positives.
     let negs: Vec<NegImage> = (0..6)
@@ -226,11 +223,7 @@ fn bad_input_is_an_error() {
 
 #[test]
 fn mining_is_deterministic_for_a_seed() {
-    let g = ModelGeometry::caltech();
-    let lambdas = [0.0, 0.15, 0.15];
-    let mut pp = PyramidParams::for_model(&g);
-    pp.lambdas = Some(lambdas);
-    let pos = positives(&g, &pp, 30);
+    let (g, lambdas, pos) = setup(30);
     let negs: Vec<NegImage> = (0..4)
         .map(|i| NegImage {
             image: scene(170, 120, &[(40 + 30 * i as usize, 60)], 50, 300 + i),

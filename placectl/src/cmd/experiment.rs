@@ -1957,27 +1957,28 @@ mod tests {
             b: BuildCli,
         }
         let base = [
-            "build", "--data", "d", "--lap", "1", "--n", "10", "--place", "time",
+            "build",
+            "--data",
+            "d",
+            "--lap",
+            "1",
+            "--n",
+            "10",
+            "--place",
+            "time",
+            "--generic",
+            "g",
+            "--out",
+            "o",
         ];
-        let w = W::try_parse_from(
-            base.into_iter()
-                .map(String::from)
-                .chain(["--generic", "g", "--out", "o"].map(String::from))
-                .chain(args),
-        )
-        .unwrap();
-        assert_eq!(w.b.training.max_negatives, 100_000);
+        let build_with = |args: Vec<String>| {
+            W::try_parse_from(base.into_iter().map(String::from).chain(args)).unwrap()
+        };
+        assert_eq!(build_with(args).b.training.max_negatives, 100_000);
         // The paper's loop reaches the builder too.
         let args = training_args(variants.last().unwrap());
         assert_eq!(args, ["--remine-false-positives"]);
-        let w = W::try_parse_from(
-            base.into_iter()
-                .map(String::from)
-                .chain(["--generic", "g", "--out", "o"].map(String::from))
-                .chain(args),
-        )
-        .unwrap();
-        assert!(w.b.training.remine_false_positives);
+        assert!(build_with(args).b.training.remine_false_positives);
     }
 
     /// Scoring a shared pyramid gives exactly the engine's boxes.
