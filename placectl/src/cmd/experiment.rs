@@ -1230,8 +1230,8 @@ fn load_bank(
     let full_bank = PathBuf::from(format!("{}.bank", base.display()));
     let have = |p: usize| work.join(format!("frame-{}.model", lap[p].frame)).is_file();
     let missing = positions.iter().filter(|&&p| !have(p)).count();
-    // A bank written by an older format (a cache from an older placectl) is not reused; its
-    // models are, from the work folder.
+    // A bank this build cannot open (an older format, from an older placectl) is not reused;
+    // its models are, from the work folder.
     let full_ok = is_current_bank(&full_bank);
     let complete_bank = !global && shards == 1 && full_ok;
     let mut built = 0;
@@ -1395,14 +1395,10 @@ fn load_bank(
     })
 }
 
-/// Whether `p` is a bank file of the format this build writes (magic and version).
+/// Whether `p` is a bank this build opens (so one of an older format, or damaged, is written
+/// again from the work folder instead of failing the run).
 fn is_current_bank(p: &Path) -> bool {
-    let mut head = [0u8; 12];
-    std::fs::File::open(p)
-        .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut head))
-        .is_ok()
-        && &head[..8] == placed_model_bank::bank::MAGIC
-        && head[8..12] == placed_model_bank::bank::VERSION.to_le_bytes()
+    p.is_file() && Bank::read(p).is_ok()
 }
 
 fn fmt3(x: f64) -> String {
