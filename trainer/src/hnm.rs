@@ -95,9 +95,10 @@ pub struct HnmParams {
     pub cpu: CpuLevel,
     /// Take a window already in the pool again when the current model still scores it a
     /// false positive (above 0): each such round adds another copy, so its weight grows, as
-    /// in a miner that does not remember what it has taken (the paper's loop, as it reports
-    /// it: a place it cannot separate runs to the round cap). Off (the default), a window is
-    /// taken once and mining stops when nothing new is found, even with errors left.
+    /// in a miner that does not remember what it has taken (the paper's loop: it reports that
+    /// places it could not separate ran to the round cap). Mining then goes on until the
+    /// copies outweigh the false positives or the cap is reached. Off (the default), a window
+    /// is taken once and mining stops when nothing new is found, even with errors left.
     pub remine_false_positives: bool,
 }
 
@@ -170,8 +171,8 @@ pub struct HnmResult {
     /// means the linear model separates what it was trained on; an error left means it cannot,
     /// the paper's loss of class separability. (Mining stops when a round finds no *new* hard
     /// negative, so a model that cannot separate its place stops at a fixed point with errors;
-    /// a miner that re-adds the windows it has already seen would instead run to the round cap
-    /// on them, which is how the paper reports it.)
+    /// a miner that re-adds the windows it has already seen keeps mining them, which is how
+    /// the paper's places ran to the round cap.)
     pub train_errors: [usize; 2],
 }
 
@@ -236,6 +237,11 @@ impl Pool {
     fn negatives(&self) -> usize {
         self.y.iter().filter(|&&v| v < 0).count()
     }
+    /// Sample `i`'s decision value under `w`/`bias`.
+    fn score(&self, i: usize, w: &[f32], bias: f32) -> f32 {
+        let x = &self.x[i * self.d..(i + 1) * self.d];
+        x.iter().zip(w).map(|(a, b)| a * b).sum::<f32>() + bias
+    }
     /// Keeps the samples whose `keep` flag is set, compacting in place.
     fn retain(&mut self, keep: &[bool]) {
         let d = self.d;
@@ -274,13 +280,9 @@ fn shrink_pool(pool: &mut Pool, w: &[f32], bias: f32, max: usize) -> usize {
     if over == 0 {
         return 0;
     }
-    let d = pool.d;
     let mut scored: Vec<(f32, usize)> = (0..pool.n())
         .filter(|&i| pool.y[i] < 0)
-        .map(|i| {
-            let x = &pool.x[i * d..(i + 1) * d];
-            (x.iter().zip(w).map(|(a, b)| a * b).sum::<f32>() + bias, i)
-        })
+        .map(|i| (pool.score(i, w, bias), i))
         .collect();
     scored.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     let mut keep = vec![true; pool.n()];
@@ -908,11 +910,9 @@ fn mine(
 /// `[positives scored <= 0, negatives scored > 0]` by `w`/`bias` over the pool (LIBLINEAR's
 /// `predict`: a decision value of 0 is the negative class).
 fn training_errors(pool: &Pool, w: &[f32], bias: f32) -> [usize; 2] {
-    let d = pool.d;
     let mut e = [0usize; 2];
     for i in 0..pool.n() {
-        let x = &pool.x[i * d..(i + 1) * d];
-        let s = x.iter().zip(w).map(|(a, b)| a * b).sum::<f32>() + bias;
+        let s = pool.score(i, w, bias);
         if pool.y[i] > 0 && s <= 0.0 {
             e[0] += 1;
         } else if pool.y[i] < 0 && s > 0.0 {

@@ -136,10 +136,11 @@ pub struct PlaceTraining {
     #[arg(long, default_value_t = 30_000)]
     pub max_negatives: usize,
     /// Mine a window already taken again whenever the model still scores it above 0 (a false
-    /// positive on its own training frames), adding another copy: the paper's loop as it
-    /// reports it, where a place the model cannot separate never converges and runs to the
-    /// round cap. Default: each window is taken once, and mining stops when nothing new is
-    /// found (the bank records the training errors left either way).
+    /// positive on its own training frames), adding another copy: the paper's loop, which it
+    /// reports ran to the round cap on places it could not separate. Mining goes on until
+    /// the copies outweigh the false positives or the cap is reached. Default: each window is
+    /// taken once, and mining stops when nothing new is found (the bank records the training
+    /// errors left either way).
     #[arg(long)]
     pub remine_false_positives: bool,
 }
