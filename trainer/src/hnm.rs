@@ -798,7 +798,7 @@ fn mine(
     }
     let mut rounds = Vec::new();
     let first_added = pool.negatives();
-    let (mut w, mut bias, mut round_log) = retrain(&mut pool, p, warm, 0, first_added, 0, t0)?;
+    let (mut w, mut bias, mut round_log) = retrain(&mut pool, p, warm, 0, first_added, t0)?;
     log(&round_log);
     rounds.push(round_log);
     let mut converged = false;
@@ -879,7 +879,7 @@ fn mine(
         // Train on the old and the new together, then shrink the pool back to the cap by
         // dropping what the *retrained* model finds easiest (as DPM's cache does): a round
         // never throws away the hard negatives of the rounds before it.
-        let r = retrain(&mut pool, p, Some((&w, bias)), round, added, 0, t0)?;
+        let r = retrain(&mut pool, p, Some((&w, bias)), round, added, t0)?;
         w = r.0;
         bias = r.1;
         round_log = r.2;
@@ -922,14 +922,13 @@ fn training_errors(pool: &Pool, w: &[f32], bias: f32) -> [usize; 2] {
     e
 }
 
-#[allow(clippy::too_many_arguments)]
+/// Retrains on the pool; the log's `dropped` is 0 (the caller's shrink, after retraining, sets it).
 fn retrain(
     pool: &mut Pool,
     p: &HnmParams,
     warm_w: Option<(&[f32], f32)>,
     round: usize,
     added: usize,
-    dropped: usize,
     t0: Instant,
 ) -> Result<(Vec<f32>, f32, RoundLog), HnmError> {
     let n = pool.n();
@@ -962,7 +961,7 @@ fn retrain(
     let log = RoundLog {
         round,
         added,
-        dropped,
+        dropped: 0,
         negatives: nn,
         train_error: 1.0 - m.train_accuracy,
         objective: m.primal_objective,
