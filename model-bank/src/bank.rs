@@ -160,6 +160,50 @@ impl TrainingSummary {
     pub fn separable(&self) -> Option<bool> {
         self.train_errors.map(|[p, n]| p == 0 && n == 0)
     }
+
+    /// How mining ended, in the paper's terms (`None`: it converged, but its training errors
+    /// were not recorded).
+    pub fn mining_end(&self) -> Option<MiningEnd> {
+        if !self.converged {
+            return Some(MiningEnd::HitCap);
+        }
+        self.train_errors.map(|[_, n]| {
+            if n == 0 {
+                MiningEnd::Converged
+            } else {
+                MiningEnd::Stalled
+            }
+        })
+    }
+}
+
+/// How hard negative mining ended for one model.
+///
+/// The paper's loop mines "until convergence (or a maximum of 20 iterations)" and explains its
+/// large places' round-cap hits by lost separability, so its convergence is a round with no
+/// false positive left. This miner stops as soon as a round finds no hard negative it has not
+/// already taken; when some of the negatives it was trained on still score above 0, that is a
+/// fixed point (the next round would retrain on the same set, get the same model and find the
+/// same windows), which a loop that stops only when no false positive is left, as the paper's,
+/// would repeat up to its cap unless it takes windows again (`--remine-false-positives`). [`MiningEnd::Stalled`]
+/// names that case, so "not converged" can be counted the paper's way
+/// ([`MiningEnd::converged_as_paper`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum MiningEnd {
+    /// No new hard negative, and no negative of its training set scored above 0.
+    Converged,
+    /// No new hard negative, but negatives of its training set still scored above 0.
+    Stalled,
+    /// The round cap was hit with new hard negatives still being found.
+    HitCap,
+}
+
+impl MiningEnd {
+    /// Whether the paper's loop (mine until no false positive is left) would have converged:
+    /// only [`MiningEnd::Converged`].
+    pub fn converged_as_paper(self) -> bool {
+        self == MiningEnd::Converged
+    }
 }
 
 /// A robot pose: metres and radians.
@@ -732,6 +776,32 @@ mod tests {
             })
             .collect();
         write_bank_bytes(meta, &fallback, &places).unwrap()
+    }
+
+    #[test]
+    fn mining_ends_the_papers_way() {
+        let s = |converged, train_errors| TrainingSummary {
+            rounds: 5,
+            converged,
+            negatives: 10,
+            train_errors,
+        };
+        assert_eq!(s(false, Some([0, 0])).mining_end(), Some(MiningEnd::HitCap));
+        assert_eq!(s(false, None).mining_end(), Some(MiningEnd::HitCap));
+        assert_eq!(
+            s(true, Some([0, 0])).mining_end(),
+            Some(MiningEnd::Converged)
+        );
+        // Positives it misses do not keep a negative miner going; negatives above 0 do.
+        assert_eq!(
+            s(true, Some([4, 0])).mining_end(),
+            Some(MiningEnd::Converged)
+        );
+        assert_eq!(s(true, Some([0, 2])).mining_end(), Some(MiningEnd::Stalled));
+        assert_eq!(s(true, None).mining_end(), None);
+        assert!(MiningEnd::Converged.converged_as_paper());
+        assert!(!MiningEnd::Stalled.converged_as_paper());
+        assert!(!MiningEnd::HitCap.converged_as_paper());
     }
 
     #[test]

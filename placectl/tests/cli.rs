@@ -372,6 +372,8 @@ fn bank_info_and_verify_catch_corruption() {
     assert_eq!(v["separable_models"], 1);
     assert_eq!(v["not_separable_models"], 2);
     assert_eq!(v["training_errors_unrecorded"], 1);
+    // Frame 12 converged with a negative above 0 left: stalled (11 and 13 hit the cap).
+    assert_eq!(v["stalled_models"], 1);
     assert!(
         placectl(&["bank", "verify", path.to_str().unwrap()])
             .status

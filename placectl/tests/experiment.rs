@@ -226,6 +226,10 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
             b["not_separable"].as_u64().unwrap(),
         );
         assert_eq!(s + ns, m, "{}", b["bank"]);
+        // Stalled models converged (the miner's way) but did not separate their negatives.
+        let st = b["stalled"].as_u64().unwrap();
+        assert!(st <= c.min(ns), "{}", b["bank"]);
+        assert_eq!(b["not_converged_as_paper"].as_u64().unwrap(), st + h);
         assert_eq!(b["train_errors_unrecorded"], 0, "{}", b["bank"]);
         let errs = &b["mean_train_errors"];
         assert!(errs["positives"].as_f64().unwrap() >= 0.0);
@@ -249,7 +253,8 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
     for s in ["generic model", "banks", "detection", "evaluation"] {
         assert!(stages.contains(&s), "{stages:?}");
     }
-    assert!(md.contains("converged / hit cap") && md.contains("Wall time per stage"));
+    assert!(md.contains("converged / stalled / hit cap") && md.contains("Wall time per stage"));
+    assert!(md.contains("HNM not converged the paper's way"), "{md}");
     assert!(md.contains("training set separated / not"), "{md}");
     // The targets are reported against, every model, per test lap, with the reasons.
     assert_eq!(

@@ -3,6 +3,7 @@
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use placed_model_bank::Bank;
+use placed_model_bank::bank::MiningEnd;
 use std::path::PathBuf;
 
 /// Arguments of `placectl bank`.
@@ -55,6 +56,11 @@ pub fn run(a: &BankArgs) -> Result<()> {
                 "place": m.place,
                 "fallback": m.fallback_summary,
                 "converged_models": converged,
+                "stalled_models": b
+                    .entries()
+                    .iter()
+                    .filter(|e| e.summary.mining_end() == Some(MiningEnd::Stalled))
+                    .count(),
                 "separable_models": separable(Some(true)),
                 "not_separable_models": separable(Some(false)),
                 "training_errors_unrecorded": separable(None),

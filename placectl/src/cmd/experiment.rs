@@ -48,7 +48,7 @@ use placed_eval::plot::{Figure, PlotCurve};
 use placed_eval::{
     Diagnosis, EvalOptions, EvalResult, FrameRange, FrameSelection, GtBox, diagnose, evaluate,
 };
-use placed_model_bank::bank::{PlaceEntry, Pose, TrainingSummary, write_bank};
+use placed_model_bank::bank::{MiningEnd, PlaceEntry, Pose, TrainingSummary, write_bank};
 use placed_model_bank::{Bank, BankMeta, ModelFile};
 use rayon::prelude::*;
 use serde_json::{Value, json};
@@ -1022,6 +1022,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
         .iter()
         .map(|b| {
             let conv = b.summaries.iter().filter(|s| s.converged).count();
+            let [_, stalled, _, _] = mining_ends(&b.summaries);
             let rounds: Vec<u32> = b.summaries.iter().map(|s| s.rounds).collect();
             let sep = |want: Option<bool>| b.summaries.iter().filter(|s| s.separable() == want).count();
             let errs: Vec<[u32; 2]> = b.summaries.iter().filter_map(|s| s.train_errors).collect();
@@ -1034,6 +1035,8 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
                 "models": b.summaries.len(),
                 "converged": conv,
                 "hit_round_cap": b.summaries.len() - conv,
+                "stalled": stalled,
+                "not_converged_as_paper": b.summaries.len() - conv + stalled,
                 "separable": sep(Some(true)),
                 "not_separable": sep(Some(false)),
                 "train_errors_unrecorded": sep(None),
@@ -1100,6 +1103,21 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
         (serde_json::to_string_pretty(&v)? + "\n").as_bytes(),
     )?;
     Ok(v)
+}
+
+/// `[converged, stalled, hit the cap, converged with errors not recorded]` (see
+/// [`placed_model_bank::bank::MiningEnd`]).
+fn mining_ends(summaries: &[TrainingSummary]) -> [usize; 4] {
+    let mut c = [0usize; 4];
+    for s in summaries {
+        c[match s.mining_end() {
+            Some(MiningEnd::Converged) => 0,
+            Some(MiningEnd::Stalled) => 1,
+            Some(MiningEnd::HitCap) => 2,
+            None => 3,
+        }] += 1;
+    }
+    c
 }
 
 fn mean(it: impl Iterator<Item = f64>) -> f64 {
@@ -1602,10 +1620,15 @@ fn report_md(
             .get(&(place.to_string(), n.label.clone(), ml))
             .map(|&i| &banks[i])
     };
+    // How mining ended: converged / stalled with false positives left / hit the cap.
     let hnm = |b: Option<&LoadedBank>| match b {
         Some(b) => {
-            let c = b.summaries.iter().filter(|s| s.converged).count();
-            format!("{c} / {}", b.summaries.len() - c)
+            let [c, st, cap, unknown] = mining_ends(&b.summaries);
+            let mut t = format!("{c} / {st} / {cap}");
+            if unknown > 0 {
+                let _ = write!(t, " ({unknown} converged, errors not recorded)");
+            }
+            t
         }
         None => "-".into(),
     };
@@ -1637,7 +1660,7 @@ fn report_md(
         );
         let _ = writeln!(
             s,
-            "| model | AP | LAMR | max F1 | capacity AP | capacity LAMR | capacity F1 | HNM converged / hit cap | training set separated / not | detections |"
+            "| model | AP | LAMR | max F1 | capacity AP | capacity LAMR | capacity F1 | HNM converged / stalled / hit cap | training set separated / not | detections |"
         );
         let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
         let gen_cap = evals
@@ -1690,11 +1713,15 @@ fn report_md(
         }
         let _ = writeln!(
             s,
+            "\nHNM: *converged* = a round found no new hard negative and no negative of the model's training set scores above 0; *stalled* = no new hard negative, but some do (a fixed point: the next round would retrain on the same set and find the same windows, so a loop that mines until no false positive is left, as the paper's, and never takes a window twice would repeat it up to the cap; `--remine-false-positives` takes them again instead); *hit cap* = new hard negatives were still found at the round cap. Separated = no training error at all (positives scored <= 0 count too)."
+        );
+        let _ = writeln!(
+            s,
             "\n### Table II: place definitions (time vs GIST vs MI)\n"
         );
         let _ = writeln!(
             s,
-            "| model | AP | LAMR | max F1 | capacity AP | HNM converged / hit cap | training set separated / not |"
+            "| model | AP | LAMR | max F1 | capacity AP | HNM converged / stalled / hit cap | training set separated / not |"
         );
         let _ = writeln!(s, "|---|---|---|---|---|---|---|");
         if let Some(e) = evals.iter().find(|e| e.lap == tl && e.kind == "generic") {
@@ -1784,28 +1811,43 @@ fn report_md(
                     if lap_ap < g0 { "below" } else { "NOT below" }
                 );
             }
+            // Non-converged HNM the paper's way (stalled with false positives left, or the
+            // cap), per N in increasing order, and whether its share rises with N.
+            let mut shares = Vec::new();
             let caps: Vec<String> = sizes
                 .iter()
                 .filter_map(|n| {
                     bank_for(main_place, n, ml).map(|b| {
-                        let hit = b.summaries.iter().filter(|s| !s.converged).count();
-                        let not_sep = b
-                            .summaries
+                        let [_, stalled, hit, _] = mining_ends(&b.summaries);
+                        let m = b.summaries.len();
+                        shares.push((stalled + hit) as f64 / m.max(1) as f64);
+                        let how: Vec<String> = [(stalled, "stalled"), (hit, "at the cap")]
                             .iter()
-                            .filter(|s| s.separable() == Some(false))
-                            .count();
-                        format!(
-                            "N={}: {}/{} hit the cap, {}/{} cannot separate their training set",
-                            n.label,
-                            hit,
-                            b.summaries.len(),
-                            not_sep,
-                            b.summaries.len()
-                        )
+                            .filter(|(k, _)| *k > 0)
+                            .map(|(k, what)| format!("{k} {what}"))
+                            .collect();
+                        let mut t = format!("N={} {}/{m}", n.label, stalled + hit);
+                        if !how.is_empty() {
+                            let _ = write!(t, " ({})", how.join(", "));
+                        }
+                        t
                     })
                 })
                 .collect();
-            let _ = writeln!(s, "- HNM: {}", caps.join("; "));
+            let grows = shares.len() >= 2
+                && shares.last() > shares.first()
+                && shares.iter().all(|x| x <= shares.last().unwrap());
+            let monotone = shares.windows(2).all(|w| w[1] >= w[0]);
+            let _ = writeln!(
+                s,
+                "- HNM not converged the paper's way (false positives left among its training negatives, or the round cap): {}; {}",
+                caps.join("; "),
+                match (grows, monotone) {
+                    (true, true) => "rising with N, as in the paper",
+                    (true, false) => "highest for the largest place, but not rising at every step",
+                    _ => "NOT rising with N",
+                }
+            );
         }
         // What limits the numbers, and the targets.
         let rows: Vec<&Evaluated> = evals
@@ -1829,16 +1871,17 @@ fn report_md(
     let _ = writeln!(s, "## Banks (HNM convergence per model)\n");
     let _ = writeln!(
         s,
-        "| bank | models | converged | hit the round cap | separated / not (training set) | mean training errors (positives / negatives) | mean rounds | mean negatives | built in this run | seconds (this run) | build seconds, all runs (models) |"
+        "| bank | models | converged | stalled | hit the round cap | separated / not (training set) | mean training errors (positives / negatives) | mean rounds | mean negatives | built in this run | seconds (this run) | build seconds, all runs (models) |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|");
     for b in v["banks"].as_array().into_iter().flatten() {
         let _ = writeln!(
             s,
-            "| `{}` | {} | {} | {} | {} / {}{} | {:.1} / {:.1} | {:.1} | {:.0} | {} | {:.1} | {:.1} ({}) |",
+            "| `{}` | {} | {} | {} | {} | {} / {}{} | {:.1} / {:.1} | {:.1} | {:.0} | {} | {:.1} | {:.1} ({}) |",
             b["bank"].as_str().unwrap_or(""),
             b["models"],
-            b["converged"],
+            b["converged"].as_u64().unwrap_or(0) - b["stalled"].as_u64().unwrap_or(0),
+            b["stalled"],
             b["hit_round_cap"],
             b["separable"],
             b["not_separable"],
