@@ -215,6 +215,8 @@ struct ScreenResult {
     margin: f32,
     /// Quantising every level's features.
     quantise_ms: Stat,
+    /// Quantising the model's weights, which `Detector::detect` redoes on every frame.
+    model_quantise_ms: Stat,
     /// Quantising plus screening every level.
     screen_ms: Stat,
     /// The whole frame with the screen (pyramid, screen, exact rescoring, NMS).
@@ -342,6 +344,8 @@ fn bench_screen(
     let qmodel = QuantModel::from_packed(&model.packed);
     let mut qmap = QuantMap::new();
     let mut scores = Vec::new();
+    let mut requant = QuantModel::from_packed(&model.packed);
+    let model_quantise_ms = time(iters, || requant.assign(&model.packed));
     let quantise_ms = time(iters, || {
         for lvl in pyr.levels() {
             qmap.assign_bounded(&lvl.data.view(), Some(lvl.max))
@@ -410,6 +414,7 @@ fn bench_screen(
         kernel: kernel.name(),
         margin,
         quantise_ms,
+        model_quantise_ms,
         screen_ms,
         whole_ms,
         rescored,
@@ -663,19 +668,21 @@ fn print_report(
     );
     println!();
     println!(
-        "| frame | screen kernel | margin | quantise ms | screen ms | dense scoring / screen | max error near threshold | rescored | lost / above threshold | same boxes | whole frame, screen ms | whole dense / screen | OpenCV HOG / screen |"
+        "| frame | screen kernel | margin | model quantise ms (per frame) | quantise ms | screen ms | dense scoring / screen | max error near threshold | rescored | lost / above threshold | same boxes | whole frame, screen ms | whole dense / screen | OpenCV HOG / screen |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in rs {
         let q = &r.screen;
         let ratio = r
             .hog_ms
             .map_or("-".into(), |h| format!("{:.1}x", h / q.whole_ms.median_ms));
         println!(
-            "| {} | {} | {} | {:.2} | {:.2} ({:.2}) | {:.2}x | {:.3} | {} | {} / {} | {} | {:.2} ({:.2}) | {:.2}x | {} |",
+            "| {} | {} | {} | {:.4} ({:.2}% of the frame) | {:.2} | {:.2} ({:.2}) | {:.2}x | {:.3} | {} | {} / {} | {} | {:.2} ({:.2}) | {:.2}x | {} |",
             r.name,
             q.kernel,
             q.margin,
+            q.model_quantise_ms.median_ms,
+            100.0 * q.model_quantise_ms.median_ms / q.whole_ms.median_ms,
             q.quantise_ms.median_ms,
             q.screen_ms.median_ms,
             q.screen_ms.min_ms,
