@@ -7,11 +7,11 @@
 //! The manifests' own settings are checked too: every variable a Kubernetes script uses is
 //! defined in its Job's env, and K agrees with the array size and `completions`.
 
-use placed_detector::params::ModelGeometry;
-use placed_model_bank::ModelFile;
+mod common;
+use common::{generic_model, ok, placectl};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 
 fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -19,23 +19,6 @@ fn repo() -> PathBuf {
 
 fn cluster(name: &str) -> PathBuf {
     repo().join("deploy/cluster").join(name)
-}
-
-fn placectl(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_placectl"))
-        .args(args)
-        .output()
-        .expect("run placectl")
-}
-
-fn ok(o: &Output, what: &str) {
-    assert!(
-        o.status.success(),
-        "{what} failed ({:?}):\n{}\n{}",
-        o.status,
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
 }
 
 /// A directory holding `placectl` (a link to this build's binary), to put first on PATH.
@@ -52,28 +35,6 @@ fn path_with(bin: &Path) -> String {
         bin.display(),
         std::env::var("PATH").unwrap_or_default()
     )
-}
-
-fn generic_model(path: &Path) {
-    let g = ModelGeometry::caltech();
-    let (cw, ch) = (g.cells_w(), g.cells_h());
-    let mut w = vec![0f32; cw * ch * 10];
-    for dy in 2..ch - 2 {
-        for dx in 0..cw {
-            w[(3 * ch + dy) * cw + dx] = if (2..6).contains(&dx) { 0.05 } else { -0.02 };
-        }
-    }
-    ModelFile {
-        geometry: g,
-        channels: 10,
-        lambdas: [0.0, 0.11, 0.11],
-        weights: w,
-        bias: -1.0,
-        cascade: Vec::new(),
-        meta: Default::default(),
-    }
-    .write(path)
-    .unwrap();
 }
 
 /// The block scalars (`args: - |`) of a YAML document, dedented, in order.

@@ -5,18 +5,11 @@
 //! fail clearly on a truncated copy, a flipped byte in a weight block and a wrong version.
 //! Skips, saying so, when the shared directory is absent (set `PLACED_SHARED` to point at it).
 
-use placed_detector::params::ModelGeometry;
+mod common;
+use common::{generic_model, placectl};
 use placed_detector::score::PackedModel;
 use placed_model_bank::{Bank, ModelFile};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn placectl(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_placectl"))
-        .args(args)
-        .output()
-        .expect("run placectl")
-}
 
 fn pets_dir() -> Option<PathBuf> {
     let base = std::env::var_os("PLACED_SHARED")
@@ -52,30 +45,6 @@ fn small_pets(src: &Path, dst: &Path) {
         }
     }
     std::fs::write(dst.join("gt.csv"), out).unwrap();
-}
-
-/// A generic 32x64 model to warm-start from and keep as the fallback: responds to upright
-/// bright-over-dark structure in the magnitude channel (no training needed).
-fn generic_model(path: &Path) {
-    let g = ModelGeometry::caltech();
-    let (cw, ch) = (g.cells_w(), g.cells_h());
-    let mut w = vec![0f32; cw * ch * 10];
-    for dy in 2..ch - 2 {
-        for dx in 0..cw {
-            w[(3 * ch + dy) * cw + dx] = if (2..6).contains(&dx) { 0.05 } else { -0.02 };
-        }
-    }
-    ModelFile {
-        geometry: g,
-        channels: 10,
-        lambdas: [0.0, 0.11, 0.11],
-        weights: w,
-        bias: -1.0,
-        cascade: Vec::new(),
-        meta: Default::default(),
-    }
-    .write(path)
-    .unwrap();
 }
 
 #[test]

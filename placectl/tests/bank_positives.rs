@@ -5,15 +5,9 @@
 //! people-free images, mining them too, C, upsampled mining) each change the models, and the
 //! defaults reproduce the plain build byte for byte.
 
+mod common;
+use common::placectl;
 use std::path::Path;
-use std::process::Command;
-
-fn placectl(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_placectl"))
-        .args(args)
-        .output()
-        .unwrap()
-}
 
 /// A small offline demo (route, generic model) in `dir/demo`, and `n` 96x160 crops (a bright
 /// figure on grey, as INRIA's train-pos-96x160 holds) in `dir/crops`.

@@ -1,16 +1,10 @@
 //! `placectl` as a user runs it: real processes, real files.
 
+mod common;
+use common::{placectl, tmpdir, write_model};
 use placed_detector::params::ModelGeometry;
-use placed_model_bank::ModelFile;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
-
-fn placectl(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_placectl"))
-        .args(args)
-        .output()
-        .expect("run placectl")
-}
 
 /// `placectl detect --model MODEL --images IMAGES --out OUT EXTRA...`.
 fn detect(model: &Path, images: &Path, out: &Path, extra: &[&str]) -> Output {
@@ -27,13 +21,6 @@ fn detect(model: &Path, images: &Path, out: &Path, extra: &[&str]) -> Output {
     placectl(&args)
 }
 
-fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("placectl-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 /// A model that responds to vertical edges in the magnitude channel: a bright upright bar on a
 /// dark background scores high where the bar sits in the middle of the window.
 fn bar_model(path: &Path) {
@@ -47,17 +34,7 @@ fn bar_model(path: &Path) {
             w[dy * cw + dx] = v; // L: bright bar in the middle
         }
     }
-    ModelFile {
-        geometry: g,
-        channels: 10,
-        lambdas: [0.0, 0.11, 0.11],
-        weights: w,
-        bias: -1.0,
-        cascade: Vec::new(),
-        meta: Default::default(),
-    }
-    .write(path)
-    .unwrap();
+    write_model(path, g, w);
 }
 
 fn bar_image(path: &Path, x0: u32) {

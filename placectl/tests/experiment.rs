@@ -3,30 +3,12 @@
 //! reports is what the evaluator computes, run separately here, on the detection files it wrote;
 //! then that a rerun with one more N builds only the new banks.
 
+mod common;
+use common::{placectl_ok, tmpdir};
 use placed_eval::{EvalOptions, FrameRange, FrameSelection, evaluate, read_dets, read_gt};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-fn placectl(args: &[&str]) -> String {
-    let o = Command::new(env!("CARGO_BIN_EXE_placectl"))
-        .args(args)
-        .output()
-        .expect("run placectl");
-    assert!(
-        o.status.success(),
-        "placectl {args:?} failed:\n{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8(o.stdout).unwrap()
-}
-
-fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("placectl-exp-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 fn read_json(p: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
@@ -80,7 +62,7 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
     let route = d.join("route");
     let rep = d.join("report");
     let (r, o) = (route.to_str().unwrap(), rep.to_str().unwrap());
-    placectl(&["dataset", "synth", "--out", r, "--frames-per-lap", "60"]);
+    placectl_ok(&["dataset", "synth", "--out", r, "--frames-per-lap", "60"]);
     let common = [
         "experiment",
         "--data",
@@ -107,7 +89,7 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
         "--target",
         "f1=0.99",
     ]);
-    let stdout = placectl(&args);
+    let stdout = placectl_ok(&args);
     let summary: Value = serde_json::from_str(&stdout).expect("JSON summary on stdout");
     assert!(summary["report"].as_str().unwrap().ends_with("report.md"));
 
@@ -294,7 +276,7 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
     let base = format!("copy={}", generic_dets.display());
     let mut args = common.to_vec();
     args.extend(["--n", "1,3,5,lap", "--baseline", &base, "--map-laps", "1"]);
-    placectl(&args);
+    placectl_ok(&args);
     let report2 = read_json(&rep.join("report.json"));
     for b in report2["banks"].as_array().unwrap() {
         let new = b["n"] == "3";
@@ -329,7 +311,7 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
         }
     }
     assert!(stale > 0);
-    placectl(&args);
+    placectl_ok(&args);
     let report2b = read_json(&rep.join("report.json"));
     for b in report2b["banks"].as_array().unwrap() {
         assert_eq!(b["built_now"], 0, "{}: rewritten, not rebuilt", b["bank"]);
@@ -343,7 +325,7 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
     // from the cache of the default-trained one.
     let mut args = common.to_vec();
     args.extend(["--n", "1", "--map-laps", "1", "--c", "1"]);
-    placectl(&args);
+    placectl_ok(&args);
     let report3 = read_json(&rep.join("report.json"));
     let b3 = report3["banks"].as_array().unwrap();
     assert_eq!(b3.len(), 1);

@@ -1105,6 +1105,26 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
     Ok(v)
 }
 
+/// Whether a share (of models whose mining did not converge), given per N in increasing order,
+/// rises with N as the paper's did; `None` with fewer than two N.
+fn rising_with_n(shares: &[f64]) -> Option<&'static str> {
+    let (first, last) = (*shares.first()?, *shares.last()?);
+    if shares.len() < 2 {
+        return None;
+    }
+    Some(if shares.iter().all(|&x| x == first) {
+        "the same at every N"
+    } else if last > first && shares.iter().all(|&x| x <= last) {
+        if shares.windows(2).all(|w| w[1] >= w[0]) {
+            "rising with N, as in the paper"
+        } else {
+            "highest for the largest place, but not rising at every step"
+        }
+    } else {
+        "NOT rising with N"
+    })
+}
+
 /// `[converged, stalled, hit the cap, converged with errors not recorded]` (see
 /// [`placed_model_bank::bank::MiningEnd`]).
 fn mining_ends(summaries: &[TrainingSummary]) -> [usize; 4] {
@@ -1834,18 +1854,13 @@ fn report_md(
                     })
                 })
                 .collect();
-            let grows = shares.len() >= 2
-                && shares.last() > shares.first()
-                && shares.iter().all(|x| x <= shares.last().unwrap());
-            let monotone = shares.windows(2).all(|w| w[1] >= w[0]);
             let _ = writeln!(
                 s,
-                "- HNM not converged the paper's way (false positives left among its training negatives, or the round cap): {}; {}",
+                "- HNM not converged the paper's way (false positives left among its training negatives, or the round cap): {}{}",
                 caps.join("; "),
-                match (grows, monotone) {
-                    (true, true) => "rising with N, as in the paper",
-                    (true, false) => "highest for the largest place, but not rising at every step",
-                    _ => "NOT rising with N",
+                match rising_with_n(&shares) {
+                    Some(v) => format!("; {v}"),
+                    None => String::new(),
                 }
             );
         }
@@ -1925,6 +1940,23 @@ fn report_md(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn non_convergence_rising_with_n() {
+        assert_eq!(rising_with_n(&[]), None);
+        assert_eq!(rising_with_n(&[0.5]), None);
+        assert_eq!(rising_with_n(&[1.0, 1.0]), Some("the same at every N"));
+        assert_eq!(
+            rising_with_n(&[0.0, 0.0, 0.7, 1.0]),
+            Some("rising with N, as in the paper")
+        );
+        assert_eq!(
+            rising_with_n(&[0.03, 0.0, 0.7, 1.0]),
+            Some("highest for the largest place, but not rising at every step")
+        );
+        assert_eq!(rising_with_n(&[0.0, 0.8, 0.5]), Some("NOT rising with N"));
+        assert_eq!(rising_with_n(&[0.5, 0.0]), Some("NOT rising with N"));
+    }
     use placed_detector::detect::Detector;
     use placed_detector::params::ModelGeometry;
 
