@@ -6,7 +6,7 @@
 //! | bytes | content |
 //! |---|---|
 //! | 8 | magic `PLCDBANK` |
-//! | 4 | format version (`3`) |
+//! | 4 | format version (`4`) |
 //! | 4 | length `M` of the metadata section |
 //! | 4 | length `I` of the index section |
 //! | 4 | number of models `n` (the place models; the fallback is extra) |
@@ -33,8 +33,9 @@
 //!
 //! Version history: 1 stored the weights in canonical `[channel][cell row][cell column]`
 //! order (never shipped; rejected as unsupported); 2 stores the packed layout; 3 adds each
-//! model's training errors to its [`TrainingSummary`] (2 is rejected: rebuild, or let
-//! `placectl experiment` rewrite its cached banks from their work folders).
+//! model's training errors to its [`TrainingSummary`]; 4 adds the false positives its mining
+//! ended with (older versions are rejected: rebuild, or let `placectl experiment` rewrite its
+//! cached banks from their work folders).
 
 use crate::atomic::write_atomic;
 use placed_detector::params::ModelGeometry;
@@ -45,7 +46,7 @@ use std::path::Path;
 /// File magic.
 pub const MAGIC: &[u8; 8] = b"PLCDBANK";
 /// The format version this build reads and writes.
-pub const VERSION: u32 = 3;
+pub const VERSION: u32 = 4;
 const PREAMBLE: usize = 32;
 const ALIGN: usize = 64;
 const MAX_SECTION: usize = 1 << 30;
@@ -136,12 +137,17 @@ pub struct TrainingSummary {
     /// Any error means the linear model could not separate its place's training data (the
     /// paper's loss of class separability).
     pub train_errors: Option<[u32; 2]>,
+    /// When mining converged: the false positives its last round still found on the place's
+    /// images (the detector's boxes after NMS scored above 0, overlapping no box to avoid,
+    /// taken already or not). `None` when the cap was hit or it was not recorded.
+    pub false_positives: Option<u32>,
 }
 
 impl TrainingSummary {
     /// The summary a model file's metadata records (`rounds`, `converged`, `negatives`,
-    /// `train_errors` as `positives,negatives`), as `placectl bank build` writes it; a key
-    /// missing or unreadable leaves its field at the default (`train_errors`: `None`).
+    /// `train_errors` as `positives,negatives`, `false_positives`), as `placectl bank build`
+    /// writes it; a key missing or unreadable leaves its field at the default (`None` for the
+    /// optional ones).
     pub fn from_meta(meta: &std::collections::BTreeMap<String, String>) -> TrainingSummary {
         let get = |k: &str| meta.get(k).and_then(|v| v.parse().ok());
         let train_errors = meta.get("train_errors").and_then(|v| {
@@ -153,6 +159,7 @@ impl TrainingSummary {
             converged: meta.get("converged").is_some_and(|v| v == "true"),
             negatives: get("negatives").unwrap_or(0),
             train_errors,
+            false_positives: get("false_positives"),
         }
     }
 
@@ -161,14 +168,14 @@ impl TrainingSummary {
         self.train_errors.map(|[p, n]| p == 0 && n == 0)
     }
 
-    /// How mining ended, in the paper's terms (`None`: it converged, but its training errors
-    /// were not recorded).
+    /// How mining ended, in the paper's terms (`None`: it converged, but the false positives
+    /// its last round found were not recorded).
     pub fn mining_end(&self) -> Option<MiningEnd> {
         if !self.converged {
             return Some(MiningEnd::HitCap);
         }
-        self.train_errors.map(|[_, n]| {
-            if n == 0 {
+        self.false_positives.map(|fp| {
+            if fp == 0 {
                 MiningEnd::Converged
             } else {
                 MiningEnd::Stalled
@@ -182,17 +189,18 @@ impl TrainingSummary {
 /// The paper's loop mines "until convergence (or a maximum of 20 iterations)" and explains its
 /// large places' round-cap hits by lost separability, so its convergence is a round with no
 /// false positive left. This miner stops as soon as a round finds no hard negative it has not
-/// already taken; when some of the negatives it was trained on still score above 0, that is a
-/// fixed point (the next round would retrain on the same set, get the same model and find the
-/// same windows), which a loop that stops only when no false positive is left, as the paper's,
-/// would repeat up to its cap unless it takes windows again (`--remine-false-positives`). [`MiningEnd::Stalled`]
+/// already taken; when that round still finds false positives (windows it took before, still
+/// scored above 0), it is a fixed point (the next round would retrain on the same set, get the
+/// same model and find the same windows), which a loop that stops only when no false positive
+/// is left, as the paper's, would repeat up to its cap unless it takes windows again
+/// (`--remine-false-positives`). [`MiningEnd::Stalled`]
 /// names that case, so "not converged" can be counted the paper's way
 /// ([`MiningEnd::converged_as_paper`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum MiningEnd {
-    /// No new hard negative, and no negative of its training set scored above 0.
+    /// No new hard negative, and no false positive found.
     Converged,
-    /// No new hard negative, but negatives of its training set still scored above 0.
+    /// No new hard negative, but false positives (windows taken before) still found.
     Stalled,
     /// The round cap was hit with new hard negatives still being found.
     HitCap,
@@ -747,6 +755,7 @@ mod tests {
                 converged: false,
                 negatives: 5000,
                 train_errors: None,
+                false_positives: None,
             },
             fallback_crc: 0,
         };
@@ -769,6 +778,7 @@ mod tests {
                         converged: true,
                         negatives: 100,
                         train_errors: Some([k as u32, 2]),
+                        false_positives: Some(k as u32),
                     },
                     crc: 0,
                 };
@@ -780,24 +790,18 @@ mod tests {
 
     #[test]
     fn mining_ends_the_papers_way() {
-        let s = |converged, train_errors| TrainingSummary {
+        let s = |converged, false_positives| TrainingSummary {
             rounds: 5,
             converged,
             negatives: 10,
-            train_errors,
+            train_errors: Some([0, 3]),
+            false_positives,
         };
-        assert_eq!(s(false, Some([0, 0])).mining_end(), Some(MiningEnd::HitCap));
         assert_eq!(s(false, None).mining_end(), Some(MiningEnd::HitCap));
-        assert_eq!(
-            s(true, Some([0, 0])).mining_end(),
-            Some(MiningEnd::Converged)
-        );
-        // Positives it misses do not keep a negative miner going; negatives above 0 do.
-        assert_eq!(
-            s(true, Some([4, 0])).mining_end(),
-            Some(MiningEnd::Converged)
-        );
-        assert_eq!(s(true, Some([0, 2])).mining_end(), Some(MiningEnd::Stalled));
+        assert_eq!(s(true, Some(0)).mining_end(), Some(MiningEnd::Converged));
+        assert_eq!(s(true, Some(2)).mining_end(), Some(MiningEnd::Stalled));
+        // Converged before the false positives were recorded: unknown, not guessed from the
+        // training errors (which also count windows NMS merges into a person's box).
         assert_eq!(s(true, None).mining_end(), None);
         assert!(MiningEnd::Converged.converged_as_paper());
         assert!(!MiningEnd::Stalled.converged_as_paper());
@@ -816,6 +820,7 @@ mod tests {
             ("converged", "true"),
             ("negatives", "1200"),
             ("train_errors", "0,3"),
+            ("false_positives", "2"),
         ]));
         assert_eq!(
             s,
@@ -824,13 +829,20 @@ mod tests {
                 converged: true,
                 negatives: 1200,
                 train_errors: Some([0, 3]),
+                false_positives: Some(2),
             }
         );
+        assert_eq!(s.mining_end(), Some(MiningEnd::Stalled));
         assert_eq!(s.separable(), Some(false));
         let old = TrainingSummary::from_meta(&meta(&[("rounds", "2"), ("converged", "false")]));
         assert_eq!(
-            (old.rounds, old.converged, old.train_errors),
-            (2, false, None)
+            (
+                old.rounds,
+                old.converged,
+                old.train_errors,
+                old.false_positives
+            ),
+            (2, false, None, None)
         );
         for bad in ["", "1", "1,x", "-1,0"] {
             let s = TrainingSummary::from_meta(&meta(&[("train_errors", bad)]));
@@ -847,7 +859,10 @@ mod tests {
         assert_eq!(bank.entries().len(), 3);
         assert_eq!(bank.entries()[2].frame, 3);
         let s = &bank.entries()[2].summary;
-        assert_eq!((s.rounds, s.train_errors), (3, Some([2, 2])));
+        assert_eq!(
+            (s.rounds, s.train_errors, s.false_positives),
+            (3, Some([2, 2]), Some(2))
+        );
         assert_eq!(s.separable(), Some(false));
         assert_eq!(bank.meta().fallback_summary.separable(), None);
         bank.verify().unwrap();
@@ -942,12 +957,12 @@ mod tests {
 
     #[test]
     fn older_versions_are_unsupported() {
-        for old in [1u32, 2] {
+        for old in [1u32, 2, 3] {
             let mut b = sample(1);
             b[8..12].copy_from_slice(&old.to_le_bytes());
             let e = Bank::new(b.as_slice()).unwrap_err();
             assert!(
-                matches!(e, BankError::Version { got, expected: 3 } if got == old),
+                matches!(e, BankError::Version { got, expected: 4 } if got == old),
                 "{e}"
             );
             assert!(

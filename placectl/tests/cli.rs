@@ -332,6 +332,7 @@ fn bank_info_and_verify_catch_corruption() {
                     converged: k % 2 == 0,
                     negatives: 50,
                     train_errors: (k > 0).then_some([0, k - 1]),
+                    false_positives: (k == 2).then_some(3),
                 },
                 crc: 0,
             };
@@ -349,7 +350,8 @@ fn bank_info_and_verify_catch_corruption() {
     assert_eq!(v["separable_models"], 1);
     assert_eq!(v["not_separable_models"], 2);
     assert_eq!(v["training_errors_unrecorded"], 1);
-    // Frame 12 converged with a negative above 0 left: stalled (11 and 13 hit the cap).
+    // Frame 12 converged with false positives left: stalled (11 and 13 hit the cap; 10's were
+    // not recorded).
     assert_eq!(v["stalled_models"], 1);
     assert!(
         placectl(&["bank", "verify", path.to_str().unwrap()])

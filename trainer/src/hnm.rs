@@ -174,6 +174,35 @@ pub struct HnmResult {
     /// a miner that re-adds the windows it has already seen keeps mining them, which is how
     /// the paper's places ran to the round cap.)
     pub train_errors: [usize; 2],
+    /// When mining converged: the false positives its last round still found, whether taken
+    /// already or not (the detector's boxes, after NMS, on the negative images, scored above 0
+    /// and overlapping no box to avoid). 0 is the paper's convergence, a round with no false
+    /// positive; more is a fixed point with false positives left. `None` when the cap was hit.
+    pub false_positives_left: Option<usize>,
+}
+
+impl HnmResult {
+    /// What a model file's metadata records of the mining (`rounds`, `converged`,
+    /// `train_errors` as `positives,negatives`, `false_positives` when converged, `negatives`),
+    /// the keys `placed_model_bank::bank::TrainingSummary::from_meta` reads.
+    pub fn meta(&self) -> Vec<(&'static str, String)> {
+        let mut m = vec![
+            ("rounds", (self.rounds.len().saturating_sub(1)).to_string()),
+            ("converged", self.converged.to_string()),
+            (
+                "train_errors",
+                format!("{},{}", self.train_errors[0], self.train_errors[1]),
+            ),
+            (
+                "negatives",
+                self.rounds.last().map_or(0, |r| r.negatives).to_string(),
+            ),
+        ];
+        if let Some(fp) = self.false_positives_left {
+            m.push(("false_positives", fp.to_string()));
+        }
+        m
+    }
 }
 
 /// Errors from mining.
@@ -208,8 +237,8 @@ fn iou(a: &[f32; 4], b: &[f32; 4]) -> f32 {
 type Key = (u32, u32, u32, u32); // image, level, row, col
 /// Seed windows of one image.
 type Seeds = Result<Vec<(Key, Vec<f32>)>, HnmError>;
-/// Hard negatives of one image: key, score, features.
-type Found = Result<Vec<(Key, f32, Vec<f32>)>, HnmError>;
+/// Hard negatives of one image (key, score, features), and how many false positives it has.
+type Found = Result<(Vec<(Key, f32, Vec<f32>)>, usize), HnmError>;
 
 /// The pool of training samples: positives first, then negatives, row-major `n x d`.
 struct Pool {
@@ -802,6 +831,7 @@ fn mine(
     log(&round_log);
     rounds.push(round_log);
     let mut converged = false;
+    let mut false_positives_left = None;
     let cfg = DetectorConfig {
         threshold: p.margin,
         min_height: p.min_height,
@@ -824,6 +854,7 @@ fn mine(
                 )?;
                 let avoid = frames.avoid(i);
                 let mut hard = Vec::new();
+                let mut false_pos = 0usize;
                 s.kept.clear();
                 for dt in &s.dets {
                     if hard.len() == p.per_image {
@@ -838,6 +869,9 @@ fn mine(
                     let bx = [dt.x, dt.y, dt.w, dt.h];
                     if avoid.iter().any(|a| iou(a, &bx) > p.avoid_iou) {
                         continue;
+                    }
+                    if dt.score > 0.0 {
+                        false_pos += 1;
                     }
                     let key = (i as u32, dt.level, dt.row, dt.col);
                     if seen.contains(&key) && !(p.remine_false_positives && dt.score > 0.0) {
@@ -856,16 +890,20 @@ fn mine(
                         hard.push((key, dt.score, f));
                     }
                 }
-                Ok(hard)
+                Ok((hard, false_pos))
             })
             .collect();
         let t_mine = t0.elapsed().as_secs_f64();
         let mut new: Vec<(Key, f32, Vec<f32>)> = Vec::new();
+        let mut false_pos = 0;
         for f in found {
-            new.extend(f?);
+            let (hard, fp) = f?;
+            new.extend(hard);
+            false_pos += fp;
         }
         if new.is_empty() {
             converged = true;
+            false_positives_left = Some(false_pos);
             break;
         }
         // Take at most half a pool of new negatives, the hardest first, so that a round
@@ -897,6 +935,11 @@ fn mine(
         rounds.push(round_log);
     }
     let train_errors = training_errors(&pool, &w, bias);
+    if trace_on() {
+        eprintln!(
+            "hnm end: converged {converged}, training errors {train_errors:?}, false positives left {false_positives_left:?}"
+        );
+    }
     Ok(HnmResult {
         w,
         bias,
@@ -904,6 +947,7 @@ fn mine(
         converged,
         positives: n_pos,
         train_errors,
+        false_positives_left,
     })
 }
 

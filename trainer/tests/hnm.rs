@@ -94,6 +94,11 @@ fn separable_place_converges() {
     assert_eq!(res.positives, 40);
     assert_eq!(res.rounds.last().unwrap().train_error, 0.0);
     assert_eq!(res.train_errors, [0, 0], "it separates what it trained on");
+    assert_eq!(
+        res.false_positives_left,
+        Some(0),
+        "converged the paper's way"
+    );
     // Re-mining false positives changes nothing where there are none left.
     let paper = HnmParams {
         remine_false_positives: true,
@@ -134,6 +139,13 @@ fn remining_false_positives_keeps_mining_an_inseparable_place() {
         once.train_errors[1] > 0,
         "stopped with false positives on its own frames: {:?}",
         once.train_errors
+    );
+    // Its last round found them again, all taken already: a fixed point, not the paper's
+    // convergence.
+    assert!(
+        once.false_positives_left.is_some_and(|fp| fp > 0),
+        "{:?}",
+        once.false_positives_left
     );
     let paper = HnmParams {
         remine_false_positives: true,
@@ -180,6 +192,10 @@ fn inseparable_place_hits_the_round_cap() {
         res.rounds
     );
     assert_eq!(res.rounds.len(), params().max_rounds + 1);
+    assert_eq!(
+        res.false_positives_left, None,
+        "no last round to count them in"
+    );
     assert_eq!(*logged.lock().unwrap(), res.rounds.len());
     assert!(res.rounds.iter().skip(1).all(|r| r.added > 0));
 }

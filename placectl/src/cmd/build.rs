@@ -449,20 +449,10 @@ pub fn build_with(a: &BuildArgs, t: &PlaceTraining) -> Result<()> {
         );
     }
     let write_model = |i: usize, res: HnmResult| -> Result<()> {
-        let meta = [
-            ("frame".to_string(), lap[i].frame.to_string()),
-            ("rounds".to_string(), (res.rounds.len() - 1).to_string()),
-            ("converged".to_string(), res.converged.to_string()),
-            (
-                "train_errors".to_string(),
-                format!("{},{}", res.train_errors[0], res.train_errors[1]),
-            ),
-            (
-                "negatives".to_string(),
-                res.rounds.last().map_or(0, |r| r.negatives).to_string(),
-            ),
-        ]
-        .into();
+        let meta = std::iter::once(("frame", lap[i].frame.to_string()))
+            .chain(res.meta())
+            .map(|(k, v)| (k.to_string(), v))
+            .collect();
         let m = ModelFile {
             geometry: g.clone(),
             channels: generic.channels,

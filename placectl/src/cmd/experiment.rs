@@ -1646,7 +1646,7 @@ fn report_md(
             let [c, st, cap, unknown] = mining_ends(&b.summaries);
             let mut t = format!("{c} / {st} / {cap}");
             if unknown > 0 {
-                let _ = write!(t, " ({unknown} converged, errors not recorded)");
+                let _ = write!(t, " ({unknown} converged, false positives not recorded)");
             }
             t
         }
@@ -1733,7 +1733,7 @@ fn report_md(
         }
         let _ = writeln!(
             s,
-            "\nHNM: *converged* = a round found no new hard negative and no negative of the model's training set scores above 0; *stalled* = no new hard negative, but some do (a fixed point: the next round would retrain on the same set and find the same windows, so a loop that mines until no false positive is left, as the paper's, and never takes a window twice would repeat it up to the cap; `--remine-false-positives` takes them again instead); *hit cap* = new hard negatives were still found at the round cap. Separated = no training error at all (positives scored <= 0 count too)."
+            "\nHNM: *converged* = a round found no new hard negative and no false positive (a box after NMS scored above 0 on the place's frames, overlapping no person); *stalled* = no new hard negative, but false positives it had taken before (a fixed point: the next round would retrain on the same set and find the same windows, so a loop that mines until no false positive is left, as the paper's, and never takes a window twice would repeat it up to the cap; `--remine-false-positives` takes them again instead); *hit cap* = new hard negatives were still found at the round cap. Separated = no training error at all (positives scored <= 0 count too)."
         );
         let _ = writeln!(
             s,
@@ -1856,7 +1856,7 @@ fn report_md(
                 .collect();
             let _ = writeln!(
                 s,
-                "- HNM not converged the paper's way (false positives left among its training negatives, or the round cap): {}{}",
+                "- HNM not converged the paper's way (stalled with false positives left, or the round cap): {}{}",
                 caps.join("; "),
                 match rising_with_n(&shares) {
                     Some(v) => format!("; {v}"),

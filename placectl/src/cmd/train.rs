@@ -341,19 +341,10 @@ fn generic(a: &GenericArgs) -> Result<()> {
         ),
         ("c", a.c.to_string()),
         ("seed", a.seed.to_string()),
-        ("rounds", (res.rounds.len() - 1).to_string()),
-        ("converged", res.converged.to_string()),
-        (
-            "train_errors",
-            format!("{},{}", res.train_errors[0], res.train_errors[1]),
-        ),
-        (
-            "negatives",
-            res.rounds.last().map_or(0, |r| r.negatives).to_string(),
-        ),
         ("round_log", serde_json::to_string(&res.rounds)?),
     ]
     .into_iter()
+    .chain(res.meta())
     .map(|(k, v)| (k.to_string(), v))
     .collect();
     let cascade = if a.cascade_keep > 0.0 {
