@@ -1125,7 +1125,7 @@ fn rising_with_n(shares: &[f64]) -> Option<&'static str> {
     })
 }
 
-/// `[converged, stalled, hit the cap, converged with errors not recorded]` (see
+/// `[converged, stalled, hit the cap, converged with its false positives not recorded]` (see
 /// [`placed_model_bank::bank::MiningEnd`]).
 fn mining_ends(summaries: &[TrainingSummary]) -> [usize; 4] {
     let mut c = [0usize; 4];
