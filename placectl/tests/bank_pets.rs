@@ -141,8 +141,10 @@ fn a_pets_bank_verifies_and_its_corruptions_fail_clearly() {
     let mut flipped = bytes.clone();
     flipped[at] ^= 0x10;
     check("flipped.bank", &flipped, "weight block 3 checksum mismatch");
-    // A wrong version: the never-shipped v1 layout, v2 (no training errors), and a future one.
-    for v in [1u32, 2, 4] {
+    // A wrong version: the never-shipped v1 layout, v2 (no training errors), v3 (no false
+    // positives at the end of mining), and a future one.
+    let future = placed_model_bank::bank::VERSION + 1;
+    for v in [1u32, 2, 3, future] {
         let mut c = bytes.clone();
         c[8..12].copy_from_slice(&v.to_le_bytes());
         check(
