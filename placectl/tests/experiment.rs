@@ -212,6 +212,7 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
         let st = b["stalled"].as_u64().unwrap();
         assert!(st <= c.min(ns), "{}", b["bank"]);
         assert_eq!(b["not_converged_as_paper"].as_u64().unwrap(), st + h);
+        assert_eq!(b["false_positives_unrecorded"], 0, "{}", b["bank"]);
         assert_eq!(b["train_errors_unrecorded"], 0, "{}", b["bank"]);
         let errs = &b["mean_train_errors"];
         assert!(errs["positives"].as_f64().unwrap() >= 0.0);
@@ -316,6 +317,7 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
     for b in report2b["banks"].as_array().unwrap() {
         assert_eq!(b["built_now"], 0, "{}: rewritten, not rebuilt", b["bank"]);
         assert_eq!(b["train_errors_unrecorded"], 0, "{}", b["bank"]);
+        assert_eq!(b["false_positives_unrecorded"], 0, "{}", b["bank"]);
     }
     assert_eq!(
         by_name(&report2b, "time-n5-lap2")["summary"],

@@ -1022,7 +1022,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
         .iter()
         .map(|b| {
             let conv = b.summaries.iter().filter(|s| s.converged).count();
-            let [_, stalled, _, _] = mining_ends(&b.summaries);
+            let [_, stalled, _, fp_unrecorded] = mining_ends(&b.summaries);
             let rounds: Vec<u32> = b.summaries.iter().map(|s| s.rounds).collect();
             let sep = |want: Option<bool>| b.summaries.iter().filter(|s| s.separable() == want).count();
             let errs: Vec<[u32; 2]> = b.summaries.iter().filter_map(|s| s.train_errors).collect();
@@ -1037,6 +1037,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
                 "hit_round_cap": b.summaries.len() - conv,
                 "stalled": stalled,
                 "not_converged_as_paper": b.summaries.len() - conv + stalled,
+                "false_positives_unrecorded": fp_unrecorded,
                 "separable": sep(Some(true)),
                 "not_separable": sep(Some(false)),
                 "train_errors_unrecorded": sep(None),
