@@ -193,9 +193,8 @@ impl TrainingSummary {
 /// scored above 0), it is a fixed point (the next round would retrain on the same set, get the
 /// same model and find the same windows), which a loop that stops only when no false positive
 /// is left, as the paper's, would repeat up to its cap unless it takes windows again
-/// (`--remine-false-positives`). [`MiningEnd::Stalled`]
-/// names that case, so "not converged" can be counted the paper's way
-/// ([`MiningEnd::converged_as_paper`]).
+/// (`--remine-false-positives`). [`MiningEnd::Stalled`] names that case, so that "not
+/// converged" can be counted the paper's way: stalled or at the cap.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum MiningEnd {
     /// No new hard negative, and no false positive found.
@@ -204,14 +203,6 @@ pub enum MiningEnd {
     Stalled,
     /// The round cap was hit with new hard negatives still being found.
     HitCap,
-}
-
-impl MiningEnd {
-    /// Whether the paper's loop (mine until no false positive is left) would have converged:
-    /// only [`MiningEnd::Converged`].
-    pub fn converged_as_paper(self) -> bool {
-        self == MiningEnd::Converged
-    }
 }
 
 /// A robot pose: metres and radians.
@@ -803,9 +794,6 @@ mod tests {
         // Converged before the false positives were recorded: unknown, not guessed from the
         // training errors (which also count windows NMS merges into a person's box).
         assert_eq!(s(true, None).mining_end(), None);
-        assert!(MiningEnd::Converged.converged_as_paper());
-        assert!(!MiningEnd::Stalled.converged_as_paper());
-        assert!(!MiningEnd::HitCap.converged_as_paper());
     }
 
     #[test]
