@@ -137,9 +137,9 @@ pub struct TrainingSummary {
     /// Any error means the linear model could not separate its place's training data (the
     /// paper's loss of class separability).
     pub train_errors: Option<[u32; 2]>,
-    /// When mining converged: the false positives its last round still found on the place's
-    /// images (the detector's boxes after NMS scored above 0, overlapping no box to avoid,
-    /// taken already or not). `None` when the cap was hit or it was not recorded.
+    /// The false positives the final model still finds on its place's frames (the detector's
+    /// boxes after NMS scored above 0, overlapping no box to avoid, taken already or not);
+    /// `None` when not recorded.
     pub false_positives: Option<u32>,
 }
 
@@ -168,40 +168,39 @@ impl TrainingSummary {
         self.train_errors.map(|[p, n]| p == 0 && n == 0)
     }
 
-    /// How mining ended, in the paper's terms (`None`: it converged, but the false positives
-    /// its last round found were not recorded).
+    /// How mining ended, in the paper's terms (`None`: it stopped before the cap, but its
+    /// false positives were not recorded).
     pub fn mining_end(&self) -> Option<MiningEnd> {
-        if !self.converged {
-            return Some(MiningEnd::HitCap);
+        match (self.false_positives, self.converged) {
+            (Some(0), _) => Some(MiningEnd::Converged),
+            (Some(_), true) => Some(MiningEnd::Stalled),
+            (_, false) => Some(MiningEnd::HitCap),
+            (None, true) => None,
         }
-        self.false_positives.map(|fp| {
-            if fp == 0 {
-                MiningEnd::Converged
-            } else {
-                MiningEnd::Stalled
-            }
-        })
     }
 }
 
 /// How hard negative mining ended for one model.
 ///
-/// The paper's loop mines "until convergence (or a maximum of 20 iterations)" and explains its
-/// large places' round-cap hits by lost separability, so its convergence is a round with no
-/// false positive left. This miner stops as soon as a round finds no hard negative it has not
-/// already taken; when that round still finds false positives (windows it took before, still
-/// scored above 0), it is a fixed point (the next round would retrain on the same set, get the
-/// same model and find the same windows), which a loop that stops only when no false positive
-/// is left, as the paper's, would repeat up to its cap unless it takes windows again
-/// (`--remine-false-positives`). [`MiningEnd::Stalled`] names that case, so that "not
-/// converged" can be counted the paper's way: stalled or at the cap.
+/// The paper's loop adds "the highest scoring false positives to the training data, retraining
+/// and iterating until convergence (or a maximum of 20 iterations)", and explains its large
+/// places' round-cap hits by lost separability: its convergence is a model with no false
+/// positive left on its frames. This miner takes every window scored above the margin (-1),
+/// not only false positives, and stops when a round finds none it has not already taken. So
+/// it can reach its cap with no false positive left (still mining windows inside the margin):
+/// the paper's loop would have converged, and so that counts as [`MiningEnd::Converged`]. And
+/// it can stop with false positives left, all taken before: a fixed point (the next round
+/// would retrain on the same set, get the same model and find the same windows), which a
+/// loop that stops only when no false positive is left would repeat up to its cap unless it
+/// takes windows again (`--remine-false-positives`): [`MiningEnd::Stalled`]. Not converged,
+/// the paper's way, is stalled or at the cap.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum MiningEnd {
-    /// No new hard negative, and no false positive found.
+    /// No false positive left (mining stopped or reached the cap).
     Converged,
-    /// No new hard negative, but false positives (windows taken before) still found.
+    /// Mining stopped (no new hard negative) with false positives left, all taken before.
     Stalled,
-    /// The round cap was hit with new hard negatives still being found.
+    /// Mining reached the round cap with false positives left (or not recorded).
     HitCap,
 }
 
@@ -789,6 +788,10 @@ mod tests {
             false_positives,
         };
         assert_eq!(s(false, None).mining_end(), Some(MiningEnd::HitCap));
+        assert_eq!(s(false, Some(4)).mining_end(), Some(MiningEnd::HitCap));
+        // At the cap with no false positive left (still mining inside the margin): the
+        // paper's loop would have stopped.
+        assert_eq!(s(false, Some(0)).mining_end(), Some(MiningEnd::Converged));
         assert_eq!(s(true, Some(0)).mining_end(), Some(MiningEnd::Converged));
         assert_eq!(s(true, Some(2)).mining_end(), Some(MiningEnd::Stalled));
         // Converged before the false positives were recorded: unknown, not guessed from the

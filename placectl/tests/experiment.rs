@@ -211,7 +211,18 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
         // Stalled models converged (the miner's way) but did not separate their negatives.
         let st = b["stalled"].as_u64().unwrap();
         assert!(st <= c.min(ns), "{}", b["bank"]);
-        assert_eq!(b["not_converged_as_paper"].as_u64().unwrap(), st + h);
+        let (paper, cap_fp) = (
+            b["converged_as_paper"].as_u64().unwrap(),
+            b["hit_cap_with_false_positives"].as_u64().unwrap(),
+        );
+        assert_eq!(
+            paper + st + cap_fp,
+            m,
+            "{}: every model recorded",
+            b["bank"]
+        );
+        assert!(cap_fp <= h);
+        assert_eq!(b["not_converged_as_paper"].as_u64().unwrap(), st + cap_fp);
         assert_eq!(b["false_positives_unrecorded"], 0, "{}", b["bank"]);
         assert_eq!(b["train_errors_unrecorded"], 0, "{}", b["bank"]);
         let errs = &b["mean_train_errors"];

@@ -176,19 +176,20 @@ pub struct HnmResult {
     /// a miner that re-adds the windows it has already seen keeps mining them, which is how
     /// the paper's places ran to the round cap.)
     pub train_errors: [usize; 2],
-    /// When mining converged: the false positives its last round still found, whether taken
-    /// already or not (the detector's boxes, after NMS, on the negative images, scored above 0
-    /// and overlapping no box to avoid). 0 is the paper's convergence, a round with no false
-    /// positive; more is a fixed point with false positives left. `None` when the cap was hit.
-    pub false_positives_left: Option<usize>,
+    /// The false positives the final model still finds on the negative images, whether taken
+    /// already or not (the detector's boxes, after NMS, scored above 0 and overlapping no box
+    /// to avoid): counted by the last round when mining converged, by one more pass when the
+    /// cap was hit. 0 is the paper's convergence (no false positive left to mine); more after
+    /// converging is a fixed point with false positives left.
+    pub false_positives_left: usize,
 }
 
 impl HnmResult {
     /// What a model file's metadata records of the mining (`rounds`, `converged`,
-    /// `train_errors` as `positives,negatives`, `false_positives` when converged, `negatives`),
+    /// `train_errors` as `positives,negatives`, `negatives`, `false_positives`),
     /// the keys `placed_model_bank::bank::TrainingSummary::from_meta` reads.
     pub fn meta(&self) -> Vec<(&'static str, String)> {
-        let mut m = vec![
+        vec![
             ("rounds", (self.rounds.len().saturating_sub(1)).to_string()),
             ("converged", self.converged.to_string()),
             (
@@ -199,11 +200,8 @@ impl HnmResult {
                 "negatives",
                 self.rounds.last().map_or(0, |r| r.negatives).to_string(),
             ),
-        ];
-        if let Some(fp) = self.false_positives_left {
-            m.push(("false_positives", fp.to_string()));
-        }
-        m
+            ("false_positives", self.false_positives_left.to_string()),
+        ]
     }
 }
 
@@ -557,6 +555,78 @@ impl Frames<'_> {
 /// Most bytes of pyramids [`train_hnm`] keeps between rounds (beyond that it recomputes them).
 pub const CACHE_BYTES: usize = 1 << 30;
 
+/// One mining pass of `model` over every frame. Per frame: the hard negatives to take (scored
+/// above the margin, the highest first, at most `per_image`; windows in `seen` only again when
+/// re-mining false positives), and its false positives (boxes after the detector's NMS scored
+/// above 0 and overlapping no box to avoid, taken already or not), counted in full when no
+/// negative is taken. With `seen` = `None` it only counts the false positives.
+#[allow(clippy::too_many_arguments)]
+fn mine_pass(
+    frames: Frames<'_>,
+    pp: &PyramidParams,
+    model: &PackedModel,
+    g: &ModelGeometry,
+    cfg: &DetectorConfig,
+    p: &HnmParams,
+    seen: Option<&HashSet<Key>>,
+    d: usize,
+) -> Vec<Found> {
+    (0..frames.len())
+        .into_par_iter()
+        .map_init(MineScratch::default, |s, i| {
+            let levels = frames.levels(i, pp, &mut s.pyramid)?;
+            detect_on(&levels, model, g, pp, cfg, &mut s.scores, &mut s.dets).map_err(|e| {
+                HnmError::Detect {
+                    index: i,
+                    source: e,
+                }
+            })?;
+            let avoid = frames.avoid(i);
+            let mut hard = Vec::new();
+            let mut false_pos = 0usize;
+            s.kept.clear();
+            for dt in &s.dets {
+                if hard.len() == p.per_image || (seen.is_none() && dt.score <= 0.0) {
+                    break;
+                }
+                // The detector's greedy NMS, evaluated only this far: in score order a box
+                // survives iff no surviving box before it overlaps it too much.
+                if s.kept.iter().any(|k| suppresses(k, dt, cfg.nms_overlap)) {
+                    continue;
+                }
+                s.kept.push(*dt);
+                let bx = [dt.x, dt.y, dt.w, dt.h];
+                if avoid.iter().any(|a| iou(a, &bx) > p.avoid_iou) {
+                    continue;
+                }
+                if dt.score > 0.0 {
+                    false_pos += 1;
+                }
+                let Some(seen) = seen else {
+                    continue;
+                };
+                let key = (i as u32, dt.level, dt.row, dt.col);
+                if seen.contains(&key) && !(p.remine_false_positives && dt.score > 0.0) {
+                    continue;
+                }
+                let lvl = &levels[dt.level as usize];
+                let mut f = vec![0f32; d];
+                if extract_window(
+                    &lvl.data.view(),
+                    dt.row as usize,
+                    dt.col as usize,
+                    g.cells_w(),
+                    g.cells_h(),
+                    &mut f,
+                ) {
+                    hard.push((key, dt.score, f));
+                }
+            }
+            Ok((hard, false_pos))
+        })
+        .collect()
+}
+
 /// Runs `model` over a frame's precomputed pyramid exactly as
 /// [`placed_detector::detect::Detector::detect`] does (dense scores at every level, threshold,
 /// candidate cap, boxes as `acfDetect.m` maps them) into `out`, sorted in NMS order but not yet
@@ -843,58 +913,7 @@ fn mine(
     for round in 1..=p.max_rounds {
         let t0 = Instant::now();
         let model = model_of(g, &w, bias)?;
-        let seen = &pool.seen;
-        let found: Vec<Found> = (0..frames.len())
-            .into_par_iter()
-            .map_init(MineScratch::default, |s, i| {
-                let levels = frames.levels(i, &pp, &mut s.pyramid)?;
-                detect_on(&levels, &model, g, &pp, &cfg, &mut s.scores, &mut s.dets).map_err(
-                    |e| HnmError::Detect {
-                        index: i,
-                        source: e,
-                    },
-                )?;
-                let avoid = frames.avoid(i);
-                let mut hard = Vec::new();
-                let mut false_pos = 0usize;
-                s.kept.clear();
-                for dt in &s.dets {
-                    if hard.len() == p.per_image {
-                        break;
-                    }
-                    // The detector's greedy NMS, evaluated only this far: in score order a
-                    // box survives iff no surviving box before it overlaps it too much.
-                    if s.kept.iter().any(|k| suppresses(k, dt, cfg.nms_overlap)) {
-                        continue;
-                    }
-                    s.kept.push(*dt);
-                    let bx = [dt.x, dt.y, dt.w, dt.h];
-                    if avoid.iter().any(|a| iou(a, &bx) > p.avoid_iou) {
-                        continue;
-                    }
-                    if dt.score > 0.0 {
-                        false_pos += 1;
-                    }
-                    let key = (i as u32, dt.level, dt.row, dt.col);
-                    if seen.contains(&key) && !(p.remine_false_positives && dt.score > 0.0) {
-                        continue;
-                    }
-                    let lvl = &levels[dt.level as usize];
-                    let mut f = vec![0f32; d];
-                    if extract_window(
-                        &lvl.data.view(),
-                        dt.row as usize,
-                        dt.col as usize,
-                        g.cells_w(),
-                        g.cells_h(),
-                        &mut f,
-                    ) {
-                        hard.push((key, dt.score, f));
-                    }
-                }
-                Ok((hard, false_pos))
-            })
-            .collect();
+        let found = mine_pass(frames, &pp, &model, g, &cfg, p, Some(&pool.seen), d);
         let t_mine = t0.elapsed().as_secs_f64();
         let mut new: Vec<(Key, f32, Vec<f32>)> = Vec::new();
         let mut false_pos = 0;
@@ -936,6 +955,19 @@ fn mine(
         log(&round_log);
         rounds.push(round_log);
     }
+    let false_positives_left = match false_positives_left {
+        Some(fp) => fp,
+        // The cap was hit: the last round mined with the model before its retraining, so
+        // count the final model's false positives with one more pass.
+        None => {
+            let model = model_of(g, &w, bias)?;
+            let mut fp = 0;
+            for f in mine_pass(frames, &pp, &model, g, &cfg, p, None, d) {
+                fp += f?.1;
+            }
+            fp
+        }
+    };
     let train_errors = training_errors(&pool, &w, bias);
     if trace_on() {
         eprintln!(

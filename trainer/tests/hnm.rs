@@ -94,11 +94,7 @@ fn separable_place_converges() {
     assert_eq!(res.positives, 40);
     assert_eq!(res.rounds.last().unwrap().train_error, 0.0);
     assert_eq!(res.train_errors, [0, 0], "it separates what it trained on");
-    assert_eq!(
-        res.false_positives_left,
-        Some(0),
-        "converged the paper's way"
-    );
+    assert_eq!(res.false_positives_left, 0, "converged the paper's way");
     // Re-mining false positives changes nothing where there are none left.
     let paper = HnmParams {
         remine_false_positives: true,
@@ -143,7 +139,7 @@ fn remining_false_positives_keeps_mining_an_inseparable_place() {
     // Its last round found them again, all taken already: a fixed point, not the paper's
     // convergence.
     assert!(
-        once.false_positives_left.is_some_and(|fp| fp > 0),
+        once.false_positives_left > 0,
         "{:?}",
         once.false_positives_left
     );
@@ -165,10 +161,10 @@ fn remining_false_positives_keeps_mining_an_inseparable_place() {
 }
 
 #[test]
-fn inseparable_place_hits_the_round_cap() {
+fn a_place_full_of_the_pattern_hits_the_round_cap() {
     let (g, lambdas, pos) = setup(40);
     // The negative images are full of the very pattern the positives show, and nothing marks
-    // them as people: mining keeps finding new "hard negatives" identical to positives.
+    // them as people: every round finds new windows inside the margin to take.
     let negs: Vec<NegImage> = (0..6)
         .map(|i| {
             let bars: Vec<(usize, usize)> = (0..4)
@@ -188,14 +184,14 @@ fn inseparable_place_hits_the_round_cap() {
     .unwrap();
     assert!(
         !res.converged,
-        "an inseparable place must not report convergence: {:?}",
+        "a place still yielding hard negatives must not report convergence: {:?}",
         res.rounds
     );
     assert_eq!(res.rounds.len(), params().max_rounds + 1);
-    assert_eq!(
-        res.false_positives_left, None,
-        "no last round to count them in"
-    );
+    // The final model (counted by one more pass) scores none of them above 0, and separates
+    // what it trained on: it reached the cap taking windows inside the margin, so the paper's
+    // loop, which takes only false positives, would have stopped (`MiningEnd::Converged`).
+    assert_eq!((res.false_positives_left, res.train_errors), (0, [0, 0]));
     assert_eq!(*logged.lock().unwrap(), res.rounds.len());
     assert!(res.rounds.iter().skip(1).all(|r| r.added > 0));
 }

@@ -1022,7 +1022,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
         .iter()
         .map(|b| {
             let conv = b.summaries.iter().filter(|s| s.converged).count();
-            let [_, stalled, _, fp_unrecorded] = mining_ends(&b.summaries);
+            let [no_fp, stalled, cap_fp, fp_unrecorded] = mining_ends(&b.summaries);
             let rounds: Vec<u32> = b.summaries.iter().map(|s| s.rounds).collect();
             let sep = |want: Option<bool>| b.summaries.iter().filter(|s| s.separable() == want).count();
             let errs: Vec<[u32; 2]> = b.summaries.iter().filter_map(|s| s.train_errors).collect();
@@ -1035,8 +1035,10 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
                 "models": b.summaries.len(),
                 "converged": conv,
                 "hit_round_cap": b.summaries.len() - conv,
+                "converged_as_paper": no_fp,
                 "stalled": stalled,
-                "not_converged_as_paper": b.summaries.len() - conv + stalled,
+                "hit_cap_with_false_positives": cap_fp,
+                "not_converged_as_paper": stalled + cap_fp,
                 "false_positives_unrecorded": fp_unrecorded,
                 "separable": sep(Some(true)),
                 "not_separable": sep(Some(false)),
@@ -1126,7 +1128,8 @@ fn rising_with_n(shares: &[f64]) -> Option<&'static str> {
     })
 }
 
-/// `[converged, stalled, hit the cap, converged with its false positives not recorded]` (see
+/// `[converged (no false positive left), stalled, at the cap (with false positives left, or
+/// not recorded), stopped before the cap with its false positives not recorded]` (see
 /// [`placed_model_bank::bank::MiningEnd`]).
 fn mining_ends(summaries: &[TrainingSummary]) -> [usize; 4] {
     let mut c = [0usize; 4];
@@ -1734,7 +1737,7 @@ fn report_md(
         }
         let _ = writeln!(
             s,
-            "\nHNM: *converged* = a round found no new hard negative and no false positive (a box after NMS scored above 0 on the place's frames, overlapping no person); *stalled* = no new hard negative, but false positives it had taken before (a fixed point: the next round would retrain on the same set and find the same windows, so a loop that mines until no false positive is left, as the paper's, and never takes a window twice would repeat it up to the cap; `--remine-false-positives` takes them again instead); *hit cap* = new hard negatives were still found at the round cap. Separated = no training error at all (positives scored <= 0 count too)."
+            "\nHNM, counted the paper's way: *converged* = the final model finds no false positive on its place's frames (a box after NMS scored above 0, overlapping no person), whether mining stopped or reached the round cap (this miner also takes windows inside the margin, which the paper's, taking only false positives, does not); *stalled* = mining stopped (no new hard negative) with false positives left, all taken before (a fixed point: the next round would retrain on the same set and find the same windows, so a loop that mines until no false positive is left and never takes a window twice would repeat it up to the cap; `--remine-false-positives` takes them again instead); *hit cap* = the round cap with false positives left. The banks table also gives the miner's own round-cap count. Separated = no training error at all (positives scored <= 0 count too)."
         );
         let _ = writeln!(
             s,
@@ -1857,7 +1860,7 @@ fn report_md(
                 .collect();
             let _ = writeln!(
                 s,
-                "- HNM not converged the paper's way (stalled with false positives left, or the round cap): {}{}",
+                "- HNM not converged the paper's way (false positives left: stalled, or at the round cap): {}{}",
                 caps.join("; "),
                 match rising_with_n(&shares) {
                     Some(v) => format!("; {v}"),
@@ -1887,17 +1890,18 @@ fn report_md(
     let _ = writeln!(s, "## Banks (HNM convergence per model)\n");
     let _ = writeln!(
         s,
-        "| bank | models | converged | stalled | hit the round cap | separated / not (training set) | mean training errors (positives / negatives) | mean rounds | mean negatives | built in this run | seconds (this run) | build seconds, all runs (models) |"
+        "| bank | models | converged (no false positive left) | stalled | at the cap with false positives | mining hit the round cap | separated / not (training set) | mean training errors (positives / negatives) | mean rounds | mean negatives | built in this run | seconds (this run) | build seconds, all runs (models) |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for b in v["banks"].as_array().into_iter().flatten() {
         let _ = writeln!(
             s,
-            "| `{}` | {} | {} | {} | {} | {} / {}{} | {:.1} / {:.1} | {:.1} | {:.0} | {} | {:.1} | {:.1} ({}) |",
+            "| `{}` | {} | {} | {} | {} | {} | {} / {}{} | {:.1} / {:.1} | {:.1} | {:.0} | {} | {:.1} | {:.1} ({}) |",
             b["bank"].as_str().unwrap_or(""),
             b["models"],
-            b["converged"].as_u64().unwrap_or(0) - b["stalled"].as_u64().unwrap_or(0),
+            b["converged_as_paper"],
             b["stalled"],
+            b["hit_cap_with_false_positives"],
             b["hit_round_cap"],
             b["separable"],
             b["not_separable"],
