@@ -9,8 +9,8 @@
 //! cause the paper gives for it, directly: the final model's errors on its own training set
 //! ([`HnmResult::train_errors`]; none means the linear model separates what it was trained
 //! on). A miner that skips windows it has already taken, as this one does, stops even when it
-//! cannot separate them; the errors say whether it could, and the false positives its last
-//! round still found ([`HnmResult::false_positives_left`]) whether it stopped at such a fixed
+//! cannot separate them; the errors say whether it could, and the false positives the final
+//! model still finds ([`HnmResult::false_positives_left`]) whether it stopped at such a fixed
 //! point rather than the paper's convergence (no false positive left). With
 //! [`HnmParams::remine_false_positives`] it takes a window again (another copy) whenever the
 //! model still scores it above 0, the loop the paper describes, which keeps mining a place it
