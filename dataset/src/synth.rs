@@ -24,8 +24,9 @@
 //!   skin and hair colours, leg stride and arm angle animated over time. A person is drawn (with
 //!   the depth test) and labelled only when the box (toolbox convention: full height, width
 //!   0.41 x height, centred) is inside the image, its height is within `person_height_px` and no
-//!   wall stands in front of it: no unlabelled person is ever drawn. `track` is
-//!   `lap x 10000 + person`, so ids differ between laps.
+//!   wall stands in front of it: no unlabelled person is ever drawn, unless `unlabelled` > 0
+//!   asks for annotation gaps (that fraction of the drawn boxes, per frame and person, left out
+//!   of the ground truth). `track` is `lap x 10000 + person`, so ids differ between laps.
 //! * **Decoys**: person-shaped statues (one stone or bronze colour) and shop-window mannequins
 //!   (clothed, plaster skin, no hair), still, in groups of 1-4 at fixed places 2.2-3.2 m from
 //!   the centre line, the same in both laps (`decoys_per_100m`). They are drawn like people but
@@ -87,6 +88,13 @@ pub struct SynthConfig {
     /// standing person; only where it stands (the same place in both laps) does. 0 (the
     /// default) draws only statues and mannequins, with the random stream of earlier versions.
     pub decoy_cutouts: f64,
+    /// Probability that a drawn person's box is left out of the ground truth in a frame, as
+    /// an annotator who skips people now and then: the person is drawn as always, but that
+    /// frame's box is missing (not an ignore box), so detecting it counts as a false positive
+    /// and mining may take it as a negative. Drawn per (frame, person) from a hash, not from
+    /// the world's random streams: 0 (the default) labels every drawn person and leaves every
+    /// pixel and box as without it.
+    pub unlabelled: f64,
 }
 
 impl Default for SynthConfig {
@@ -107,6 +115,7 @@ impl Default for SynthConfig {
             textures: None,
             decoys_per_100m: 60.0,
             decoy_cutouts: 0.0,
+            unlabelled: 0.0,
         }
     }
 }
@@ -436,6 +445,9 @@ impl Synth {
         }
         if !(0.0..=1.0).contains(&cfg.decoy_cutouts) {
             return bad("decoy_cutouts must be in [0, 1]");
+        }
+        if !(0.0..=1.0).contains(&cfg.unlabelled) {
+            return bad("unlabelled must be in [0, 1]");
         }
         if !(cfg.people_per_100m >= 0.0
             && cfg.lap2_lateral_m.is_finite()
@@ -1223,6 +1235,15 @@ impl Synth {
             }
             if id == 0 {
                 continue; // a decoy: not a person, no box
+            }
+            if self.cfg.unlabelled > 0.0
+                && Rng::new(
+                    self.cfg.seed ^ (u64::from(fr.frame) << 20),
+                    400 + u64::from(id),
+                )
+                .f() < self.cfg.unlabelled
+            {
+                continue; // drawn, but the annotator skipped it in this frame
             }
             let r2 = |v: f64| (v * 100.0).round() / 100.0;
             boxes.push(GtBox {

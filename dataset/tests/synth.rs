@@ -429,3 +429,55 @@ fn cutouts_change_only_the_decoys_and_are_checked() {
         );
     }
 }
+
+#[test]
+fn unlabelled_people_are_drawn_without_a_box_and_checked() {
+    let full = SynthConfig {
+        people_per_100m: 200.0,
+        frames_per_lap: 80,
+        ..small(5)
+    };
+    let gaps = SynthConfig {
+        unlabelled: 0.3,
+        ..full.clone()
+    };
+    let (a, b) = (Synth::new(&full).unwrap(), Synth::new(&gaps).unwrap());
+    let (mut kept, mut all) = (0usize, 0usize);
+    for i in 0..a.frames().len() {
+        let (ia, ba) = a.render(i);
+        let (ib, bb) = b.render(i);
+        assert_eq!(ia, ib, "frame {i}: the pixels do not change");
+        // The boxes left are a subset of the full ground truth, in order.
+        let mut it = ba.iter();
+        for x in &bb {
+            assert!(it.any(|y| y == x), "frame {i}: {x:?} is not a full box");
+        }
+        kept += bb.len();
+        all += ba.len();
+    }
+    let missing = 1.0 - kept as f64 / all as f64;
+    assert!(all > 150, "{all} boxes");
+    assert!(
+        (0.15..0.45).contains(&missing),
+        "{missing} of the boxes missing"
+    );
+    // Deterministic, and all or nothing at the ends.
+    let again = Synth::new(&gaps).unwrap();
+    assert_eq!(again.render(7).1, b.render(7).1);
+    let none = Synth::new(&SynthConfig {
+        unlabelled: 1.0,
+        ..full.clone()
+    })
+    .unwrap();
+    assert!((0..none.frames().len()).all(|i| none.render(i).1.is_empty()));
+    for bad in [-0.1, 1.5, f64::NAN] {
+        assert!(
+            Synth::new(&SynthConfig {
+                unlabelled: bad,
+                ..small(1)
+            })
+            .is_err(),
+            "{bad}"
+        );
+    }
+}

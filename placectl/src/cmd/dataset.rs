@@ -52,6 +52,10 @@ pub struct SynthArgs {
     /// people's own palettes (0 = statues and mannequins only).
     #[arg(long, default_value_t = 0.0)]
     pub decoy_cutouts: f64,
+    /// Probability that a drawn person's box is missing from gt.csv in a frame (annotation
+    /// gaps: the person is drawn, but unlabelled there; 0 = every person labelled).
+    #[arg(long, default_value_t = 0.0)]
+    pub unlabelled: f64,
 }
 
 /// Arguments of `placectl dataset info`.
@@ -76,6 +80,7 @@ pub fn run(a: &DatasetArgs) -> Result<()> {
                 textures: s.textures.clone(),
                 decoys_per_100m: s.decoys_per_100m,
                 decoy_cutouts: s.decoy_cutouts,
+                unlabelled: s.unlabelled,
                 ..SynthConfig::default()
             };
             let t0 = Instant::now();
