@@ -174,6 +174,22 @@ fn training_options_each_change_the_models() {
             "mine",
             vec!["--seed-negatives", &negs_s, "--mine-seed-images"],
         ),
+        // A route recording as seed negatives (its people kept out), every frame or every 3rd.
+        ("seed-route", vec!["--seed-negatives", &world_s]),
+        (
+            "seed-route-step",
+            vec!["--seed-negatives", &world_s, "--seed-frame-step", "3"],
+        ),
+        (
+            "mine-route",
+            vec![
+                "--seed-negatives",
+                &world_s,
+                "--seed-frame-step",
+                "3",
+                "--mine-seed-images",
+            ],
+        ),
         ("c", vec!["--c", "0.5"]),
         ("up", vec!["--mine-min-height", "30"]),
         ("step", vec!["--frame-step", "2"]),
@@ -197,4 +213,20 @@ fn training_options_each_change_the_models() {
     ]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--seed-negatives"));
+    let o = placectl(&[
+        "bank",
+        "build",
+        "--data",
+        &s(&demo.join("route")),
+        "--generic",
+        &s(&demo.join("generic.model")),
+        "--seed-negatives",
+        &world_s,
+        "--seed-frame-step",
+        "0",
+        "--out",
+        &s(&d.path().join("bad.bank")),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--seed-frame-step"));
 }

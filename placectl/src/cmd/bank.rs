@@ -16,7 +16,7 @@ pub struct BankArgs {
 #[derive(Subcommand, Debug)]
 enum BankWhat {
     /// Build a bank: one model per map frame, fitted to its place (resumable, shardable).
-    Build(crate::cmd::build::BuildCli),
+    Build(Box<crate::cmd::build::BuildCli>),
     /// Write the bank from the models of several shards' work folders.
     Merge(crate::cmd::build::MergeArgs),
     /// Geometry, place definition, number of models and their training summaries, as JSON.

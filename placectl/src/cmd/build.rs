@@ -103,9 +103,15 @@ pub struct PlaceTraining {
     pub jitter: usize,
     /// People-free images whose random windows (`--seed-windows` each) join every place
     /// model's seed negatives, as the paper's place models start (10 random patches of every
-    /// INRIA negative image); mining still runs on the place's frames only.
+    /// INRIA negative image); mining still runs on the place's frames only. Or a route
+    /// recording (a folder with `gt.csv`, e.g. the generic model's synthetic training world):
+    /// then its frames (every `--seed-frame-step`-th) with their people kept out, as the
+    /// generic model saw them.
     #[arg(long)]
     pub seed_negatives: Option<PathBuf>,
+    /// With a route recording as `--seed-negatives`: take every K-th of its frames.
+    #[arg(long, default_value_t = 1)]
+    pub seed_frame_step: usize,
     /// With `--seed-negatives`: mine those images too, every round, beside the place's frames
     /// (the generic model's hard negatives joined to the place's).
     #[arg(long)]
@@ -154,6 +160,7 @@ impl Default for PlaceTraining {
             seed_negatives: None,
             mine_seed_images: false,
             seed_windows: 10,
+            seed_frame_step: 1,
             c: 100.0,
             per_image: 25,
             mine_min_height: None,
@@ -375,7 +382,21 @@ pub fn build_with(a: &BuildArgs, t: &PlaceTraining) -> Result<()> {
     };
     anyhow::ensure!(t.max_negatives >= 1, "--max-negatives must be at least 1");
     // The paper's seed negatives: random windows of people-free images, shared by every model.
+    anyhow::ensure!(
+        t.seed_frame_step >= 1,
+        "--seed-frame-step must be at least 1"
+    );
     let seed_imgs: Vec<NegImage> = match &t.seed_negatives {
+        Some(dir) if dir.join("gt.csv").is_file() => {
+            let route = Route::open(dir, None)
+                .with_context(|| format!("--seed-negatives route {}", dir.display()))?;
+            route
+                .frames
+                .par_iter()
+                .step_by(t.seed_frame_step)
+                .map(|f| neg_image(&route, f))
+                .collect::<Result<_>>()?
+        }
         Some(dir) => crate::cmd::train::images_in(dir)?
             .iter()
             .map(|p| {

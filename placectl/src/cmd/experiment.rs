@@ -395,6 +395,9 @@ fn training_args(t: &PlaceTraining) -> Vec<String> {
     if t.seed_windows != d.seed_windows {
         v.extend(["--seed-windows".into(), t.seed_windows.to_string()]);
     }
+    if t.seed_frame_step != d.seed_frame_step {
+        v.extend(["--seed-frame-step".into(), t.seed_frame_step.to_string()]);
+    }
     if t.c != d.c {
         v.extend(["--c".into(), t.c.to_string()]);
     }
@@ -444,9 +447,17 @@ fn training_key(t: &PlaceTraining) -> Result<String> {
             .map(|f| f.to_string_lossy().into_owned())
             .unwrap_or_default();
         k.push_str(&format!("-s{name}{n}"));
+        let gt = p.join("gt.csv");
+        if gt.is_file() {
+            // A route as seed negatives: its ground truth (the people kept out) too.
+            k.push_str(&file_hash(&gt)?);
+        }
     }
     if t.mine_seed_images {
         k.push_str("-ms");
+    }
+    if t.seed_frame_step != d.seed_frame_step {
+        k.push_str(&format!("-sf{}", t.seed_frame_step));
     }
     if t.seed_windows != d.seed_windows {
         k.push_str(&format!("-w{}", t.seed_windows));
