@@ -200,33 +200,32 @@ fn training_options_each_change_the_models() {
         assert!(!seen.contains(&m), "{name} changed nothing");
         seen.push(m);
     }
-    let o = placectl(&[
-        "bank",
-        "build",
-        "--data",
-        &s(&demo.join("route")),
-        "--generic",
-        &s(&demo.join("generic.model")),
-        "--mine-seed-images",
-        "--out",
-        &s(&d.path().join("bad.bank")),
-    ]);
-    assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--seed-negatives"));
-    let o = placectl(&[
-        "bank",
-        "build",
-        "--data",
-        &s(&demo.join("route")),
-        "--generic",
-        &s(&demo.join("generic.model")),
-        "--seed-negatives",
-        &world_s,
+    // Options that need another option, or a bad value, are refused by name.
+    let refused = |extra: &[&str], named: &str| {
+        let (route, generic, out) = (
+            s(&demo.join("route")),
+            s(&demo.join("generic.model")),
+            s(&d.path().join("bad.bank")),
+        );
+        let mut a = vec![
+            "bank",
+            "build",
+            "--data",
+            &route,
+            "--generic",
+            &generic,
+            "--out",
+            &out,
+        ];
+        a.extend_from_slice(extra);
+        let o = placectl(&a);
+        assert!(!o.status.success(), "{extra:?} was accepted");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(named), "{extra:?}: {err}");
+    };
+    refused(&["--mine-seed-images"], "--seed-negatives");
+    refused(
+        &["--seed-negatives", &world_s, "--seed-frame-step", "0"],
         "--seed-frame-step",
-        "0",
-        "--out",
-        &s(&d.path().join("bad.bank")),
-    ]);
-    assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--seed-frame-step"));
+    );
 }
