@@ -174,6 +174,10 @@ fn training_options_each_change_the_models() {
             "mine",
             vec!["--seed-negatives", &negs_s, "--mine-seed-images"],
         ),
+        (
+            "seed-step",
+            vec!["--seed-negatives", &negs_s, "--seed-frame-step", "2"],
+        ),
         // A route recording as seed negatives (its people kept out), every frame or every 3rd.
         ("seed-route", vec!["--seed-negatives", &world_s]),
         (

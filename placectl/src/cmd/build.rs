@@ -105,11 +105,10 @@ pub struct PlaceTraining {
     /// model's seed negatives, as the paper's place models start (10 random patches of every
     /// INRIA negative image); mining still runs on the place's frames only. Or a route
     /// recording (a folder with `gt.csv`, e.g. the generic model's synthetic training world):
-    /// then its frames (every `--seed-frame-step`-th) with their people kept out, as the
-    /// generic model saw them.
+    /// then its frames with their people kept out, as the generic model saw them.
     #[arg(long)]
     pub seed_negatives: Option<PathBuf>,
-    /// With a route recording as `--seed-negatives`: take every K-th of its frames.
+    /// Take every K-th of the `--seed-negatives` images or route frames (in name order).
     #[arg(long, default_value_t = 1)]
     pub seed_frame_step: usize,
     /// With `--seed-negatives`: mine those images too, every round, beside the place's frames
@@ -381,11 +380,12 @@ pub fn build_with(a: &BuildArgs, t: &PlaceTraining) -> Result<()> {
         ..HnmParams::default()
     };
     anyhow::ensure!(t.max_negatives >= 1, "--max-negatives must be at least 1");
-    // The paper's seed negatives: random windows of people-free images, shared by every model.
     anyhow::ensure!(
         t.seed_frame_step >= 1,
         "--seed-frame-step must be at least 1"
     );
+    // The paper's seed negatives: random windows of people-free images (or of a route's
+    // frames, its people kept out), shared by every model.
     let seed_imgs: Vec<NegImage> = match &t.seed_negatives {
         Some(dir) if dir.join("gt.csv").is_file() => {
             let route = Route::open(dir, None)
@@ -399,6 +399,7 @@ pub fn build_with(a: &BuildArgs, t: &PlaceTraining) -> Result<()> {
         }
         Some(dir) => crate::cmd::train::images_in(dir)?
             .iter()
+            .step_by(t.seed_frame_step)
             .map(|p| {
                 Ok(NegImage {
                     image: RgbImage::open(p)?,
