@@ -12,8 +12,9 @@
 //!   wall pieces (facades with windows and doorways, shopfronts, see-through fences, hedges,
 //!   a skyline behind) and discs (lamp poles, bollards, columns, trees). The loop is cut, on
 //!   each side independently, into segments of 12-30 m, each one *place* of a kind (facade,
-//!   shopfront, colonnade, park, fence); structures are laid out in route coordinates
-//!   (arclength, lateral offset), so both laps see the same things at the same positions.
+//!   shopfront, colonnade, park, fence; `place_kinds` restricts the draw to a subset);
+//!   structures are laid out in route coordinates (arclength, lateral offset), so both laps
+//!   see the same things at the same positions.
 //!   With `textures`, facades blend in texels from real images (sorted by file name).
 //! * **Camera**: pinhole, `hfov_deg` wide, `camera_height_m` above the ground, level. Each
 //!   column casts a ray against the structures near the pose (all hits sorted by depth); each
@@ -35,6 +36,9 @@
 //!   `decoy_cutouts`, that fraction of the groups are life-size cut-outs of people, coloured
 //!   from the people's palettes and posed as standing people: nothing in one image tells them
 //!   from a person, only the place they stand at.
+//!   `decoys.csv` (written beside `gt.csv`, in its format, `track` = the decoy's number, and a
+//!   `kind` column: statue, mannequin or cutout) holds
+//!   their boxes in view, so `placectl eval --gt decoys.csv` counts the detections on decoys.
 //! * **Lighting**: lap 2 gets a global gain, offset and colour tint.
 //!
 //! Frames are rendered in parallel (rayon, one task per frame) and written as PNG.
@@ -88,6 +92,11 @@ pub struct SynthConfig {
     /// standing person; only where it stands (the same place in both laps) does. 0 (the
     /// default) draws only statues and mannequins, with the random stream of earlier versions.
     pub decoy_cutouts: f64,
+    /// Fraction of the other decoy groups (not cut-outs) that are statues; the rest are
+    /// mannequins. 0.5 (the default) is the draw of earlier versions; 1 gives statues only
+    /// (person-shaped but one colour), 0 mannequins only (clothed, told from a person only by
+    /// plaster skin and hair).
+    pub decoy_statues: f64,
     /// Probability that a drawn person's box is left out of the ground truth in a frame, as
     /// an annotator who skips people now and then: the person is drawn as always, but that
     /// frame's box is missing (not an ignore box), so detecting it counts as a false positive
@@ -95,6 +104,100 @@ pub struct SynthConfig {
     /// the world's random streams: 0 (the default) labels every drawn person and leaves every
     /// pixel and box as without it.
     pub unlabelled: f64,
+    /// The kinds of place the loop is cut into, each segment drawing one of them uniformly
+    /// (duplicates refused). All five (the default, in [`PlaceKind::ALL`]'s order) keep the
+    /// random stream of earlier versions; a subset gives a route, or a training world, made of
+    /// those kinds only: a generic model trained among shopfronts and facades has never seen
+    /// a park or a colonnade (a domain gap, as between INRIA's streets and a robot's route).
+    pub place_kinds: Vec<PlaceKind>,
+}
+
+/// One segment of the loop's side, built as one kind of place ([`Synth::segments`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Segment {
+    /// +1 for the left side of the route (inside the loop), -1 for the right.
+    pub side: i8,
+    /// Where it starts along the loop, metres of arclength.
+    pub s0: f64,
+    /// Where it ends.
+    pub s1: f64,
+    /// What it is.
+    pub kind: PlaceKind,
+}
+
+/// A kind of place: what a segment of 12-30 m on one side of the loop is built as.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum PlaceKind {
+    /// A facade with windows and doors, lamp poles in front.
+    Facade,
+    /// Shopfronts with doorways, bollards at the kerb.
+    Shopfront,
+    /// Columns in front of a recessed facade.
+    Colonnade,
+    /// A hedge, trees and bollards.
+    Park,
+    /// A see-through fence of bars with lamp poles, a facade behind.
+    Fence,
+}
+
+impl PlaceKind {
+    /// Every kind, in the order the generator has always drawn them.
+    pub const ALL: [PlaceKind; 5] = [
+        PlaceKind::Facade,
+        PlaceKind::Shopfront,
+        PlaceKind::Colonnade,
+        PlaceKind::Park,
+        PlaceKind::Fence,
+    ];
+
+    /// The kind's name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlaceKind::Facade => "facade",
+            PlaceKind::Shopfront => "shopfront",
+            PlaceKind::Colonnade => "colonnade",
+            PlaceKind::Park => "park",
+            PlaceKind::Fence => "fence",
+        }
+    }
+
+    /// Parses a comma-separated list of kind names (`all` = every kind), refusing unknown
+    /// names, duplicates and an empty list.
+    pub fn parse_list(s: &str) -> Result<Vec<PlaceKind>> {
+        let known = || {
+            PlaceKind::ALL
+                .iter()
+                .map(|k| k.name())
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        if s.trim() == "all" {
+            return Ok(PlaceKind::ALL.to_vec());
+        }
+        let mut v = Vec::new();
+        for part in s.split(',') {
+            let part = part.trim();
+            let k = PlaceKind::ALL
+                .into_iter()
+                .find(|k| k.name() == part)
+                .ok_or_else(|| {
+                    Error::Config(format!(
+                        "unknown kind of place {part:?} (known: {}, or all)",
+                        known()
+                    ))
+                })?;
+            if v.contains(&k) {
+                return Err(Error::Config(format!("kind of place {part:?} given twice")));
+            }
+            v.push(k);
+        }
+        Ok(v)
+    }
+
+    /// The names of `kinds`, comma-separated (what [`PlaceKind::parse_list`] reads back).
+    pub fn list_name(kinds: &[PlaceKind]) -> String {
+        kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join(",")
+    }
 }
 
 impl Default for SynthConfig {
@@ -115,7 +218,9 @@ impl Default for SynthConfig {
             textures: None,
             decoys_per_100m: 60.0,
             decoy_cutouts: 0.0,
+            decoy_statues: 0.5,
             unlabelled: 0.0,
+            place_kinds: PlaceKind::ALL.to_vec(),
         }
     }
 }
@@ -319,6 +424,7 @@ pub struct Synth {
     discs: Vec<Disc>,
     people: [Vec<Person>; 2],
     decoys: Vec<Person>,
+    segments: Vec<Segment>,
     light: [Light; 2],
     frames: Vec<SynthFrame>,
     textures: Vec<Texture>,
@@ -335,6 +441,8 @@ const PALETTE_WALL: [Rgb; 8] = [
     [170.0, 175.0, 160.0],
     [230.0, 225.0, 215.0],
 ];
+/// A mannequin's skin and hair.
+const PLASTER: Rgb = [236.0, 232.0, 225.0];
 const SHIRTS: [Rgb; 10] = [
     [200.0, 30.0, 30.0],
     [30.0, 60.0, 160.0],
@@ -446,8 +554,19 @@ impl Synth {
         if !(0.0..=1.0).contains(&cfg.decoy_cutouts) {
             return bad("decoy_cutouts must be in [0, 1]");
         }
+        if !(0.0..=1.0).contains(&cfg.decoy_statues) {
+            return bad("decoy_statues must be in [0, 1]");
+        }
         if !(0.0..=1.0).contains(&cfg.unlabelled) {
             return bad("unlabelled must be in [0, 1]");
+        }
+        if cfg.place_kinds.is_empty() {
+            return bad("place_kinds must name at least one kind of place");
+        }
+        for (i, k) in cfg.place_kinds.iter().enumerate() {
+            if cfg.place_kinds[..i].contains(k) {
+                return bad("place_kinds must not repeat a kind");
+            }
         }
         if !(cfg.people_per_100m >= 0.0
             && cfg.lap2_lateral_m.is_finite()
@@ -468,6 +587,7 @@ impl Synth {
             discs: Vec::new(),
             people: [Vec::new(), Vec::new()],
             decoys: Vec::new(),
+            segments: Vec::new(),
             light: [
                 Light {
                     gain: 1.0,
@@ -501,6 +621,12 @@ impl Synth {
         &self.frames
     }
 
+    /// The segments each side of the loop is cut into, with their kind of place, left side
+    /// first, in route order.
+    pub fn segments(&self) -> &[Segment] {
+        &self.segments
+    }
+
     /// Length of the loop in metres.
     pub fn loop_length_m(&self) -> f64 {
         self.lp.len
@@ -511,6 +637,7 @@ impl Synth {
         let lp = self.lp.clone();
         let ml = lp.max_left();
         let nt = self.textures.len();
+        let kinds = self.cfg.place_kinds.clone();
         // Skylines behind everything on both sides.
         for (side, off, hb) in [(1.0, ml, 9.0), (-1.0, 28.0, 14.0)] {
             let c = PALETTE_WALL[rng.below(PALETTE_WALL.len())];
@@ -535,7 +662,14 @@ impl Synth {
                     len = lp.len - s0;
                 }
                 let s1 = s0 + len;
-                let kind = rng.below(5);
+                // One draw whatever the list: all five in order is the old `below(5)`.
+                let kind = kinds[rng.below(kinds.len())];
+                self.segments.push(Segment {
+                    side: side as i8,
+                    s0,
+                    s1,
+                    kind,
+                });
                 let clampo = |o: f64| if side > 0.0 { o.min(ml - 0.6) } else { o };
                 let color = pick(&mut rng, &PALETTE_WALL, 20.0);
                 let tex = if nt > 0 && rng.f() < 0.8 {
@@ -545,7 +679,7 @@ impl Synth {
                 };
                 let cell = (rng.range(2.2, 4.0), rng.range(2.9, 3.6));
                 match kind {
-                    0 => {
+                    PlaceKind::Facade => {
                         // Facade with windows and doors, lamp poles in front.
                         let o = clampo(rng.range(5.0, 7.0));
                         let h = rng.range(7.0, 16.0);
@@ -569,7 +703,7 @@ impl Synth {
                             s += step;
                         }
                     }
-                    1 => {
+                    PlaceKind::Shopfront => {
                         // Shopfronts with doorways, bollards at the kerb.
                         let o = clampo(rng.range(4.5, 6.0));
                         let h = rng.range(4.0, 9.0);
@@ -592,7 +726,7 @@ impl Synth {
                             s += step;
                         }
                     }
-                    2 => {
+                    PlaceKind::Colonnade => {
                         // Colonnade: columns in front of a recessed facade.
                         let o = clampo(rng.range(4.5, 5.5));
                         let h = rng.range(6.0, 12.0);
@@ -615,7 +749,7 @@ impl Synth {
                             s += step;
                         }
                     }
-                    3 => {
+                    PlaceKind::Park => {
                         // Park: hedge, trees, bollards.
                         let o = clampo(rng.range(5.0, 6.5));
                         let green = jitter(&mut rng, [60.0, 110.0, 50.0], 20.0);
@@ -644,7 +778,7 @@ impl Synth {
                             s += 3.0;
                         }
                     }
-                    _ => {
+                    PlaceKind::Fence => {
                         // Fence of bars with lamp poles; a facade behind.
                         let o = clampo(rng.range(4.5, 5.5));
                         let dark = jitter(&mut rng, [40.0, 42.0, 45.0], 15.0);
@@ -850,7 +984,6 @@ impl Synth {
             [200.0, 198.0, 190.0],
             [80.0, 85.0, 80.0],
         ];
-        const PLASTER: Rgb = [236.0, 232.0, 225.0];
         let ml = self.lp.max_left();
         let mut rng = Rng::new(self.cfg.seed, 300);
         let n = (self.cfg.decoys_per_100m * self.lp.len / 100.0).round() as usize;
@@ -861,7 +994,7 @@ impl Synth {
             let lateral = side * rng.range(2.2, 3.2f64.min(ml - 1.5).max(2.3));
             // No extra draw without cut-outs: the default keeps the older stream.
             let cutout = self.cfg.decoy_cutouts > 0.0 && rng.f() < self.cfg.decoy_cutouts;
-            let statue = !cutout && rng.f() < 0.5;
+            let statue = !cutout && rng.f() < self.cfg.decoy_statues;
             let group = 1 + rng.below(4);
             let gap = rng.range(0.6, 1.2);
             for k in 0..group.min(n - v.len()) {
@@ -903,6 +1036,14 @@ impl Synth {
 
     /// Renders frame `i` (index into [`Synth::frames`]): the image and its ground-truth boxes.
     pub fn render(&self, i: usize) -> (RgbImage, Vec<GtBox>) {
+        let (img, boxes, _) = self.render_with_decoys(i);
+        (img, boxes)
+    }
+
+    /// [`Synth::render`], and the boxes of the decoys in view (in the people's box convention,
+    /// `track` = the decoy's number from 1; not people, so never in the ground truth): what
+    /// `decoys.csv` holds, to tell a false positive on a decoy from one on other background.
+    pub fn render_with_decoys(&self, i: usize) -> (RgbImage, Vec<GtBox>, Vec<GtBox>) {
         let fr = &self.frames[i];
         let (w, h) = (self.cfg.width as usize, self.cfg.height as usize);
         let f = self.focal;
@@ -1034,7 +1175,7 @@ impl Synth {
                 zbuf[row * w + col] = z as f32;
             }
         }
-        let boxes = self.draw_people(fr, &mut rgb, &zbuf, &wall_z);
+        let (boxes, decoys) = self.draw_people(fr, &mut rgb, &zbuf, &wall_z);
         let lt = &self.light[(fr.lap - 1) as usize];
         let mut img = RgbImage::new(w as u32, h as u32);
         for (p, c) in img.pixels_mut().zip(&rgb) {
@@ -1042,7 +1183,20 @@ impl Synth {
                 *o = (v * lt.gain * t + lt.offset).round().clamp(0.0, 255.0) as u8;
             }
         }
-        (img, boxes)
+        (img, boxes, decoys)
+    }
+
+    /// What decoy `i` is: a statue is one colour, a mannequin has plaster skin and hair, a
+    /// cut-out has a person's colours.
+    fn decoy_kind(&self, i: usize) -> &'static str {
+        let p = &self.decoys[i];
+        if p.shirt == p.skin && p.skin == p.hair {
+            "statue"
+        } else if p.skin == PLASTER && p.hair == PLASTER {
+            "mannequin"
+        } else {
+            "cutout"
+        }
     }
 
     fn wall_color(&self, wl: &Wall, u: f64, y: f64) -> Option<Rgb> {
@@ -1146,7 +1300,7 @@ impl Synth {
         rgb: &mut [Rgb],
         zbuf: &[f32],
         wall_z: &[f64],
-    ) -> Vec<GtBox> {
+    ) -> (Vec<GtBox>, Vec<GtBox>) {
         let (w, h) = (self.cfg.width as i64, self.cfg.height as i64);
         let f = self.focal;
         let (cx, cy) = (w as f64 / 2.0, h as f64 / 2.0);
@@ -1156,9 +1310,10 @@ impl Synth {
         let rt: V2 = [fr.pose.yaw.sin(), -fr.pose.yaw.cos()];
         let (hmin, hmax) = self.cfg.person_height_px;
         let mut vis: Vec<(f64, &Person, f64, f64, f64, u32)> = Vec::new();
+        let mut decoy_boxes = Vec::new();
         // Decoys (id 0: drawn, never labelled): still, seen by both laps, clipped by the image
         // and hidden per pixel by whatever stands in front.
-        for p in &self.decoys {
+        for (di, p) in self.decoys.iter().enumerate() {
             let pos = self.lp.point(p.s0, p.lateral);
             let d = sub(pos, cam);
             let z = dot(d, fw);
@@ -1172,6 +1327,21 @@ impl Synth {
                 continue;
             }
             vis.push((z, p, xc, top, ph, 0));
+            // Its box (the people's convention), when it is in the image and not behind a
+            // wall at its centre: where a detector's box on a decoy is to be found.
+            let bw = 0.41 * ph;
+            let c = (xc as i64).clamp(0, w - 1) as usize;
+            if xc >= 0.0 && xc < w as f64 && top < h as f64 && top + ph > 0.0 && wall_z[c] >= z {
+                let r2 = |v: f64| (v * 100.0).round() / 100.0;
+                decoy_boxes.push(GtBox {
+                    x: r2(xc - bw / 2.0),
+                    y: r2(top),
+                    w: r2(bw),
+                    h: r2(ph),
+                    ignore: false,
+                    track: Some(di as u32 + 1),
+                });
+            }
         }
         for (pi, p) in self.people[(fr.lap - 1) as usize].iter().enumerate() {
             let s = p.s0 + p.v * fr.t_lap;
@@ -1255,7 +1425,7 @@ impl Synth {
                 track: Some(id),
             });
         }
-        boxes
+        (boxes, decoy_boxes)
     }
 
     /// Renders every frame (in parallel) into `out` as the plain layout, atomically, and returns
@@ -1266,15 +1436,30 @@ impl Synth {
         let fdir = tmp.join("frames");
         std::fs::create_dir_all(&fdir).map_err(io(&fdir))?;
         let r = (|| {
-            let boxes: Vec<Vec<GtBox>> = (0..self.frames.len())
+            let (boxes, decoys): (Vec<Vec<GtBox>>, Vec<Vec<GtBox>>) = (0..self.frames.len())
                 .into_par_iter()
                 .map(|i| {
-                    let (img, b) = self.render(i);
+                    let (img, b, d) = self.render_with_decoys(i);
                     let p = fdir.join(format!("{:06}.png", self.frames[i].frame));
                     write_png(&p, &img)?;
-                    Ok(b)
+                    Ok((b, d))
                 })
-                .collect::<Result<_>>()?;
+                .collect::<Result<Vec<_>>>()?
+                .into_iter()
+                .unzip();
+            let mut d = String::from("frame,x,y,w,h,ignore,track,kind\n");
+            for (f, bs) in self.frames.iter().zip(&decoys) {
+                for b in bs {
+                    let t = b.track.unwrap_or(0);
+                    let kind = self.decoy_kind(t as usize - 1);
+                    d.push_str(&format!(
+                        "{},{},{},{},{},0,{t},{kind}\n",
+                        f.frame, b.x, b.y, b.w, b.h
+                    ));
+                }
+            }
+            let dp = tmp.join("decoys.csv");
+            std::fs::write(&dp, d).map_err(io(&dp))?;
             let route = Route {
                 frames: self
                     .frames

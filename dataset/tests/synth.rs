@@ -481,3 +481,170 @@ fn unlabelled_people_are_drawn_without_a_box_and_checked() {
         );
     }
 }
+
+#[test]
+fn place_kinds_restrict_the_segments_and_are_checked() {
+    use placed_dataset::synth::PlaceKind;
+    // The default draws every kind; listing all five in order is the default exactly.
+    let all = Synth::new(&small(21)).unwrap();
+    let explicit = Synth::new(&SynthConfig {
+        place_kinds: PlaceKind::ALL.to_vec(),
+        ..small(21)
+    })
+    .unwrap();
+    assert_eq!(all.segments(), explicit.segments());
+    assert_eq!(all.render(3), explicit.render(3));
+    let long = Synth::new(&SynthConfig {
+        frames_per_lap: 600,
+        ..small(21)
+    })
+    .unwrap();
+    let mut seen: Vec<PlaceKind> = long.segments().iter().map(|s| s.kind).collect();
+    seen.sort_by_key(|k| k.name());
+    seen.dedup();
+    assert_eq!(seen.len(), 5, "a 300 m loop shows every kind: {seen:?}");
+    // Segments tile each side of the loop.
+    for side in [1i8, -1] {
+        let segs: Vec<_> = long.segments().iter().filter(|s| s.side == side).collect();
+        assert!(segs[0].s0 == 0.0);
+        for w in segs.windows(2) {
+            assert_eq!(w[0].s1, w[1].s0);
+        }
+        assert!((segs.last().unwrap().s1 - long.loop_length_m()).abs() < 1e-9);
+    }
+    // A subset: only those kinds, and other pixels.
+    let parks = Synth::new(&SynthConfig {
+        frames_per_lap: 600,
+        place_kinds: vec![PlaceKind::Park, PlaceKind::Fence],
+        ..small(21)
+    })
+    .unwrap();
+    assert!(
+        parks
+            .segments()
+            .iter()
+            .all(|s| matches!(s.kind, PlaceKind::Park | PlaceKind::Fence))
+    );
+    assert!(parks.segments().iter().any(|s| s.kind == PlaceKind::Park));
+    assert!(parks.segments().iter().any(|s| s.kind == PlaceKind::Fence));
+    assert_ne!(parks.render(3).0, long.render(3).0);
+    // Names round-trip; bad lists are refused with the known names.
+    assert_eq!(
+        PlaceKind::parse_list(" park, fence").unwrap(),
+        vec![PlaceKind::Park, PlaceKind::Fence]
+    );
+    assert_eq!(
+        PlaceKind::parse_list("all").unwrap(),
+        PlaceKind::ALL.to_vec()
+    );
+    assert_eq!(
+        PlaceKind::parse_list(&PlaceKind::list_name(&PlaceKind::ALL)).unwrap(),
+        PlaceKind::ALL.to_vec()
+    );
+    let e = PlaceKind::parse_list("park,lake").unwrap_err().to_string();
+    assert!(e.contains("\"lake\"") && e.contains("colonnade"), "{e}");
+    assert!(PlaceKind::parse_list("park,park").is_err());
+    assert!(PlaceKind::parse_list("").is_err());
+    for kinds in [vec![], vec![PlaceKind::Park, PlaceKind::Park]] {
+        assert!(
+            Synth::new(&SynthConfig {
+                place_kinds: kinds,
+                ..small(1)
+            })
+            .is_err()
+        );
+    }
+}
+
+#[test]
+fn decoys_csv_gives_the_decoys_boxes_by_kind() {
+    let d = TempDir::new().unwrap();
+    let read = |dir: &Path| -> Vec<(u32, [f64; 4], String)> {
+        let text = fs::read_to_string(dir.join("decoys.csv")).unwrap();
+        let mut lines = text.lines();
+        assert_eq!(lines.next(), Some("frame,x,y,w,h,ignore,track,kind"));
+        lines
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                assert_eq!(f.len(), 8, "{l}");
+                let n = |i: usize| f[i].parse::<f64>().unwrap();
+                (
+                    f[0].parse().unwrap(),
+                    [n(1), n(2), n(3), n(4)],
+                    f[7].to_string(),
+                )
+            })
+            .collect()
+    };
+    let mixed = SynthConfig {
+        decoys_per_100m: 120.0,
+        ..small(13)
+    };
+    let a = d.path().join("a");
+    let route = generate(&mixed, &a).unwrap();
+    let boxes = read(&a);
+    assert!(boxes.len() > 40, "{} decoy boxes", boxes.len());
+    let cfg = &mixed;
+    for (frame, b, kind) in &boxes {
+        assert!(route.frame(*frame).is_some(), "frame {frame}");
+        assert!(matches!(kind.as_str(), "statue" | "mannequin"), "{kind}");
+        assert!(
+            (b[2] - 0.41 * b[3]).abs() < 0.02,
+            "{b:?}: the people's aspect"
+        );
+        // In the image (partly at least), and never a labelled person's box.
+        assert!(b[0] + b[2] > 0.0 && b[0] < cfg.width as f64 && b[1] < cfg.height as f64);
+        assert!(
+            !route
+                .boxes(*frame)
+                .iter()
+                .any(|g| [g.x, g.y, g.w, g.h] == *b)
+        );
+    }
+    // Both kinds by default; statues only or mannequins only on request, same boxes.
+    let kinds = |v: &[(u32, [f64; 4], String)]| {
+        let mut k: Vec<String> = v.iter().map(|x| x.2.clone()).collect();
+        k.sort();
+        k.dedup();
+        k
+    };
+    assert_eq!(kinds(&boxes), ["mannequin", "statue"]);
+    for (f, want) in [(1.0, "statue"), (0.0, "mannequin")] {
+        let dir = d.path().join(want);
+        generate(
+            &SynthConfig {
+                decoy_statues: f,
+                ..mixed.clone()
+            },
+            &dir,
+        )
+        .unwrap();
+        let v = read(&dir);
+        assert_eq!(kinds(&v), [want]);
+        // The same people and boxes: only what the decoys look like changes.
+        assert_eq!(
+            fs::read(a.join("gt.csv")).unwrap(),
+            fs::read(dir.join("gt.csv")).unwrap()
+        );
+    }
+    // Cut-outs are named so.
+    let c = d.path().join("c");
+    generate(
+        &SynthConfig {
+            decoy_cutouts: 1.0,
+            ..mixed.clone()
+        },
+        &c,
+    )
+    .unwrap();
+    assert_eq!(kinds(&read(&c)), ["cutout"]);
+    for bad in [-0.5, 2.0, f64::NAN] {
+        assert!(
+            Synth::new(&SynthConfig {
+                decoy_statues: bad,
+                ..small(1)
+            })
+            .is_err()
+        );
+    }
+}

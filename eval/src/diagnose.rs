@@ -70,6 +70,76 @@ pub struct Diagnosis {
     pub missed: Misses,
 }
 
+/// A labelled object that is not a person (a synthetic route's decoys: `decoys.csv`), where a
+/// false positive on background can be attributed ([`background_on_objects`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Object {
+    /// Frame number.
+    pub frame: u64,
+    /// Box `[x, y, w, h]`, in the person box convention.
+    pub bbox: [f64; 4],
+    /// What it is (e.g. `statue`).
+    pub label: String,
+}
+
+/// IoU with an object at or above which a background false positive is counted on it.
+pub const OBJECT_IOU: f64 = 0.5;
+
+/// The *background* false positives among the top boxes, as [`diagnose`] counts them (best IoU
+/// with a person < 0.1), attributed to the object of their frame they overlap most when that
+/// IoU is >= [`OBJECT_IOU`], counted by its label; the rest under `"other"`. The counts add
+/// up to [`FalsePositives::background`].
+pub fn background_on_objects(r: &EvalResult, objects: &[Object]) -> BTreeMap<String, usize> {
+    let mut of: BTreeMap<u64, Vec<&Object>> = BTreeMap::new();
+    for o in objects {
+        of.entry(o.frame).or_default().push(o);
+    }
+    let mut out = BTreeMap::new();
+    for d in top_false(r) {
+        if d.1 >= BACKGROUND_IOU {
+            continue;
+        }
+        let b = d.0;
+        let best = of.get(&b.frame).and_then(|os| {
+            os.iter()
+                .map(|o| (overlap([b.x, b.y, b.w, b.h], o.bbox, false), &o.label))
+                .max_by(|a, b| a.0.total_cmp(&b.0))
+        });
+        let label = match best {
+            Some((iou, l)) if iou >= OBJECT_IOU => l.clone(),
+            _ => "other".to_string(),
+        };
+        *out.entry(label).or_insert(0) += 1;
+    }
+    out
+}
+
+/// The unmatched detections among the top-scoring ones (as many as there are people), each
+/// with its best IoU with a person of its frame.
+fn top_false(r: &EvalResult) -> Vec<(&crate::csv::Detection, f64)> {
+    let mut people: BTreeMap<u64, Vec<&GtBox>> = BTreeMap::new();
+    for g in r.gt.iter().filter(|g| g.flag != Flag::Ignored) {
+        people.entry(g.gt.frame).or_default().push(&g.gt);
+    }
+    let n_people = people.values().map(Vec::len).sum::<usize>();
+    let mut ranked: Vec<_> = r.dets.iter().filter(|d| d.flag != Flag::Ignored).collect();
+    ranked.sort_by(|a, b| desc(a.det.score, b.det.score));
+    let top = n_people.min(ranked.len());
+    ranked[..top]
+        .iter()
+        .filter(|d| d.flag == Flag::Unmatched)
+        .map(|d| {
+            let db = [d.det.x, d.det.y, d.det.w, d.det.h];
+            let iou = people.get(&d.det.frame).map_or(0.0, |ps| {
+                ps.iter()
+                    .map(|g| overlap(db, [g.x, g.y, g.w, g.h], false))
+                    .fold(0.0, f64::max)
+            });
+            (&d.det, iou)
+        })
+        .collect()
+}
+
 /// Diagnoses `r` (see the module doc). Detections flagged ignored are left out, as in the
 /// curves.
 pub fn diagnose(r: &EvalResult) -> Diagnosis {
@@ -79,21 +149,13 @@ pub fn diagnose(r: &EvalResult) -> Diagnosis {
     }
     let n_people = people.values().map(Vec::len).sum::<usize>();
     let bx = |x: f64, y: f64, w: f64, h: f64| [x, y, w, h];
-    let best_iou = |frame: u64, d: [f64; 4]| {
-        people.get(&frame).map_or(0.0, |ps| {
-            ps.iter()
-                .map(|g| overlap(d, bx(g.x, g.y, g.w, g.h), false))
-                .fold(0.0, f64::max)
-        })
-    };
     // The detections by descending score, as the curves rank them (stable: ties keep the
     // evaluation's order).
     let mut ranked: Vec<_> = r.dets.iter().filter(|d| d.flag != Flag::Ignored).collect();
     ranked.sort_by(|a, b| desc(a.det.score, b.det.score));
     let top = n_people.min(ranked.len());
     let mut fp = FalsePositives::default();
-    for d in ranked[..top].iter().filter(|d| d.flag == Flag::Unmatched) {
-        let iou = best_iou(d.det.frame, bx(d.det.x, d.det.y, d.det.w, d.det.h));
+    for (_, iou) in top_false(r) {
         if iou >= DUPLICATE_IOU {
             fp.duplicate += 1;
         } else if iou >= NEAR_IOU {

@@ -55,7 +55,9 @@ pub use crate::csv::{
     Detection, GtBox, parse_dets, parse_gt, read_dets, read_gt, write_det_flags_csv,
     write_gt_flags_csv, write_pr_csv, write_roc_csv,
 };
-pub use crate::diagnose::{Diagnosis, FalsePositives, Misses, diagnose};
+pub use crate::diagnose::{
+    Diagnosis, FalsePositives, Misses, OBJECT_IOU, Object, background_on_objects, diagnose,
+};
 pub use crate::error::EvalError;
 pub use crate::frames::{FrameRange, FrameSelection};
 pub use crate::matching::{DetResult, Flag, GtResult, match_frame, overlap};

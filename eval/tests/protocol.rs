@@ -443,3 +443,51 @@ fn diagnosis_sorts_false_positives_and_misses_by_overlap() {
     );
     assert_eq!(empty.missed.unseen, 4);
 }
+
+#[test]
+fn background_false_positives_are_attributed_to_labelled_objects() {
+    use placed_eval::{Object, background_on_objects, diagnose};
+    // Frame 1: a person at x = 0. Frame 2: a person at x = 0 too.
+    let g = vec![gt(1, 0.0, false), gt(2, 0.0, false), gt(3, 0.0, false)];
+    let obj = |frame: u64, x: f64, label: &str| Object {
+        frame,
+        bbox: [x, 0.0, 10.0, 20.0],
+        label: label.into(),
+    };
+    let objects = vec![
+        obj(1, 200.0, "statue"),
+        obj(2, 200.0, "statue"),
+        obj(2, 400.0, "mannequin"),
+        obj(1, 600.0, "mannequin"), // no detection on it
+    ];
+    let d = vec![
+        dt(1, 201.0, 9.0), // on the statue of frame 1 (IoU 0.82)
+        dt(2, 400.0, 8.0), // on the mannequin of frame 2
+        dt(1, 0.0, 7.0),   // finds the person: not false
+        dt(2, 204.0, 6.0), // near the statue of frame 2 but IoU 0.43 < 0.5: other background
+        dt(1, 4.0, 5.0),   // a near miss on the person: not background, not counted here
+        dt(2, 600.0, 4.0), // on the mannequin of frame 1's place, but in frame 2: other
+    ];
+    let r = evaluate(&g, &d, &EvalOptions::default()).unwrap();
+    // Three people: only the three top boxes are looked at (one is the true positive).
+    let c = background_on_objects(&r, &objects);
+    assert_eq!(c.get("statue"), Some(&1));
+    assert_eq!(c.get("mannequin"), Some(&1));
+    assert_eq!(c.get("other"), None);
+    assert_eq!(c.values().sum::<usize>(), diagnose(&r).top_false.background);
+    // With more people the top reaches the rest: the near one and the wrong frame's are other.
+    let more: Vec<GtBox> = (0..3).map(|k| gt(9, 50.0 * k as f64, false)).collect();
+    let r2 = evaluate(&[g.clone(), more].concat(), &d, &EvalOptions::default()).unwrap();
+    let c2 = background_on_objects(&r2, &objects);
+    assert_eq!(
+        (c2.get("statue"), c2.get("mannequin"), c2.get("other")),
+        (Some(&1), Some(&1), Some(&2))
+    );
+    assert_eq!(
+        c2.values().sum::<usize>(),
+        diagnose(&r2).top_false.background
+    );
+    // No objects: every background false positive is other.
+    let none = background_on_objects(&r2, &[]);
+    assert_eq!(none.get("other"), Some(&diagnose(&r2).top_false.background));
+}

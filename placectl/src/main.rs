@@ -40,7 +40,7 @@ enum Command {
     Places(cmd::places::PlacesArgs),
     /// The paper's experiments: generic vs place models per N and place definition, capacity,
     /// Tables I and II, curves and plots (a report folder).
-    Experiment(cmd::experiment::ExperimentArgs),
+    Experiment(Box<cmd::experiment::ExperimentArgs>),
     /// Train models: `train generic` (hard negative mining).
     Train(cmd::train::TrainArgs),
     /// Benchmarks that print ratios against a baseline run in the same process.

@@ -134,6 +134,22 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
         }
     }
 
+    // The route's decoys (a synthetic route writes decoys.csv: frame,x,y,w,h,ignore,track,kind).
+    let decoys: Vec<placed_eval::Object> = std::fs::read_to_string(route.join("decoys.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let n = |i: usize| f[i].parse::<f64>().unwrap();
+            placed_eval::Object {
+                frame: f[0].parse().unwrap(),
+                bbox: [n(1), n(2), n(3), n(4)],
+                label: f[7].to_string(),
+            }
+        })
+        .collect();
+    assert!(!decoys.is_empty());
     // Every number of the JSON and of the markdown tables is the evaluator's on the files.
     let evals = report["evaluations"].as_array().unwrap();
     assert_eq!(
@@ -167,6 +183,17 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
             *g = w;
         }
         assert_eq!(got, want, "{}", e["name"]);
+        // Its background false positives on the route's decoys, as the evaluator attributes
+        // them with the route's decoys.csv.
+        let on: std::collections::BTreeMap<String, usize> =
+            serde_json::from_value(e["background_on_decoys"].clone()).unwrap();
+        assert_eq!(
+            on,
+            placed_eval::background_on_objects(&r, &decoys),
+            "{}",
+            e["name"]
+        );
+        assert_eq!(on.values().sum::<usize>(), want.top_false.background);
         assert_eq!(
             s["counts"]["dt_total"].as_u64().unwrap() as usize,
             r.counts.dt_total
@@ -262,6 +289,11 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
         "{md}"
     );
     assert_eq!(md.matches("### What limits the numbers").count(), 2);
+    assert_eq!(
+        md.matches("### Background false positives on the route's decoys")
+            .count(),
+        2
+    );
     assert_eq!(report["config"]["targets"]["lamr"], 0.01);
     // A typo in a target is a clear error before any work.
     let typo = Command::new(env!("CARGO_BIN_EXE_placectl"))
@@ -283,6 +315,15 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
     let svg = std::fs::read_to_string(rep.join("plots/lap2-time-pr.svg")).unwrap();
     assert!(svg.contains("capacity time N=5"));
 
+    // The generic model trained here is cached with the options it was trained with.
+    let gmodel = rep.join("generic/generic.model");
+    let recipe = std::fs::read_to_string(rep.join("generic/recipe.txt")).unwrap();
+    assert_eq!(
+        recipe,
+        "frames-per-lap=60 rounds=2 seed=1 places=facade,shopfront,colonnade,park,fence\n"
+    );
+    let mtime = |p: &std::path::Path| std::fs::metadata(p).unwrap().modified().unwrap();
+    let trained_at = mtime(&gmodel);
     // A rerun with one more N (and a baseline) builds only the new banks.
     let generic_dets = rep.join("dets/generic-lap2.csv");
     let base = format!("copy={}", generic_dets.display());
@@ -299,6 +340,7 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
             b["bank"]
         );
     }
+    assert_eq!(mtime(&gmodel), trained_at, "the generic model is reused");
     // Cached banks give the same detections as before.
     assert_eq!(
         by_name(&report2, "time-n5-lap2")["summary"],
@@ -346,6 +388,45 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
     assert_ne!(
         by_name(&report3, "time-n1-lap2")["summary"],
         by_name(&report2, "time-n1-lap2")["summary"]
+    );
+    assert_eq!(
+        mtime(&gmodel),
+        trained_at,
+        "the generic model is still reused"
+    );
+    // Another training world for the generic model retrains it (never a stale cache), and
+    // its banks are new; a typo in a kind of place is refused.
+    let mut args = common.to_vec();
+    args.extend([
+        "--n",
+        "1",
+        "--map-laps",
+        "1",
+        "--generic-places",
+        "park,fence",
+    ]);
+    placectl_ok(&args);
+    assert_eq!(
+        std::fs::read_to_string(rep.join("generic/recipe.txt")).unwrap(),
+        "frames-per-lap=60 rounds=2 seed=1 places=park,fence\n"
+    );
+    let report4 = read_json(&rep.join("report.json"));
+    assert!(report4["banks"][0]["built_now"].as_u64().unwrap() > 0);
+    assert_ne!(
+        by_name(&report4, "generic-lap2")["summary"],
+        by_name(&report, "generic-lap2")["summary"]
+    );
+    let mut args = common.to_vec();
+    args.extend(["--n", "1", "--generic-places", "park,lake"]);
+    let bad = Command::new(env!("CARGO_BIN_EXE_placectl"))
+        .args(&args)
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        e.contains("--generic-places") && e.contains("\"lake\""),
+        "{e}"
     );
     let _ = std::fs::remove_dir_all(&d);
 }

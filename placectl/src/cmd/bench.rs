@@ -796,7 +796,13 @@ fn bench_bank(a: &BankBench) -> Result<()> {
     let generic = match &a.generic {
         Some(g) => g.clone(),
         None => {
-            crate::cmd::demo::run_quiet(&tmp.join("demo"), 100, 5, 1)?;
+            crate::cmd::demo::run_quiet(
+                &tmp.join("demo"),
+                100,
+                5,
+                1,
+                &placed_dataset::synth::PlaceKind::ALL,
+            )?;
             tmp.join("demo/generic.model")
         }
     };

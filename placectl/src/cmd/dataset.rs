@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
-use placed_dataset::synth::{Synth, SynthConfig};
+use placed_dataset::synth::{PlaceKind, Synth, SynthConfig};
 use placed_dataset::{LapSpec, Route};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -52,10 +52,18 @@ pub struct SynthArgs {
     /// people's own palettes (0 = statues and mannequins only).
     #[arg(long, default_value_t = 0.0)]
     pub decoy_cutouts: f64,
+    /// Fraction of the other decoy groups that are statues (one colour); the rest are
+    /// mannequins (clothed, plaster skin and hair). 1 = statues only.
+    #[arg(long, default_value_t = 0.5)]
+    pub decoy_statues: f64,
     /// Probability that a drawn person's box is missing from gt.csv in a frame (annotation
     /// gaps: the person is drawn, but unlabelled there; 0 = every person labelled).
     #[arg(long, default_value_t = 0.0)]
     pub unlabelled: f64,
+    /// Kinds of place the loop is built from, comma-separated: facade, shopfront, colonnade,
+    /// park, fence, or all (e.g. a training world of streets only, `facade,shopfront`).
+    #[arg(long, default_value = "all")]
+    pub places: String,
 }
 
 /// Arguments of `placectl dataset info`.
@@ -80,7 +88,9 @@ pub fn run(a: &DatasetArgs) -> Result<()> {
                 textures: s.textures.clone(),
                 decoys_per_100m: s.decoys_per_100m,
                 decoy_cutouts: s.decoy_cutouts,
+                decoy_statues: s.decoy_statues,
                 unlabelled: s.unlabelled,
+                place_kinds: PlaceKind::parse_list(&s.places).context("--places")?,
                 ..SynthConfig::default()
             };
             let t0 = Instant::now();

@@ -16,7 +16,7 @@ use crate::cmd::train::{estimate_lambdas, positive_features_of};
 use anyhow::{Context, Result};
 use clap::{Args, Parser};
 use placed_dataset::Route;
-use placed_dataset::synth::{SynthConfig, generate};
+use placed_dataset::synth::{PlaceKind, SynthConfig, generate};
 use placed_detector::detect::{Detector, DetectorConfig};
 use placed_detector::image::RgbImage;
 use placed_detector::nms::Detection;
@@ -54,6 +54,10 @@ pub struct DemoArgs {
     /// Do not print a line per frame received from the daemon.
     #[arg(long)]
     quiet: bool,
+    /// Kinds of place the training world is built from (`dataset synth --places`); the demo
+    /// route always has all five.
+    #[arg(long, default_value = "all")]
+    world_places: String,
 }
 
 /// Runs a small demo into `out` without printing its summary (benchmarks use its model).
@@ -62,6 +66,7 @@ pub fn run_quiet(
     frames_per_lap: usize,
     rounds: usize,
     seed: u64,
+    world_places: &[PlaceKind],
 ) -> Result<()> {
     let a = DemoArgs {
         out: out.to_path_buf(),
@@ -72,6 +77,7 @@ pub fn run_quiet(
         place_rounds: 3,
         offline_only: true,
         quiet: true,
+        world_places: PlaceKind::list_name(world_places),
     };
     demo(&a).map(|_| ())
 }
@@ -100,7 +106,11 @@ fn demo(a: &DemoArgs) -> Result<serde_json::Value> {
         frames_per_lap: a.frames_per_lap,
         ..SynthConfig::default()
     };
-    generate(&cfg(a.seed + 1000), &world_dir).context("rendering the training world")?;
+    let world_cfg = SynthConfig {
+        place_kinds: PlaceKind::parse_list(&a.world_places).context("--world-places")?,
+        ..cfg(a.seed + 1000)
+    };
+    generate(&world_cfg, &world_dir).context("rendering the training world")?;
     let route = generate(&cfg(a.seed), &route_dir).context("rendering the demo route")?;
     let world = Route::open(&world_dir, None)?;
     eprintln!(

@@ -37,6 +37,7 @@ use crate::cmd::build::{BuildCli, PlaceTraining, build_with};
 use crate::cmd::detect::write_dets;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser};
+use placed_dataset::synth::PlaceKind;
 use placed_dataset::{LapSpec, Route, RouteFrame};
 use placed_detector::detect::{DetectorConfig, Model, detection_pyramid};
 use placed_detector::image::RgbImage;
@@ -46,7 +47,8 @@ use placed_detector::pyramid::Pyramid;
 use placed_detector::score::PackedModel;
 use placed_eval::plot::{Figure, PlotCurve};
 use placed_eval::{
-    Diagnosis, EvalOptions, EvalResult, FrameRange, FrameSelection, GtBox, diagnose, evaluate,
+    Diagnosis, EvalOptions, EvalResult, FrameRange, FrameSelection, GtBox, OBJECT_IOU, Object,
+    background_on_objects, diagnose, evaluate,
 };
 use placed_model_bank::bank::{MiningEnd, PlaceEntry, Pose, TrainingSummary, write_bank};
 use placed_model_bank::{Bank, BankMeta, ModelFile};
@@ -121,6 +123,10 @@ pub struct ExperimentArgs {
     /// Seed of a generic model trained here (its training world uses seed + 1000, as the demo).
     #[arg(long, default_value_t = 1)]
     pub generic_seed: u64,
+    /// Kinds of place in that training world (`dataset synth --places`), e.g.
+    /// `facade,shopfront` for a generic model that has never seen the route's parks.
+    #[arg(long, default_value = "all")]
+    pub generic_places: String,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -552,17 +558,32 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
         laps.iter().map(|&l| (l, route.frames_of_lap(l))).collect();
     let gt_path = a.data.join("gt.csv");
     let gt_all = placed_eval::read_gt(&gt_path).context("reading the ground truth")?;
+    let decoys = read_decoys(&a.data)?;
 
-    // 1. The generic model.
+    // 1. The generic model. (A typo in its options is refused even when `--generic` is given.)
     let t = Instant::now();
+    let places = PlaceKind::parse_list(&a.generic_places).context("--generic-places")?;
     let generic_path = match &a.generic {
         Some(p) => p.clone(),
         None => {
             let dir = out.join("generic");
             let p = dir.join("generic.model");
-            if !p.is_file() {
+            // The cached model is reused only when it was trained with these options (an
+            // older report without the recipe file, or other options, retrains it).
+            let recipe = format!(
+                "frames-per-lap={} rounds={} seed={} places={}\n",
+                a.generic_frames_per_lap,
+                a.generic_rounds,
+                a.generic_seed,
+                PlaceKind::list_name(&places)
+            );
+            let recipe_path = dir.join("recipe.txt");
+            let cached =
+                p.is_file() && std::fs::read_to_string(&recipe_path).is_ok_and(|r| r == recipe);
+            if !cached {
                 eprintln!(
-                    "experiment: training the demo's generic model -> {}",
+                    "experiment: training the demo's generic model ({}) -> {}",
+                    recipe.trim_end(),
                     p.display()
                 );
                 crate::cmd::demo::run_quiet(
@@ -570,11 +591,14 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
                     a.generic_frames_per_lap,
                     a.generic_rounds,
                     a.generic_seed,
+                    &places,
                 )?;
                 // Only the model is needed: drop the rendered routes.
                 for d in ["route", "training-world"] {
                     let _ = std::fs::remove_dir_all(dir.join(d));
                 }
+                placed_model_bank::atomic::write_atomic(&recipe_path, recipe.as_bytes())
+                    .with_context(|| format!("writing {}", recipe_path.display()))?;
             }
             p
         }
@@ -1027,6 +1051,11 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
             "frames_scored": e.frames_scored,
             "summary": serde_json::to_value(e.result.summary())?,
             "diagnosis": serde_json::to_value(diagnose(&e.result))?,
+            "background_on_decoys": if decoys.is_empty() {
+                Value::Null
+            } else {
+                serde_json::to_value(background_on_objects(&e.result, &decoys))?
+            },
         }))
     };
     let bank_json: Vec<Value> = banks
@@ -1096,6 +1125,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
     // The report.
     let md = report_md(
         a, &v, &evals, &banks, &bank_of, &sizes, &places, &map_laps, &laps, localise, &targets,
+        &decoys,
     )?;
     placed_model_bank::atomic::write_atomic(&out.join("report.md"), md.as_bytes())?;
     // Headline numbers (also on stdout).
@@ -1605,6 +1635,109 @@ fn diagnosis_md(s: &mut String, rows: &[&Evaluated]) {
     );
 }
 
+/// Where each row's background false positives stand, when the route says where its decoys
+/// are (`decoys.csv` of a synthetic route).
+fn decoys_md(s: &mut String, rows: &[&Evaluated], decoys: &[Object]) {
+    if decoys.is_empty() {
+        return;
+    }
+    let mut labels: Vec<&str> = decoys.iter().map(|o| o.label.as_str()).collect();
+    labels.sort_unstable();
+    labels.dedup();
+    let _ = writeln!(
+        s,
+        "\n### Background false positives on the route's decoys\n"
+    );
+    let _ = writeln!(
+        s,
+        "| model | background among the top boxes | on a decoy: {} | other background |",
+        labels.join(" / ")
+    );
+    let _ = writeln!(s, "|---|---|---|---|");
+    for e in rows {
+        let c = background_on_objects(&e.result, decoys);
+        let on: Vec<String> = labels
+            .iter()
+            .map(|l| c.get(*l).copied().unwrap_or(0).to_string())
+            .collect();
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} |",
+            row_label(e),
+            c.values().sum::<usize>(),
+            on.join(" / "),
+            c.get("other").copied().unwrap_or(0)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nA background false positive (best IoU with a person < 0.1, among the top boxes above) is on a decoy when its IoU with one of the frame's decoys (`decoys.csv`: drawn person-like figures that are not people, standing at the same places in both laps) is >= {OBJECT_IOU}. These are the place's own clutter: a model fitted to the place has seen them as negatives."
+    );
+}
+
+/// The decoys of a synthetic route: `DIR/decoys.csv` (`frame,x,y,w,h,...` with an optional
+/// `kind` column), or none when the file is absent.
+fn read_decoys(dir: &Path) -> Result<Vec<Object>> {
+    let p = dir.join("decoys.csv");
+    if !p.is_file() {
+        return Ok(Vec::new());
+    }
+    let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let (_, header) = lines
+        .next()
+        .with_context(|| format!("{}: empty (no header line)", p.display()))?;
+    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    let col = |name: &str| cols.iter().position(|c| *c == name);
+    let need = |name: &str| {
+        col(name).with_context(|| format!("{}: no {name:?} column in {header:?}", p.display()))
+    };
+    let (cf, cx, cy, cw, ch) = (
+        need("frame")?,
+        need("x")?,
+        need("y")?,
+        need("w")?,
+        need("h")?,
+    );
+    let ck = col("kind");
+    let mut out = Vec::new();
+    for (i, line) in lines {
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        anyhow::ensure!(
+            f.len() == cols.len(),
+            "{}:{}: {} fields, the header has {}",
+            p.display(),
+            i + 1,
+            f.len(),
+            cols.len()
+        );
+        let num = |c: usize| -> Result<f64> {
+            let v: f64 = f[c].parse().with_context(|| {
+                format!("{}:{}: {:?} is not a number", p.display(), i + 1, f[c])
+            })?;
+            anyhow::ensure!(
+                v.is_finite(),
+                "{}:{}: {v} is not finite",
+                p.display(),
+                i + 1
+            );
+            Ok(v)
+        };
+        let frame: u64 = f[cf]
+            .parse()
+            .with_context(|| format!("{}:{}: bad frame {:?}", p.display(), i + 1, f[cf]))?;
+        out.push(Object {
+            frame,
+            bbox: [num(cx)?, num(cy)?, num(cw)?, num(ch)?],
+            label: ck.map_or("decoy", |k| f[k]).to_string(),
+        });
+    }
+    Ok(out)
+}
+
 #[allow(clippy::too_many_arguments)]
 fn report_md(
     a: &ExperimentArgs,
@@ -1618,6 +1751,7 @@ fn report_md(
     laps: &[u32],
     localise: &str,
     targets: &Targets,
+    decoys: &[Object],
 ) -> Result<String> {
     let other = |l: u32| if l == laps[0] { laps[1] } else { laps[0] };
     let mut s = String::new();
@@ -1893,6 +2027,7 @@ fn report_md(
             targets_md(&mut s, targets, &rows);
         }
         diagnosis_md(&mut s, &rows);
+        decoys_md(&mut s, &rows, decoys);
         let _ = writeln!(
             s,
             "\nFigures: `plots/lap{tl}-all-pr.png`, `plots/lap{tl}-all-roc.png` (every model; capacity dotted), and one pair per place definition (`plots/lap{tl}-<place>-pr.png`). Curves: `curves/<name>.pr.csv`, `curves/<name>.roc.csv`.\n"
