@@ -562,7 +562,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
 
     // 1. The generic model. (A typo in its options is refused even when `--generic` is given.)
     let t = Instant::now();
-    let places = PlaceKind::parse_list(&a.generic_places).context("--generic-places")?;
+    let world_places = PlaceKind::parse_list(&a.generic_places).context("--generic-places")?;
     let generic_path = match &a.generic {
         Some(p) => p.clone(),
         None => {
@@ -575,7 +575,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
                 a.generic_frames_per_lap,
                 a.generic_rounds,
                 a.generic_seed,
-                PlaceKind::list_name(&places)
+                PlaceKind::list_name(&world_places)
             );
             let recipe_path = dir.join("recipe.txt");
             let cached =
@@ -591,7 +591,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
                     a.generic_frames_per_lap,
                     a.generic_rounds,
                     a.generic_seed,
-                    &places,
+                    &world_places,
                 )?;
                 // Only the model is needed: drop the rendered routes.
                 for d in ["route", "training-world"] {
