@@ -35,9 +35,12 @@
 //!   generic detector and that a model fitted to the place learns as background. With
 //!   `decoy_cutouts`, that fraction of the groups are life-size cut-outs of people, coloured
 //!   from the people's palettes and posed as standing people: nothing in one image tells them
-//!   from a person, only the place they stand at.
+//!   from a person, only the place they stand at. With `decoy_props`, that fraction are
+//!   *props*: person-like figures that are not people (head, body and base of a shape and
+//!   colours drawn once per group), each group unlike any other: clutter a generic model
+//!   trained elsewhere has never seen, and that a place model sees only a few kinds of.
 //!   `decoys.csv` (written beside `gt.csv`, in its format, `track` = the decoy's number, and a
-//!   `kind` column: statue, mannequin or cutout) holds
+//!   `kind` column: statue, mannequin, cutout or prop) holds
 //!   their boxes in view, so `placectl eval --gt decoys.csv` counts the detections on decoys.
 //! * **Lighting**: lap 2 gets a global gain, offset and colour tint.
 //!
@@ -97,6 +100,13 @@ pub struct SynthConfig {
     /// (person-shaped but one colour), 0 mannequins only (clothed, told from a person only by
     /// plaster skin and hair).
     pub decoy_statues: f64,
+    /// Fraction of decoy groups (other than cut-outs) that are *props*: person-like figures
+    /// that are not people (a sign on a stand, a dressed dummy, a bin with a lid), head, body
+    /// and base in shapes and colours drawn once per group, so each group along the route
+    /// looks like nothing else on it. A generic model trained on a world without them has never
+    /// seen one; a place model sees only its own few designs. 0 (the default) draws none, with
+    /// the random stream of earlier versions.
+    pub decoy_props: f64,
     /// Probability that a drawn person's box is left out of the ground truth in a frame, as
     /// an annotator who skips people now and then: the person is drawn as always, but that
     /// frame's box is missing (not an ignore box), so detecting it counts as a false positive
@@ -219,6 +229,7 @@ impl Default for SynthConfig {
             decoys_per_100m: 60.0,
             decoy_cutouts: 0.0,
             decoy_statues: 0.5,
+            decoy_props: 0.0,
             unlabelled: 0.0,
             place_kinds: PlaceKind::ALL.to_vec(),
         }
@@ -386,6 +397,57 @@ struct Person {
     stride: f64,
     arms: f64,
     phase: f64,
+    /// A prop decoy's design (drawn instead of the person figure).
+    prop: Option<Prop>,
+}
+
+/// A prop: a person-like figure that is not a person (a sign on a stand, a dressed dummy, a
+/// bin with a lid, a coat stand), head, body and base in shapes and colours drawn once per
+/// group, so every group of props along the route has its own look. In units of the figure's
+/// height, as [`person_color`].
+#[derive(Clone, Debug, PartialEq)]
+struct Prop {
+    head_r: f64,
+    head_y: f64,
+    head_square: bool,
+    body_top: f64,
+    body_bottom: f64,
+    body_half: f64,
+    taper: f64,
+    base_half: f64,
+    two_legs: bool,
+    head_col: Rgb,
+    body_col: Rgb,
+    base_col: Rgb,
+}
+
+impl Prop {
+    fn random(rng: &mut Rng) -> Prop {
+        let mut col = || {
+            [
+                rng.range(20.0, 235.0),
+                rng.range(20.0, 235.0),
+                rng.range(20.0, 235.0),
+            ]
+        };
+        let (head_col, body_col, base_col) = (col(), col(), col());
+        let head_r = rng.range(0.035, 0.1);
+        let head_y = rng.range(0.01, 0.04) + head_r;
+        Prop {
+            head_r,
+            head_y,
+            head_square: rng.f() < 0.5,
+            body_top: head_y + head_r + rng.range(0.0, 0.06),
+            body_bottom: rng.range(0.42, 0.75),
+            body_half: rng.range(0.05, 0.16),
+            taper: rng.range(-0.05, 0.05),
+            base_half: rng.range(0.015, 0.07),
+            two_legs: rng.f() < 0.5,
+            head_col,
+            body_col,
+            base_col,
+        }
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -553,6 +615,9 @@ impl Synth {
         }
         if !(0.0..=1.0).contains(&cfg.decoy_cutouts) {
             return bad("decoy_cutouts must be in [0, 1]");
+        }
+        if !(0.0..=1.0).contains(&cfg.decoy_props) {
+            return bad("decoy_props must be in [0, 1]");
         }
         if !(0.0..=1.0).contains(&cfg.decoy_statues) {
             return bad("decoy_statues must be in [0, 1]");
@@ -969,6 +1034,7 @@ impl Synth {
                     },
                     arms: rng.range(0.03, 0.2),
                     phase: rng.range(0.0, 2.0 * PI),
+                    prop: None,
                 });
             }
             self.people[lap] = v;
@@ -994,11 +1060,16 @@ impl Synth {
             let lateral = side * rng.range(2.2, 3.2f64.min(ml - 1.5).max(2.3));
             // No extra draw without cut-outs: the default keeps the older stream.
             let cutout = self.cfg.decoy_cutouts > 0.0 && rng.f() < self.cfg.decoy_cutouts;
-            let statue = !cutout && rng.f() < self.cfg.decoy_statues;
+            // Likewise without props; a group of props shares one design.
+            let design = (!cutout && self.cfg.decoy_props > 0.0 && rng.f() < self.cfg.decoy_props)
+                .then(|| Prop::random(&mut rng));
+            let statue = !cutout && design.is_none() && rng.f() < self.cfg.decoy_statues;
             let group = 1 + rng.below(4);
             let gap = rng.range(0.6, 1.2);
             for k in 0..group.min(n - v.len()) {
-                let (shirt, trousers, skin, hair) = if cutout {
+                let (shirt, trousers, skin, hair) = if let Some(d) = &design {
+                    (d.body_col, d.base_col, d.head_col, d.head_col)
+                } else if cutout {
                     (
                         pick(&mut rng, &SHIRTS, 25.0),
                         pick(&mut rng, &TROUSERS, 15.0),
@@ -1028,6 +1099,7 @@ impl Synth {
                     stride: rng.range(0.0, 0.12),
                     arms: rng.range(0.03, 0.25),
                     phase: 0.0,
+                    prop: design.clone(),
                 });
             }
         }
@@ -1190,7 +1262,9 @@ impl Synth {
     /// cut-out has a person's colours.
     fn decoy_kind(&self, i: usize) -> &'static str {
         let p = &self.decoys[i];
-        if p.shirt == p.skin && p.skin == p.hair {
+        if p.prop.is_some() {
+            "prop"
+        } else if p.shirt == p.skin && p.skin == p.hair {
             "statue"
         } else if p.skin == PLASTER && p.hair == PLASTER {
             "mannequin"
@@ -1397,7 +1471,11 @@ impl Synth {
                         continue;
                     }
                     let a = (xx as f64 + 0.5 - xc) / ph;
-                    if let Some(c) = person_color(p, a, b, leg, arm) {
+                    let c = match &p.prop {
+                        Some(pr) => prop_color(pr, a, b),
+                        None => person_color(p, a, b, leg, arm),
+                    };
+                    if let Some(c) = c {
                         let shade = 1.05 - 0.25 * b;
                         rgb[i] = [c[0] * shade, c[1] * shade, c[2] * shade];
                     }
@@ -1577,6 +1655,40 @@ fn seg_dist(p: V2, a: V2, b: V2) -> f64 {
     let t = (dot(sub(p, a), e) / dot(e, e)).clamp(0.0, 1.0);
     let q = [a[0] + t * e[0] - p[0], a[1] + t * e[1] - p[1]];
     dot(q, q).sqrt()
+}
+
+/// A prop's colour at (a, b) (as [`person_color`]); None outside the figure.
+fn prop_color(pr: &Prop, a: f64, b: f64) -> Option<Rgb> {
+    let (da, db) = (a.abs(), (b - pr.head_y).abs());
+    let in_head = if pr.head_square {
+        da < pr.head_r && db < pr.head_r
+    } else {
+        da * da + db * db < pr.head_r * pr.head_r
+    };
+    if in_head {
+        return Some(pr.head_col);
+    }
+    // A neck joins the head to the body.
+    if b > pr.head_y && b < pr.body_top + 0.01 && da < 0.022 {
+        return Some(pr.base_col);
+    }
+    if (pr.body_top..=pr.body_bottom).contains(&b) {
+        let t = (b - pr.body_top) / (pr.body_bottom - pr.body_top);
+        if da < pr.body_half + pr.taper * t {
+            return Some(pr.body_col);
+        }
+    }
+    if b > pr.body_bottom && b <= 1.0 {
+        let on = if pr.two_legs {
+            (da - 0.05).abs() < pr.base_half.min(0.045)
+        } else {
+            da < pr.base_half
+        };
+        if on {
+            return Some(pr.base_col);
+        }
+    }
+    None
 }
 
 /// The person's colour at (a, b): a horizontal from the centre and b down from the top of the

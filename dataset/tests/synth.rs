@@ -638,13 +638,83 @@ fn decoys_csv_gives_the_decoys_boxes_by_kind() {
     )
     .unwrap();
     assert_eq!(kinds(&read(&c)), ["cutout"]);
+    // Props too, with the same people and boxes, and other pixels where they stand.
+    let pr = d.path().join("props");
+    generate(
+        &SynthConfig {
+            decoy_props: 1.0,
+            ..mixed.clone()
+        },
+        &pr,
+    )
+    .unwrap();
+    let props = read(&pr);
+    assert_eq!(kinds(&props), ["prop"]);
+    assert_eq!(
+        fs::read(a.join("gt.csv")).unwrap(),
+        fs::read(pr.join("gt.csv")).unwrap()
+    );
+    let differ = (1..=80)
+        .filter(|n| {
+            let p = format!("frames/{n:06}.png");
+            load(&a.join(&p)) != load(&pr.join(&p))
+        })
+        .count();
+    assert!(differ > 5, "props changed {differ} frames");
+    // Half props: both kinds of decoy groups.
+    let half = d.path().join("half");
+    generate(
+        &SynthConfig {
+            decoy_props: 0.5,
+            ..mixed.clone()
+        },
+        &half,
+    )
+    .unwrap();
+    assert_eq!(kinds(&read(&half)), ["mannequin", "prop", "statue"]);
     for bad in [-0.5, 2.0, f64::NAN] {
-        assert!(
-            Synth::new(&SynthConfig {
+        for cfg in [
+            SynthConfig {
                 decoy_statues: bad,
                 ..small(1)
-            })
-            .is_err()
-        );
+            },
+            SynthConfig {
+                decoy_props: bad,
+                ..small(1)
+            },
+        ] {
+            assert!(Synth::new(&cfg).is_err());
+        }
     }
+}
+
+#[test]
+fn each_group_of_props_has_its_own_look() {
+    // Props only, in lap 1 (one lighting), big enough to see: the groups differ.
+    let cfg = SynthConfig {
+        decoys_per_100m: 150.0,
+        decoy_props: 1.0,
+        ..small(17)
+    };
+    let s = Synth::new(&cfg).unwrap();
+    let mut looks: Vec<(u32, Vec<[u8; 3]>)> = Vec::new();
+    for i in 0..40 {
+        let (img, _, decoys) = s.render_with_decoys(i);
+        for b in decoys
+            .iter()
+            .filter(|b| b.h >= 30.0 && b.x >= 0.0 && b.x + b.w < 320.0 && b.y >= 0.0)
+        {
+            // The colour on the figure's axis at a third and at five sixths of its height.
+            let at = |fy: f64| {
+                let (x, y) = ((b.x + b.w / 2.0) as u32, (b.y + fy * b.h) as u32);
+                img.get_pixel(x, y.min(239)).0
+            };
+            looks.push((b.track.unwrap(), vec![at(0.3), at(0.85)]));
+        }
+    }
+    assert!(looks.len() >= 3, "{} props in view", looks.len());
+    let mut distinct: Vec<&Vec<[u8; 3]>> = looks.iter().map(|l| &l.1).collect();
+    distinct.sort();
+    distinct.dedup();
+    assert!(distinct.len() >= 2, "props all look alike: {looks:?}");
 }

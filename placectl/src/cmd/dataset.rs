@@ -56,6 +56,10 @@ pub struct SynthArgs {
     /// mannequins (clothed, plaster skin and hair). 1 = statues only.
     #[arg(long, default_value_t = 0.5)]
     pub decoy_statues: f64,
+    /// Fraction of decoy groups that are props: person-like figures that are not people, of
+    /// a shape and colours drawn once per group (0 = none).
+    #[arg(long, default_value_t = 0.0)]
+    pub decoy_props: f64,
     /// Probability that a drawn person's box is missing from gt.csv in a frame (annotation
     /// gaps: the person is drawn, but unlabelled there; 0 = every person labelled).
     #[arg(long, default_value_t = 0.0)]
@@ -89,6 +93,7 @@ pub fn run(a: &DatasetArgs) -> Result<()> {
                 decoys_per_100m: s.decoys_per_100m,
                 decoy_cutouts: s.decoy_cutouts,
                 decoy_statues: s.decoy_statues,
+                decoy_props: s.decoy_props,
                 unlabelled: s.unlabelled,
                 place_kinds: PlaceKind::parse_list(&s.places).context("--places")?,
                 ..SynthConfig::default()
