@@ -320,7 +320,7 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
     let recipe = std::fs::read_to_string(rep.join("generic/recipe.txt")).unwrap();
     assert_eq!(
         recipe,
-        "frames-per-lap=60 rounds=2 seed=1 places=facade,shopfront,colonnade,park,fence\n"
+        "frames-per-lap=60 rounds=2 seed=1 places=facade,shopfront,colonnade,park,fence c=100 avoid-iou=0.1\n"
     );
     let mtime = |p: &std::path::Path| std::fs::metadata(p).unwrap().modified().unwrap();
     let trained_at = mtime(&gmodel);
@@ -394,8 +394,8 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
         trained_at,
         "the generic model is still reused"
     );
-    // Another training world for the generic model retrains it (never a stale cache), and
-    // its banks are new; a typo in a kind of place is refused.
+    // Another training world and recipe for the generic model retrain it (never a stale
+    // cache), and its banks are new; a typo in a kind of place is refused.
     let mut args = common.to_vec();
     args.extend([
         "--n",
@@ -404,11 +404,15 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
         "1",
         "--generic-places",
         "park,fence",
+        "--generic-c",
+        "0.01",
+        "--generic-avoid-iou",
+        "0.4",
     ]);
     placectl_ok(&args);
     assert_eq!(
         std::fs::read_to_string(rep.join("generic/recipe.txt")).unwrap(),
-        "frames-per-lap=60 rounds=2 seed=1 places=park,fence\n"
+        "frames-per-lap=60 rounds=2 seed=1 places=park,fence c=0.01 avoid-iou=0.4\n"
     );
     let report4 = read_json(&rep.join("report.json"));
     assert!(report4["banks"][0]["built_now"].as_u64().unwrap() > 0);

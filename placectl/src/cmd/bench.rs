@@ -798,10 +798,7 @@ fn bench_bank(a: &BankBench) -> Result<()> {
         None => {
             crate::cmd::demo::run_quiet(
                 &tmp.join("demo"),
-                100,
-                5,
-                1,
-                &placed_dataset::synth::PlaceKind::ALL,
+                &crate::cmd::demo::WorldGeneric::demo(100, 5, 1),
             )?;
             tmp.join("demo/generic.model")
         }

@@ -58,26 +58,60 @@ pub struct DemoArgs {
     /// route always has all five.
     #[arg(long, default_value = "all")]
     world_places: String,
+    /// SVM cost of the generic model (class-balanced; the paper's 100 by default).
+    #[arg(long, default_value_t = 100.0)]
+    generic_c: f64,
+    /// Windows overlapping a person of the training world by at most this IoU are the
+    /// generic model's negatives (0.1: none on a person; 0.4 mines parts of people).
+    #[arg(long, default_value_t = 0.1)]
+    generic_avoid_iou: f32,
+}
+
+/// How a generic model is trained on a synthetic training world ([`run_quiet`]).
+#[derive(Clone, Debug)]
+pub struct WorldGeneric {
+    /// Frames per lap of the world (and of the unused demo route).
+    pub frames_per_lap: usize,
+    /// Most mining rounds.
+    pub rounds: usize,
+    /// Seed (the world uses seed + 1000).
+    pub seed: u64,
+    /// Kinds of place in the world.
+    pub world_places: Vec<PlaceKind>,
+    /// SVM cost.
+    pub c: f64,
+    /// Avoid overlap with the world's people when mining.
+    pub avoid_iou: f32,
+}
+
+impl WorldGeneric {
+    /// The demo's own recipe for a world of `frames_per_lap`.
+    pub fn demo(frames_per_lap: usize, rounds: usize, seed: u64) -> WorldGeneric {
+        WorldGeneric {
+            frames_per_lap,
+            rounds,
+            seed,
+            world_places: PlaceKind::ALL.to_vec(),
+            c: 100.0,
+            avoid_iou: 0.1,
+        }
+    }
 }
 
 /// Runs a small demo into `out` without printing its summary (benchmarks use its model).
-pub fn run_quiet(
-    out: &std::path::Path,
-    frames_per_lap: usize,
-    rounds: usize,
-    seed: u64,
-    world_places: &[PlaceKind],
-) -> Result<()> {
+pub fn run_quiet(out: &std::path::Path, w: &WorldGeneric) -> Result<()> {
     let a = DemoArgs {
         out: out.to_path_buf(),
-        frames_per_lap,
-        rounds,
-        seed,
+        frames_per_lap: w.frames_per_lap,
+        rounds: w.rounds,
+        seed: w.seed,
         place_n: 10,
         place_rounds: 3,
         offline_only: true,
         quiet: true,
-        world_places: PlaceKind::list_name(world_places),
+        world_places: PlaceKind::list_name(&w.world_places),
+        generic_c: w.c,
+        generic_avoid_iou: w.avoid_iou,
     };
     demo(&a).map(|_| ())
 }
@@ -163,10 +197,20 @@ fn demo(a: &DemoArgs) -> Result<serde_json::Value> {
         pos.len() / d,
         negs.len()
     );
+    anyhow::ensure!(
+        a.generic_c > 0.0 && a.generic_c.is_finite(),
+        "--generic-c must be a positive number"
+    );
+    anyhow::ensure!(
+        (0.0..1.0).contains(&a.generic_avoid_iou),
+        "--generic-avoid-iou must be in [0, 1)"
+    );
     let params = HnmParams {
         max_rounds: a.rounds,
         min_height: g.object_h,
         seed: a.seed,
+        c: a.generic_c,
+        avoid_iou: a.generic_avoid_iou,
         ..HnmParams::default()
     };
     let log = |r: &RoundLog| {

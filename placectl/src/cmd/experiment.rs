@@ -127,6 +127,14 @@ pub struct ExperimentArgs {
     /// `facade,shopfront` for a generic model that has never seen the route's parks.
     #[arg(long, default_value = "all")]
     pub generic_places: String,
+    /// SVM cost of a generic model trained here (the paper's 100 by default; 0.01 gives a
+    /// far stronger generic model on PETS and on the synthetic route, see the README).
+    #[arg(long, default_value_t = 100.0)]
+    pub generic_c: f64,
+    /// Mining overlap of a generic model trained here (as `--avoid-iou` for the place
+    /// models; 0.1 by default: no window on a person is a negative).
+    #[arg(long, default_value_t = 0.1)]
+    pub generic_avoid_iou: f32,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -570,12 +578,22 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
             let p = dir.join("generic.model");
             // The cached model is reused only when it was trained with these options (an
             // older report without the recipe file, or other options, retrains it).
+            let w = crate::cmd::demo::WorldGeneric {
+                frames_per_lap: a.generic_frames_per_lap,
+                rounds: a.generic_rounds,
+                seed: a.generic_seed,
+                world_places: world_places.clone(),
+                c: a.generic_c,
+                avoid_iou: a.generic_avoid_iou,
+            };
             let recipe = format!(
-                "frames-per-lap={} rounds={} seed={} places={}\n",
-                a.generic_frames_per_lap,
-                a.generic_rounds,
-                a.generic_seed,
-                PlaceKind::list_name(&world_places)
+                "frames-per-lap={} rounds={} seed={} places={} c={} avoid-iou={}\n",
+                w.frames_per_lap,
+                w.rounds,
+                w.seed,
+                PlaceKind::list_name(&w.world_places),
+                w.c,
+                w.avoid_iou
             );
             let recipe_path = dir.join("recipe.txt");
             let cached =
@@ -586,13 +604,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
                     recipe.trim_end(),
                     p.display()
                 );
-                crate::cmd::demo::run_quiet(
-                    &dir,
-                    a.generic_frames_per_lap,
-                    a.generic_rounds,
-                    a.generic_seed,
-                    &world_places,
-                )?;
+                crate::cmd::demo::run_quiet(&dir, &w)?;
                 // Only the model is needed: drop the rendered routes.
                 for d in ["route", "training-world"] {
                     let _ = std::fs::remove_dir_all(dir.join(d));
