@@ -2105,6 +2105,48 @@ mod tests {
     use super::*;
 
     #[test]
+    fn decoys_csv_is_read_or_refused_with_its_line() {
+        let d = std::env::temp_dir().join(format!("placed-decoys-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        // No file: no decoys.
+        assert!(read_decoys(&d).unwrap().is_empty());
+        let write = |text: &str| std::fs::write(d.join("decoys.csv"), text).unwrap();
+        write("frame,x,y,w,h,ignore,track,kind\n3,1.5,2,4.1,10,0,7,statue\n\n4,0,0,1,2,0,8,prop\n");
+        let v = read_decoys(&d).unwrap();
+        assert_eq!(v.len(), 2);
+        assert_eq!(
+            (v[0].frame, v[0].bbox, v[0].label.as_str()),
+            (3, [1.5, 2.0, 4.1, 10.0], "statue")
+        );
+        assert_eq!(v[1].label, "prop");
+        // Without a kind column every decoy is "decoy".
+        write("frame,x,y,w,h\n3,1,2,4,10\n");
+        assert_eq!(read_decoys(&d).unwrap()[0].label, "decoy");
+        for (text, want) in [
+            ("", "empty"),
+            ("frame,x,y,w\n", "no \"h\" column"),
+            ("frame,x,y,w,h\n3,1,2,4\n", "decoys.csv:2: 4 fields"),
+            (
+                "frame,x,y,w,h\n3,1,2,four,10\n",
+                "decoys.csv:2: \"four\" is not a number",
+            ),
+            (
+                "frame,x,y,w,h\n3,1,2,4,10\nx,1,2,4,10\n",
+                "decoys.csv:3: bad frame",
+            ),
+            (
+                "frame,x,y,w,h\n3,1,2,inf,10\n",
+                "decoys.csv:2: inf is not finite",
+            ),
+        ] {
+            write(text);
+            let e = format!("{:#}", read_decoys(&d).unwrap_err());
+            assert!(e.contains(want), "{text:?}: {e}");
+        }
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
     fn non_convergence_rising_with_n() {
         assert_eq!(rising_with_n(&[]), None);
         assert_eq!(rising_with_n(&[0.5]), None);
