@@ -1403,18 +1403,9 @@ impl Synth {
             vis.push((z, p, xc, top, ph, 0));
             // Its box (the people's convention), when it is in the image and not behind a
             // wall at its centre: where a detector's box on a decoy is to be found.
-            let bw = 0.41 * ph;
             let c = (xc as i64).clamp(0, w - 1) as usize;
             if xc >= 0.0 && xc < w as f64 && top < h as f64 && top + ph > 0.0 && wall_z[c] >= z {
-                let r2 = |v: f64| (v * 100.0).round() / 100.0;
-                decoy_boxes.push(GtBox {
-                    x: r2(xc - bw / 2.0),
-                    y: r2(top),
-                    w: r2(bw),
-                    h: r2(ph),
-                    ignore: false,
-                    track: Some(di as u32 + 1),
-                });
+                decoy_boxes.push(figure_box(xc, top, ph, di as u32 + 1));
             }
         }
         for (pi, p) in self.people[(fr.lap - 1) as usize].iter().enumerate() {
@@ -1493,15 +1484,7 @@ impl Synth {
             {
                 continue; // drawn, but the annotator skipped it in this frame
             }
-            let r2 = |v: f64| (v * 100.0).round() / 100.0;
-            boxes.push(GtBox {
-                x: r2(xc - bw / 2.0),
-                y: r2(top),
-                w: r2(bw),
-                h: r2(ph),
-                ignore: false,
-                track: Some(id),
-            });
+            boxes.push(figure_box(xc, top, ph, id));
         }
         (boxes, decoy_boxes)
     }
@@ -1655,6 +1638,21 @@ fn seg_dist(p: V2, a: V2, b: V2) -> f64 {
     let t = (dot(sub(p, a), e) / dot(e, e)).clamp(0.0, 1.0);
     let q = [a[0] + t * e[0] - p[0], a[1] + t * e[1] - p[1]];
     dot(q, q).sqrt()
+}
+
+/// The box of a figure of height `ph` px whose top is `top` and axis `xc` (the toolbox's
+/// convention: 0.41 of the height wide, centred), rounded to hundredths of a pixel.
+fn figure_box(xc: f64, top: f64, ph: f64, track: u32) -> GtBox {
+    let r2 = |v: f64| (v * 100.0).round() / 100.0;
+    let bw = 0.41 * ph;
+    GtBox {
+        x: r2(xc - bw / 2.0),
+        y: r2(top),
+        w: r2(bw),
+        h: r2(ph),
+        ignore: false,
+        track: Some(track),
+    }
 }
 
 /// A prop's colour at (a, b) (as [`person_color`]); None outside the figure.
