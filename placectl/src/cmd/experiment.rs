@@ -127,8 +127,8 @@ pub struct ExperimentArgs {
     /// `facade,shopfront` for a generic model that has never seen the route's parks.
     #[arg(long, default_value = "all")]
     pub generic_places: String,
-    /// SVM cost of a generic model trained here (the paper's 100 by default; 0.01 gives a
-    /// far stronger generic model on PETS and on the synthetic route, see the README).
+    /// SVM cost of a generic model trained here (the paper's 100 by default; 0.01 with
+    /// `--generic-avoid-iou 0.4` trains a far stronger one, see the README's session 9).
     #[arg(long, default_value_t = 100.0)]
     pub generic_c: f64,
     /// Mining overlap of a generic model trained here (as `--avoid-iou` for the place
