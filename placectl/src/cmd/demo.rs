@@ -129,6 +129,15 @@ fn demo(a: &DemoArgs) -> Result<serde_json::Value> {
         a.frames_per_lap >= 60,
         "--frames-per-lap must be at least 60"
     );
+    anyhow::ensure!(
+        a.generic_c > 0.0 && a.generic_c.is_finite(),
+        "--generic-c must be a positive number"
+    );
+    anyhow::ensure!(
+        (0.0..1.0).contains(&a.generic_avoid_iou),
+        "--generic-avoid-iou must be in [0, 1)"
+    );
+    let world_places = PlaceKind::parse_list(&a.world_places).context("--world-places")?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let g = ModelGeometry::caltech();
     // 1. Two routes.
@@ -141,7 +150,7 @@ fn demo(a: &DemoArgs) -> Result<serde_json::Value> {
         ..SynthConfig::default()
     };
     let world_cfg = SynthConfig {
-        place_kinds: PlaceKind::parse_list(&a.world_places).context("--world-places")?,
+        place_kinds: world_places,
         ..cfg(a.seed + 1000)
     };
     generate(&world_cfg, &world_dir).context("rendering the training world")?;
@@ -196,14 +205,6 @@ fn demo(a: &DemoArgs) -> Result<serde_json::Value> {
         "demo: {} positives (mirrored copies included) and {} negative frames from the training world",
         pos.len() / d,
         negs.len()
-    );
-    anyhow::ensure!(
-        a.generic_c > 0.0 && a.generic_c.is_finite(),
-        "--generic-c must be a positive number"
-    );
-    anyhow::ensure!(
-        (0.0..1.0).contains(&a.generic_avoid_iou),
-        "--generic-avoid-iou must be in [0, 1)"
     );
     let params = HnmParams {
         max_rounds: a.rounds,

@@ -1683,7 +1683,7 @@ fn decoys_md(s: &mut String, rows: &[&Evaluated], decoys: &[Object]) {
     }
     let _ = writeln!(
         s,
-        "\nA background false positive (best IoU with a person < 0.1, among the top boxes above) is on a decoy when its IoU with one of the frame's decoys (`decoys.csv`: drawn person-like figures that are not people, standing at the same places in both laps) is >= {OBJECT_IOU}. These are the place's own clutter: a model fitted to the place has seen them as negatives."
+        "\nA background false positive (best IoU with a person < 0.1, among the top boxes above) is on a decoy when its IoU with one of the frame's decoys (`decoys.csv`: drawn person-like figures that are not people, standing at the same places in both laps) is >= {OBJECT_IOU}. They are the place's own clutter, where a model fitted to the place could take them as negatives."
     );
 }
 
