@@ -95,7 +95,7 @@ pub fn background_on_objects(r: &EvalResult, objects: &[Object]) -> BTreeMap<Str
         of.entry(o.frame).or_default().push(o);
     }
     let mut out = BTreeMap::new();
-    for d in top_false(r) {
+    for d in Ranked::new(r).top_false() {
         if d.1 >= BACKGROUND_IOU {
             continue;
         }
@@ -114,48 +114,61 @@ pub fn background_on_objects(r: &EvalResult, objects: &[Object]) -> BTreeMap<Str
     out
 }
 
-/// The unmatched detections among the top-scoring ones (as many as there are people), each
-/// with its best IoU with a person of its frame.
-fn top_false(r: &EvalResult) -> Vec<(&crate::csv::Detection, f64)> {
-    let mut people: BTreeMap<u64, Vec<&GtBox>> = BTreeMap::new();
-    for g in r.gt.iter().filter(|g| g.flag != Flag::Ignored) {
-        people.entry(g.gt.frame).or_default().push(&g.gt);
+/// An evaluation's non-ignored people by frame and its non-ignored detections by descending
+/// score, as the curves rank them (stable: ties keep the evaluation's order).
+struct Ranked<'a> {
+    people: BTreeMap<u64, Vec<&'a GtBox>>,
+    n_people: usize,
+    dets: Vec<&'a crate::matching::DetResult>,
+    /// How many of the highest-scoring detections are looked at: as many as there are people.
+    top: usize,
+}
+
+impl<'a> Ranked<'a> {
+    fn new(r: &'a EvalResult) -> Ranked<'a> {
+        let mut people: BTreeMap<u64, Vec<&GtBox>> = BTreeMap::new();
+        for g in r.gt.iter().filter(|g| g.flag != Flag::Ignored) {
+            people.entry(g.gt.frame).or_default().push(&g.gt);
+        }
+        let n_people = people.values().map(Vec::len).sum::<usize>();
+        let mut dets: Vec<_> = r.dets.iter().filter(|d| d.flag != Flag::Ignored).collect();
+        dets.sort_by(|a, b| desc(a.det.score, b.det.score));
+        let top = n_people.min(dets.len());
+        Ranked {
+            people,
+            n_people,
+            dets,
+            top,
+        }
     }
-    let n_people = people.values().map(Vec::len).sum::<usize>();
-    let mut ranked: Vec<_> = r.dets.iter().filter(|d| d.flag != Flag::Ignored).collect();
-    ranked.sort_by(|a, b| desc(a.det.score, b.det.score));
-    let top = n_people.min(ranked.len());
-    ranked[..top]
-        .iter()
-        .filter(|d| d.flag == Flag::Unmatched)
-        .map(|d| {
-            let db = [d.det.x, d.det.y, d.det.w, d.det.h];
-            let iou = people.get(&d.det.frame).map_or(0.0, |ps| {
-                ps.iter()
-                    .map(|g| overlap(db, [g.x, g.y, g.w, g.h], false))
-                    .fold(0.0, f64::max)
-            });
-            (&d.det, iou)
-        })
-        .collect()
+
+    /// The unmatched detections among the top ones, each with its best IoU with a person of
+    /// its frame.
+    fn top_false(&self) -> Vec<(&'a crate::csv::Detection, f64)> {
+        self.dets[..self.top]
+            .iter()
+            .filter(|d| d.flag == Flag::Unmatched)
+            .map(|d| {
+                let db = [d.det.x, d.det.y, d.det.w, d.det.h];
+                let iou = self.people.get(&d.det.frame).map_or(0.0, |ps| {
+                    ps.iter()
+                        .map(|g| overlap(db, [g.x, g.y, g.w, g.h], false))
+                        .fold(0.0, f64::max)
+                });
+                (&d.det, iou)
+            })
+            .collect()
+    }
 }
 
 /// Diagnoses `r` (see the module doc). Detections flagged ignored are left out, as in the
 /// curves.
 pub fn diagnose(r: &EvalResult) -> Diagnosis {
-    let mut people: BTreeMap<u64, Vec<&GtBox>> = BTreeMap::new();
-    for g in r.gt.iter().filter(|g| g.flag != Flag::Ignored) {
-        people.entry(g.gt.frame).or_default().push(&g.gt);
-    }
-    let n_people = people.values().map(Vec::len).sum::<usize>();
+    let rk = Ranked::new(r);
+    let (n_people, ranked, top) = (rk.n_people, &rk.dets, rk.top);
     let bx = |x: f64, y: f64, w: f64, h: f64| [x, y, w, h];
-    // The detections by descending score, as the curves rank them (stable: ties keep the
-    // evaluation's order).
-    let mut ranked: Vec<_> = r.dets.iter().filter(|d| d.flag != Flag::Ignored).collect();
-    ranked.sort_by(|a, b| desc(a.det.score, b.det.score));
-    let top = n_people.min(ranked.len());
     let mut fp = FalsePositives::default();
-    for (_, iou) in top_false(r) {
+    for (_, iou) in rk.top_false() {
         if iou >= DUPLICATE_IOU {
             fp.duplicate += 1;
         } else if iou >= NEAR_IOU {
@@ -168,7 +181,7 @@ pub fn diagnose(r: &EvalResult) -> Diagnosis {
     }
     // Misses: is any detection of the frame within IoU 0.3 of the person?
     let mut dets_of: BTreeMap<u64, Vec<[f64; 4]>> = BTreeMap::new();
-    for d in &ranked {
+    for d in ranked {
         dets_of
             .entry(d.det.frame)
             .or_default()
