@@ -83,7 +83,7 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
     let mut args = common.to_vec();
     args.extend([
         "--n",
-        "1,5,lap",
+        "1,10,lap",
         "--target",
         "ap=0.99,lamr=0.01",
         "--target",
@@ -103,10 +103,10 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
         for name in [
             format!("generic-lap{lap}"),
             format!("time-n1-lap{lap}"),
-            format!("time-n5-lap{lap}"),
-            format!("gist-n5-lap{lap}"),
+            format!("time-n10-lap{lap}"),
+            format!("gist-n10-lap{lap}"),
             format!("time-nlap-lap{lap}"),
-            format!("capacity-time-n5-lap{lap}"),
+            format!("capacity-time-n10-lap{lap}"),
             format!("capacity-gist-nlap-lap{lap}"),
             format!("generic-capacity-lap{lap}"),
         ] {
@@ -220,7 +220,7 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
     }
     // HNM convergence per bank, and wall time per stage.
     let banks = report["banks"].as_array().unwrap();
-    assert_eq!(banks.len(), 2 * 4, "per lap: n1, time-n5, gist-n5, lap");
+    assert_eq!(banks.len(), 2 * 4, "per lap: n1, time-n10, gist-n10, lap");
     for b in banks {
         let (m, c, h) = (
             b["models"].as_u64().unwrap(),
@@ -264,6 +264,67 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
             b["built_now"].as_u64().unwrap() == m,
             "first run builds all"
         );
+    }
+    // The paper's shape, per test lap, from the same numbers: JSON and markdown.
+    let shapes = report["shape"].as_array().unwrap();
+    assert_eq!(shapes.len(), 2);
+    let close = |a: &Value, b: f64| (a.as_f64().unwrap() - b).abs() <= 1e-12;
+    for sh in shapes {
+        let (tl, ml) = (
+            sh["test_lap"].as_u64().unwrap(),
+            sh["map_lap"].as_u64().unwrap(),
+        );
+        assert_eq!(tl + ml, 3);
+        assert_eq!(sh["place"], "time");
+        let ap = |name: String| by_name(&report, &name)["summary"]["ap"].as_f64().unwrap();
+        let g = ap(format!("generic-lap{tl}"));
+        let (n1, n10, w) = (
+            ap(format!("time-n1-lap{tl}")),
+            ap(format!("time-n10-lap{tl}")),
+            ap(format!("time-nlap-lap{tl}")),
+        );
+        assert!(close(&sh["generic_ap"], g));
+        let gains = sh["gains"].as_array().unwrap();
+        assert_eq!(gains.len(), 1, "only N=10 is in 10-100: {sh}");
+        assert_eq!(gains[0]["n"], "10");
+        assert!(close(&gains[0]["gain"], n10 - g));
+        assert_eq!(gains[0]["met"], n10 - g >= 0.20);
+        assert_eq!(sh["gain_met"], n10 - g >= 0.20);
+        assert_eq!(sh["best_mid"]["n"], "10");
+        assert_eq!(sh["n1_below"], n1 < n10);
+        assert!(close(&sh["whole_lap_vs_best_mid"], w - n10));
+        assert_eq!(sh["whole_lap_falls"], w < n10);
+        assert_eq!(sh["whole_lap_below_generic"], w < g);
+        // Mining per N, as the banks table counts it.
+        let nc = sh["not_converged"].as_array().unwrap();
+        let ns: Vec<&str> = nc.iter().map(|m| m["n"].as_str().unwrap()).collect();
+        assert_eq!(ns, ["1", "10", "lap"]);
+        let mut shares = Vec::new();
+        for m in nc {
+            let b = banks
+                .iter()
+                .find(|b| {
+                    b["map_lap"] == ml
+                        && b["n"] == m["n"]
+                        && (b["place"] == "time" || b["place"] == "any")
+                })
+                .unwrap();
+            assert_eq!(m["models"], b["models"]);
+            assert_eq!(m["stalled"], b["stalled"]);
+            assert_eq!(m["hit_cap"], b["hit_cap_with_false_positives"]);
+            let share =
+                b["not_converged_as_paper"].as_f64().unwrap() / b["models"].as_f64().unwrap();
+            assert!(close(&m["share"], share));
+            shares.push(share);
+        }
+        let rises = shares.windows(2).all(|w| w[1] >= w[0]) && shares[2] > shares[0];
+        assert_eq!(sh["not_converged_rises"], rises, "{sh}");
+        let line = format!(
+            "- N=10: AP {n10:.3} vs generic {g:.3} ({:+.3}; target >= +0.20: {})",
+            n10 - g,
+            if n10 - g >= 0.20 { "met" } else { "NOT met" }
+        );
+        assert!(md.contains(&line), "{line} not in the report");
     }
     let stages: Vec<&str> = report["stages_seconds"]
         .as_array()
@@ -313,7 +374,7 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
     }
     // Capacity is drawn dotted on the figures.
     let svg = std::fs::read_to_string(rep.join("plots/lap2-time-pr.svg")).unwrap();
-    assert!(svg.contains("capacity time N=5"));
+    assert!(svg.contains("capacity time N=10"));
 
     // The generic model trained here is cached with the options it was trained with.
     let gmodel = rep.join("generic/generic.model");
@@ -328,7 +389,7 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
     let generic_dets = rep.join("dets/generic-lap2.csv");
     let base = format!("copy={}", generic_dets.display());
     let mut args = common.to_vec();
-    args.extend(["--n", "1,3,5,lap", "--baseline", &base, "--map-laps", "1"]);
+    args.extend(["--n", "1,3,10,lap", "--baseline", &base, "--map-laps", "1"]);
     placectl_ok(&args);
     let report2 = read_json(&rep.join("report.json"));
     for b in report2["banks"].as_array().unwrap() {
@@ -343,8 +404,8 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
     assert_eq!(mtime(&gmodel), trained_at, "the generic model is reused");
     // Cached banks give the same detections as before.
     assert_eq!(
-        by_name(&report2, "time-n5-lap2")["summary"],
-        by_name(&report, "time-n5-lap2")["summary"]
+        by_name(&report2, "time-n10-lap2")["summary"],
+        by_name(&report, "time-n10-lap2")["summary"]
     );
     // The baseline is evaluated on the test lap like the generic model it copies.
     assert_eq!(
@@ -373,8 +434,8 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
         assert_eq!(b["false_positives_unrecorded"], 0, "{}", b["bank"]);
     }
     assert_eq!(
-        by_name(&report2b, "time-n5-lap2")["summary"],
-        by_name(&report2, "time-n5-lap2")["summary"]
+        by_name(&report2b, "time-n10-lap2")["summary"],
+        by_name(&report2, "time-n10-lap2")["summary"]
     );
     // Other training options are other banks: N=1 with another C is built again, not taken
     // from the cache of the default-trained one.

@@ -823,6 +823,7 @@ fn bench_bank(a: &BankBench) -> Result<()> {
         out,
         limit: Some(limit),
         cold,
+        shard_only: false,
     };
     // What every build does once whatever its size (read the lap, crop the positives): timed
     // alone (a build of no model) and taken out of the per-model time.

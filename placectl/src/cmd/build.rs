@@ -79,6 +79,9 @@ pub struct BuildArgs {
     /// Start each place model cold instead of from the generic model (benchmarks).
     #[arg(long, hide = true)]
     pub cold: bool,
+    /// The shard is all the caller wants (the experiment's `--stride`): no bank merge is due.
+    #[arg(long, hide = true)]
+    pub shard_only: bool,
 }
 
 /// How place models are trained beyond [`BuildArgs`] (`bank build` flags; the defaults are
@@ -589,6 +592,7 @@ pub fn build_with(a: &BuildArgs, t: &PlaceTraining) -> Result<()> {
     let place_name = format!("{}-n{}", a.place, a.n);
     match merge_lap(&route, a.lap, &work, &generic, &place_name, &a.out)? {
         Some(k) => eprintln!("bank: {k} place models + fallback -> {}", a.out.display()),
+        None if a.shard_only => eprintln!("bank: shard {shard}/{shards} done"),
         None => eprintln!(
             "bank: shard {shard}/{shards} done; run the other shards, then `placectl bank merge`"
         ),

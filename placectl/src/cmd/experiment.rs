@@ -1112,6 +1112,20 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
     let mut loc_sorted = loc_dist.clone();
     loc_sorted.sort_by(f64::total_cmp);
     let total_s = t_all.elapsed().as_secs_f64();
+    let other_lap = |l: u32| if l == laps[0] { laps[1] } else { laps[0] };
+    let shapes: Vec<Shape> = map_laps
+        .iter()
+        .filter_map(|&ml| {
+            Shape::measure(
+                &evals,
+                &banks,
+                &bank_of,
+                &sizes,
+                main_place(&places),
+                (ml, other_lap(ml)),
+            )
+        })
+        .collect();
     let mut v = json!({
         "command": std::env::args().collect::<Vec<_>>(),
         "config": {
@@ -1129,6 +1143,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
         },
         "evaluations": evals.iter().map(eval_json).collect::<Result<Vec<_>>>()?,
         "banks": bank_json,
+        "shape": serde_json::to_value(&shapes)?,
         "detection": { "frames": frames.len(), "pyramids": frames.len(), "model_scorings": scorings, "seconds": detect_s },
         "stages_seconds": stages.iter().map(|(k, s)| json!({"stage": k, "seconds": s})).collect::<Vec<_>>(),
         "total_seconds": total_s,
@@ -1137,7 +1152,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
     // The report.
     let md = report_md(
         a, &v, &evals, &banks, &bank_of, &sizes, &places, &map_laps, &laps, localise, &targets,
-        &decoys,
+        &decoys, &shapes,
     )?;
     placed_model_bank::atomic::write_atomic(&out.join("report.md"), md.as_bytes())?;
     // Headline numbers (also on stdout).
@@ -1161,6 +1176,246 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
     Ok(v)
 }
 
+/// The target gain of N = 10–100 over the generic model, in AP.
+const TARGET_GAIN: f64 = 0.20;
+
+/// A model's AP on a test lap, by place size.
+#[derive(Clone, Debug, serde::Serialize)]
+struct SizeAp {
+    n: String,
+    ap: f64,
+}
+
+/// One N = 10–100 against the generic model.
+#[derive(Clone, Debug, serde::Serialize)]
+struct ShapeGain {
+    n: String,
+    ap: f64,
+    /// AP minus the generic model's.
+    gain: f64,
+    /// `gain >= TARGET_GAIN`.
+    met: bool,
+}
+
+/// How one N's models ended mining, counted the paper's way.
+#[derive(Clone, Debug, serde::Serialize)]
+struct ShapeMining {
+    n: String,
+    models: usize,
+    stalled: usize,
+    hit_cap: usize,
+    /// `(stalled + hit_cap) / models`.
+    share: f64,
+}
+
+/// The paper's shape on one test lap, for the main place definition (time when run): the
+/// numbers and verdicts of report.md's "The paper's shape" section, in report.json as
+/// `shape`.
+#[derive(Clone, Debug, serde::Serialize)]
+struct Shape {
+    test_lap: u32,
+    map_lap: u32,
+    place: String,
+    generic_ap: f64,
+    target_gain: f64,
+    /// Every N from 10 to 100 that was run.
+    gains: Vec<ShapeGain>,
+    /// Every one of `gains` met the target (false when none was run).
+    gain_met: bool,
+    /// The best of N = 10–100.
+    best_mid: Option<SizeAp>,
+    n1_ap: Option<f64>,
+    /// N = 1 below every N = 10–100.
+    n1_below: Option<bool>,
+    whole_lap_ap: Option<f64>,
+    /// The whole lap's AP minus the best of N = 10–100 (negative: it falls).
+    whole_lap_vs_best_mid: Option<f64>,
+    /// The whole lap below every N = 10–100: the paper's collapse.
+    whole_lap_falls: Option<bool>,
+    /// The whole lap below the generic model, as the paper's full-lap model fell.
+    whole_lap_below_generic: Option<bool>,
+    /// Per N, in increasing order.
+    not_converged: Vec<ShapeMining>,
+    /// [`rising_with_n`] of the shares.
+    not_converged_trend: Option<&'static str>,
+    /// The share rises at every step and ends above where it starts.
+    not_converged_rises: Option<bool>,
+}
+
+impl Shape {
+    /// Measures it on test lap `tl` (models built on `ml`); `None` without a generic model.
+    fn measure(
+        evals: &[Evaluated],
+        banks: &[LoadedBank],
+        bank_of: &BTreeMap<(String, String, u32), usize>,
+        sizes: &[Size],
+        place: &str,
+        (ml, tl): (u32, u32),
+    ) -> Option<Shape> {
+        let generic_ap = evals
+            .iter()
+            .find(|e| e.lap == tl && e.kind == "generic")?
+            .result
+            .ap;
+        let ap_of = |n: &Size| {
+            evals
+                .iter()
+                .find(|e| {
+                    e.kind == "place"
+                        && e.lap == tl
+                        && e.place.as_deref() == Some(place)
+                        && e.size.as_deref() == Some(n.label.as_str())
+                })
+                .map(|e| e.result.ap)
+        };
+        let gains: Vec<ShapeGain> = sizes
+            .iter()
+            .filter(|n| n.n.is_some_and(|k| (10..=100).contains(&k)))
+            .filter_map(|n| {
+                ap_of(n).map(|ap| ShapeGain {
+                    n: n.label.clone(),
+                    ap,
+                    gain: ap - generic_ap,
+                    met: ap - generic_ap >= TARGET_GAIN,
+                })
+            })
+            .collect();
+        let best_mid = gains
+            .iter()
+            .max_by(|a, b| a.ap.total_cmp(&b.ap))
+            .map(|g| SizeAp {
+                n: g.n.clone(),
+                ap: g.ap,
+            });
+        let n1_ap = sizes.iter().find(|n| n.n == Some(1)).and_then(ap_of);
+        let whole_lap_ap = sizes.iter().find(|n| n.n.is_none()).and_then(ap_of);
+        let best = best_mid.as_ref().map(|b| b.ap);
+        let worst = gains.iter().map(|g| g.ap).reduce(f64::min);
+        let mut not_converged = Vec::new();
+        for n in sizes {
+            let Some(&i) = bank_of.get(&(place.to_string(), n.label.clone(), ml)) else {
+                continue;
+            };
+            let b = &banks[i];
+            let [_, stalled, hit_cap, _] = mining_ends(&b.summaries);
+            let models = b.summaries.len();
+            not_converged.push(ShapeMining {
+                n: n.label.clone(),
+                models,
+                stalled,
+                hit_cap,
+                share: (stalled + hit_cap) as f64 / models.max(1) as f64,
+            });
+        }
+        let shares: Vec<f64> = not_converged.iter().map(|m| m.share).collect();
+        let not_converged_trend = rising_with_n(&shares);
+        Some(Shape {
+            test_lap: tl,
+            map_lap: ml,
+            place: place.to_string(),
+            generic_ap,
+            target_gain: TARGET_GAIN,
+            gain_met: !gains.is_empty() && gains.iter().all(|g| g.met),
+            gains,
+            n1_below: n1_ap.zip(worst).map(|(one, w)| one < w),
+            n1_ap,
+            whole_lap_vs_best_mid: whole_lap_ap.zip(best).map(|(w, b)| w - b),
+            whole_lap_falls: whole_lap_ap.zip(worst).map(|(w, lo)| w < lo),
+            whole_lap_below_generic: whole_lap_ap.map(|w| w < generic_ap),
+            whole_lap_ap,
+            best_mid,
+            not_converged,
+            not_converged_rises: not_converged_trend.map(|t| t == RISING),
+            not_converged_trend,
+        })
+    }
+
+    /// report.md's section.
+    fn markdown(&self, s: &mut String) {
+        let g0 = self.generic_ap;
+        for g in &self.gains {
+            let _ = writeln!(
+                s,
+                "- N={}: AP {} vs generic {} ({:+.3}; target >= +{:.2}: {})",
+                g.n,
+                fmt3(g.ap),
+                fmt3(g0),
+                g.gain,
+                self.target_gain,
+                if g.met { "met" } else { "NOT met" }
+            );
+        }
+        let mid = || {
+            self.gains
+                .iter()
+                .map(|g| format!("{} at N={}", fmt3(g.ap), g.n))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        if let (Some(one), Some(below)) = (self.n1_ap, self.n1_below) {
+            let _ = writeln!(
+                s,
+                "- N=1: AP {} ({} every N=10-100: {})",
+                fmt3(one),
+                if below { "below" } else { "NOT below" },
+                mid()
+            );
+        }
+        if let (Some(w), Some(d), Some(falls), Some(below)) = (
+            self.whole_lap_ap,
+            self.whole_lap_vs_best_mid,
+            self.whole_lap_falls,
+            self.whole_lap_below_generic,
+        ) {
+            let _ = writeln!(
+                s,
+                "- whole lap: AP {} ({:+.3} against the best of N=10-100; {} every N=10-100; {} the generic model, as the paper's full-lap model fell)",
+                fmt3(w),
+                d,
+                if falls { "below" } else { "NOT below" },
+                if below { "below" } else { "NOT below" }
+            );
+        }
+        let caps: Vec<String> = self
+            .not_converged
+            .iter()
+            .map(|m| {
+                let how: Vec<String> = [(m.stalled, "stalled"), (m.hit_cap, "at the cap")]
+                    .iter()
+                    .filter(|(k, _)| *k > 0)
+                    .map(|(k, what)| format!("{k} {what}"))
+                    .collect();
+                let mut t = format!("N={} {}/{}", m.n, m.stalled + m.hit_cap, m.models);
+                if !how.is_empty() {
+                    let _ = write!(t, " ({})", how.join(", "));
+                }
+                t
+            })
+            .collect();
+        let _ = writeln!(
+            s,
+            "- HNM not converged the paper's way (false positives left: stalled, or at the round cap): {}{}",
+            caps.join("; "),
+            match self.not_converged_trend {
+                Some(v) => format!("; {v}"),
+                None => String::new(),
+            }
+        );
+    }
+}
+
+/// The place definition the report's Table I and shape use: time when run, else the first.
+fn main_place(places: &[String]) -> &str {
+    if places.iter().any(|p| p == "time") {
+        "time"
+    } else {
+        places[0].as_str()
+    }
+}
+
+/// [`rising_with_n`]'s verdict for a share that rises at every step.
+const RISING: &str = "rising with N, as in the paper";
+
 /// Whether a share (of models whose mining did not converge), given per N in increasing order,
 /// rises with N as the paper's did; `None` with fewer than two N.
 fn rising_with_n(shares: &[f64]) -> Option<&'static str> {
@@ -1172,7 +1427,7 @@ fn rising_with_n(shares: &[f64]) -> Option<&'static str> {
         "the same at every N"
     } else if last > first && shares.iter().all(|&x| x <= last) {
         if shares.windows(2).all(|w| w[1] >= w[0]) {
-            "rising with N, as in the paper"
+            RISING
         } else {
             "highest for the largest place, but not rising at every step"
         }
@@ -1364,6 +1619,7 @@ fn load_bank(
             a.avoid_iou.to_string(),
             "--shard".into(),
             format!("0/{shards}"),
+            "--shard-only".into(),
             "--out".into(),
             full_bank.to_string_lossy().into(),
         ];
@@ -1764,6 +2020,7 @@ fn report_md(
     localise: &str,
     targets: &Targets,
     decoys: &[Object],
+    shapes: &[Shape],
 ) -> Result<String> {
     let other = |l: u32| if l == laps[0] { laps[1] } else { laps[0] };
     let mut s = String::new();
@@ -1827,11 +2084,7 @@ fn report_md(
         }
         None => "-".into(),
     };
-    let main_place = if places.iter().any(|p| p == "time") {
-        "time"
-    } else {
-        places[0].as_str()
-    };
+    let main_place = main_place(places);
     for &ml in map_laps {
         let tl = other(ml);
         let _ = writeln!(s, "## Test lap {tl} (models built on lap {ml})\n");
@@ -1941,89 +2194,9 @@ fn report_md(
             }
         }
         // The paper's shape, measured.
-        let gen_ap = evals
-            .iter()
-            .find(|e| e.lap == tl && e.kind == "generic")
-            .map(|e| e.result.ap);
-        let ap_of = |n: &str| find("place", tl, main_place, n).map(|e| e.result.ap);
         let _ = writeln!(s, "\n### The paper's shape on this lap ({main_place})\n");
-        if let Some(g0) = gen_ap {
-            let mid: Vec<(String, f64)> = sizes
-                .iter()
-                .filter(|n| n.n.is_some_and(|k| (10..=100).contains(&k)))
-                .filter_map(|n| ap_of(&n.label).map(|ap| (n.label.clone(), ap)))
-                .collect();
-            for (n, ap) in &mid {
-                let _ = writeln!(
-                    s,
-                    "- N={n}: AP {} vs generic {} ({:+.3}; target >= +0.20: {})",
-                    fmt3(*ap),
-                    fmt3(g0),
-                    ap - g0,
-                    if ap - g0 >= 0.20 { "met" } else { "NOT met" }
-                );
-            }
-            if let (Some(one), Some(best)) = (
-                ap_of("1"),
-                mid.iter()
-                    .map(|x| x.1)
-                    .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x)))),
-            ) {
-                let _ = writeln!(
-                    s,
-                    "- N=1: AP {} ({} the best of N=10-100, {})",
-                    fmt3(one),
-                    if one < best { "below" } else { "NOT below" },
-                    fmt3(best)
-                );
-            }
-            if let (Some(lap_ap), Some(best)) = (
-                sizes
-                    .iter()
-                    .find(|n| n.n.is_none())
-                    .and_then(|n| ap_of(&n.label)),
-                mid.iter().map(|x| x.1).reduce(f64::max),
-            ) {
-                let _ = writeln!(
-                    s,
-                    "- whole lap: AP {} ({:+.3} against the best of N=10-100; {} the generic model, as the paper's full-lap model fell)",
-                    fmt3(lap_ap),
-                    lap_ap - best,
-                    if lap_ap < g0 { "below" } else { "NOT below" }
-                );
-            }
-            // Non-converged HNM the paper's way (stalled with false positives left, or the
-            // cap), per N in increasing order, and whether its share rises with N.
-            let mut shares = Vec::new();
-            let caps: Vec<String> = sizes
-                .iter()
-                .filter_map(|n| {
-                    bank_for(main_place, n, ml).map(|b| {
-                        let [_, stalled, hit, _] = mining_ends(&b.summaries);
-                        let m = b.summaries.len();
-                        shares.push((stalled + hit) as f64 / m.max(1) as f64);
-                        let how: Vec<String> = [(stalled, "stalled"), (hit, "at the cap")]
-                            .iter()
-                            .filter(|(k, _)| *k > 0)
-                            .map(|(k, what)| format!("{k} {what}"))
-                            .collect();
-                        let mut t = format!("N={} {}/{m}", n.label, stalled + hit);
-                        if !how.is_empty() {
-                            let _ = write!(t, " ({})", how.join(", "));
-                        }
-                        t
-                    })
-                })
-                .collect();
-            let _ = writeln!(
-                s,
-                "- HNM not converged the paper's way (false positives left: stalled, or at the round cap): {}{}",
-                caps.join("; "),
-                match rising_with_n(&shares) {
-                    Some(v) => format!("; {v}"),
-                    None => String::new(),
-                }
-            );
+        if let Some(shape) = shapes.iter().find(|x| x.test_lap == tl) {
+            shape.markdown(&mut s);
         }
         // What limits the numbers, and the targets.
         let rows: Vec<&Evaluated> = evals
