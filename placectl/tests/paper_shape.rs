@@ -6,7 +6,8 @@
 //! paper's way: false positives left) more often as N grows.
 //!
 //! This is the README's "The paper's shape in 4 minutes" run, forward direction (map lap 1,
-//! test lap 2); about 3 minutes in release on 2 cores. The verdicts are read from
+//! test lap 2); about 3 minutes in release on 2 cores (the README's test command; a debug
+//! build takes many times longer). The verdicts are read from
 //! `report.json`'s `shape`, which the tiny experiment test checks against the evaluator; here
 //! the per-N APs are printed so a failure shows what moved.
 

@@ -257,6 +257,9 @@ fn parse_sizes(s: &str) -> Result<Vec<Size>> {
         });
     }
     anyhow::ensure!(!v.is_empty(), "--n lists no place size");
+    // Increasing N, the whole lap last (the tables and the shape read them in this order).
+    v.sort_by_key(|s| s.n.unwrap_or(usize::MAX));
+    v.dedup_by_key(|s| s.n);
     Ok(v)
 }
 
@@ -1112,7 +1115,6 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
     let mut loc_sorted = loc_dist.clone();
     loc_sorted.sort_by(f64::total_cmp);
     let total_s = t_all.elapsed().as_secs_f64();
-    let other_lap = |l: u32| if l == laps[0] { laps[1] } else { laps[0] };
     let shapes: Vec<Shape> = map_laps
         .iter()
         .filter_map(|&ml| {
@@ -1122,7 +1124,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
                 &bank_of,
                 &sizes,
                 main_place(&places),
-                (ml, other_lap(ml)),
+                (ml, other(ml)),
             )
         })
         .collect();
@@ -1176,20 +1178,25 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
     Ok(v)
 }
 
-/// The target gain of N = 10–100 over the generic model, in AP.
+/// The gain in AP over the generic model that place models of N = 10–100 frames showed in the
+/// paper (about +0.20), the experiment's target on the synthetic route.
 const TARGET_GAIN: f64 = 0.20;
 
 /// A model's AP on a test lap, by place size.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 struct SizeAp {
+    /// The place size as given to `--n`.
     n: String,
+    /// 11-point AP on the test lap.
     ap: f64,
 }
 
 /// One N = 10–100 against the generic model.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 struct ShapeGain {
+    /// The place size as given to `--n`.
     n: String,
+    /// 11-point AP on the test lap.
     ap: f64,
     /// AP minus the generic model's.
     gain: f64,
@@ -1198,35 +1205,49 @@ struct ShapeGain {
 }
 
 /// How one N's models ended mining, counted the paper's way.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 struct ShapeMining {
+    /// The place size as given to `--n`.
     n: String,
+    /// Models in the bank (built map frames; 1 for the whole lap).
     models: usize,
+    /// Mining stopped with false positives left, all taken before.
     stalled: usize,
+    /// The round cap with false positives left (or not recorded).
     hit_cap: usize,
-    /// `(stalled + hit_cap) / models`.
+    /// `(stalled + hit_cap) / models`, from 0 to 1.
     share: f64,
 }
 
 /// The paper's shape on one test lap, for the main place definition (time when run): the
 /// numbers and verdicts of report.md's "The paper's shape" section, in report.json as
-/// `shape`.
-#[derive(Clone, Debug, serde::Serialize)]
+/// `shape`. A verdict is `None` when the sizes it compares were not run.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 struct Shape {
+    /// The lap scored.
     test_lap: u32,
+    /// The lap the models were built on.
     map_lap: u32,
+    /// The place definition (`time`, `gist`, `mi`).
     place: String,
+    /// The generic model's AP on the test lap.
     generic_ap: f64,
+    /// [`TARGET_GAIN`].
     target_gain: f64,
-    /// Every N from 10 to 100 that was run.
+    /// Every N from 10 to 100 that was run and is not the whole lap, in increasing N.
     gains: Vec<ShapeGain>,
-    /// Every one of `gains` met the target (false when none was run).
-    gain_met: bool,
+    /// Sizes given as N = 10–100 that are the whole lap on this lap (N >= its length), so
+    /// not counted in `gains`.
+    mid_as_whole_lap: Vec<String>,
+    /// Every one of `gains` met the target.
+    gain_met: Option<bool>,
     /// The best of N = 10–100.
     best_mid: Option<SizeAp>,
+    /// N = 1's AP.
     n1_ap: Option<f64>,
     /// N = 1 below every N = 10–100.
     n1_below: Option<bool>,
+    /// The whole-lap model's AP.
     whole_lap_ap: Option<f64>,
     /// The whole lap's AP minus the best of N = 10–100 (negative: it falls).
     whole_lap_vs_best_mid: Option<f64>,
@@ -1234,12 +1255,25 @@ struct Shape {
     whole_lap_falls: Option<bool>,
     /// The whole lap below the generic model, as the paper's full-lap model fell.
     whole_lap_below_generic: Option<bool>,
-    /// Per N, in increasing order.
+    /// Per N with a bank, in increasing N (the whole lap last).
     not_converged: Vec<ShapeMining>,
     /// [`rising_with_n`] of the shares.
     not_converged_trend: Option<&'static str>,
-    /// The share rises at every step and ends above where it starts.
+    /// The share never falls from one N to the next and ends above where it starts.
     not_converged_rises: Option<bool>,
+}
+
+/// One place size's part in the shape: its AP on the test lap and how its bank's models ended
+/// mining (`[converged, stalled, at the cap, not recorded]`, as [`mining_ends`]).
+#[derive(Clone, Debug)]
+struct ShapeRow {
+    label: String,
+    /// Frames per place; `None` for `lap`.
+    n: Option<usize>,
+    /// The bank is the whole-lap model (`lap`, or N >= the lap's length).
+    whole: bool,
+    ap: Option<f64>,
+    mining: Option<[usize; 4]>,
 }
 
 impl Shape {
@@ -1257,28 +1291,57 @@ impl Shape {
             .find(|e| e.lap == tl && e.kind == "generic")?
             .result
             .ap;
-        let ap_of = |n: &Size| {
-            evals
-                .iter()
-                .find(|e| {
-                    e.kind == "place"
-                        && e.lap == tl
-                        && e.place.as_deref() == Some(place)
-                        && e.size.as_deref() == Some(n.label.as_str())
-                })
-                .map(|e| e.result.ap)
-        };
-        let gains: Vec<ShapeGain> = sizes
+        let rows: Vec<ShapeRow> = sizes
             .iter()
-            .filter(|n| n.n.is_some_and(|k| (10..=100).contains(&k)))
-            .filter_map(|n| {
-                ap_of(n).map(|ap| ShapeGain {
-                    n: n.label.clone(),
+            .map(|n| {
+                let bank = bank_of
+                    .get(&(place.to_string(), n.label.clone(), ml))
+                    .map(|&i| &banks[i]);
+                ShapeRow {
+                    label: n.label.clone(),
+                    n: n.n,
+                    whole: n.n.is_none() || bank.is_some_and(|b| b.key.n == "lap"),
+                    ap: evals
+                        .iter()
+                        .find(|e| {
+                            e.kind == "place"
+                                && e.lap == tl
+                                && e.place.as_deref() == Some(place)
+                                && e.size.as_deref() == Some(n.label.as_str())
+                        })
+                        .map(|e| e.result.ap),
+                    mining: bank.map(|b| mining_ends(&b.summaries)),
+                }
+            })
+            .collect();
+        Some(Shape::from_rows(place, (ml, tl), generic_ap, rows))
+    }
+
+    /// The shape from each size's numbers (in any order).
+    fn from_rows(
+        place: &str,
+        (ml, tl): (u32, u32),
+        generic_ap: f64,
+        mut rows: Vec<ShapeRow>,
+    ) -> Shape {
+        rows.sort_by_key(|r| (r.whole, r.n.unwrap_or(usize::MAX)));
+        let is_mid = |r: &ShapeRow| r.n.is_some_and(|k| (10..=100).contains(&k));
+        let gains: Vec<ShapeGain> = rows
+            .iter()
+            .filter(|r| is_mid(r) && !r.whole)
+            .filter_map(|r| {
+                r.ap.map(|ap| ShapeGain {
+                    n: r.label.clone(),
                     ap,
                     gain: ap - generic_ap,
                     met: ap - generic_ap >= TARGET_GAIN,
                 })
             })
+            .collect();
+        let mid_as_whole_lap = rows
+            .iter()
+            .filter(|r| is_mid(r) && r.whole)
+            .map(|r| r.label.clone())
             .collect();
         let best_mid = gains
             .iter()
@@ -1287,36 +1350,43 @@ impl Shape {
                 n: g.n.clone(),
                 ap: g.ap,
             });
-        let n1_ap = sizes.iter().find(|n| n.n == Some(1)).and_then(ap_of);
-        let whole_lap_ap = sizes.iter().find(|n| n.n.is_none()).and_then(ap_of);
         let best = best_mid.as_ref().map(|b| b.ap);
         let worst = gains.iter().map(|g| g.ap).reduce(f64::min);
-        let mut not_converged = Vec::new();
-        for n in sizes {
-            let Some(&i) = bank_of.get(&(place.to_string(), n.label.clone(), ml)) else {
-                continue;
-            };
-            let b = &banks[i];
-            let [_, stalled, hit_cap, _] = mining_ends(&b.summaries);
-            let models = b.summaries.len();
-            not_converged.push(ShapeMining {
-                n: n.label.clone(),
-                models,
-                stalled,
-                hit_cap,
-                share: (stalled + hit_cap) as f64 / models.max(1) as f64,
-            });
-        }
+        let n1_ap = rows
+            .iter()
+            .find(|r| r.n == Some(1) && !r.whole)
+            .and_then(|r| r.ap);
+        // The whole lap as `lap` when run, else the first size that is the whole lap.
+        let whole_lap_ap = rows
+            .iter()
+            .filter(|r| r.whole)
+            .min_by_key(|r| r.n.is_some())
+            .and_then(|r| r.ap);
+        let not_converged: Vec<ShapeMining> = rows
+            .iter()
+            .filter_map(|r| {
+                let [c, stalled, hit_cap, unknown] = r.mining?;
+                let models = c + stalled + hit_cap + unknown;
+                Some(ShapeMining {
+                    n: r.label.clone(),
+                    models,
+                    stalled,
+                    hit_cap,
+                    share: (stalled + hit_cap) as f64 / models.max(1) as f64,
+                })
+            })
+            .collect();
         let shares: Vec<f64> = not_converged.iter().map(|m| m.share).collect();
         let not_converged_trend = rising_with_n(&shares);
-        Some(Shape {
+        Shape {
             test_lap: tl,
             map_lap: ml,
             place: place.to_string(),
             generic_ap,
             target_gain: TARGET_GAIN,
-            gain_met: !gains.is_empty() && gains.iter().all(|g| g.met),
+            gain_met: (!gains.is_empty()).then(|| gains.iter().all(|g| g.met)),
             gains,
+            mid_as_whole_lap,
             n1_below: n1_ap.zip(worst).map(|(one, w)| one < w),
             n1_ap,
             whole_lap_vs_best_mid: whole_lap_ap.zip(best).map(|(w, b)| w - b),
@@ -1327,7 +1397,7 @@ impl Shape {
             not_converged,
             not_converged_rises: not_converged_trend.map(|t| t == RISING),
             not_converged_trend,
-        })
+        }
     }
 
     /// report.md's section.
@@ -1343,6 +1413,26 @@ impl Shape {
                 g.gain,
                 self.target_gain,
                 if g.met { "met" } else { "NOT met" }
+            );
+        }
+        if self.gains.is_empty() {
+            let _ = writeln!(
+                s,
+                "- no place model of N=10-100 was run{}: the target gain and the comparisons with N=1 and the whole lap need one",
+                if self.mid_as_whole_lap.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        " (N={} is the whole lap here)",
+                        self.mid_as_whole_lap.join(", N=")
+                    )
+                }
+            );
+        } else if !self.mid_as_whole_lap.is_empty() {
+            let _ = writeln!(
+                s,
+                "- N={} is the whole lap here (N >= the lap's length), so not counted as N=10-100",
+                self.mid_as_whole_lap.join(", N=")
             );
         }
         let mid = || {
@@ -1361,18 +1451,18 @@ impl Shape {
                 mid()
             );
         }
-        if let (Some(w), Some(d), Some(falls), Some(below)) = (
-            self.whole_lap_ap,
-            self.whole_lap_vs_best_mid,
-            self.whole_lap_falls,
-            self.whole_lap_below_generic,
-        ) {
+        if let (Some(w), Some(below)) = (self.whole_lap_ap, self.whole_lap_below_generic) {
+            let against_mid = match (self.whole_lap_vs_best_mid, self.whole_lap_falls) {
+                (Some(d), Some(falls)) => format!(
+                    "{d:+.3} against the best of N=10-100; {} every N=10-100; ",
+                    if falls { "below" } else { "NOT below" }
+                ),
+                _ => String::new(),
+            };
             let _ = writeln!(
                 s,
-                "- whole lap: AP {} ({:+.3} against the best of N=10-100; {} every N=10-100; {} the generic model, as the paper's full-lap model fell)",
+                "- whole lap: AP {} ({against_mid}{} the generic model, as the paper's full-lap model fell)",
                 fmt3(w),
-                d,
-                if falls { "below" } else { "NOT below" },
                 if below { "below" } else { "NOT below" }
             );
         }
@@ -1413,7 +1503,7 @@ fn main_place(places: &[String]) -> &str {
     }
 }
 
-/// [`rising_with_n`]'s verdict for a share that rises at every step.
+/// [`rising_with_n`]'s verdict for a share that never falls and ends above where it starts.
 const RISING: &str = "rising with N, as in the paper";
 
 /// Whether a share (of models whose mining did not converge), given per N in increasing order,
@@ -2493,5 +2583,125 @@ mod tests {
         assert!(parse_sizes("x").is_err());
         assert!(parse_places("time,gist").is_ok());
         assert!(parse_places("space").is_err());
+        // Increasing N, the whole lap last, each once.
+        let s = parse_sizes("lap,100,1,10,100").unwrap();
+        let labels: Vec<&str> = s.iter().map(|x| x.label.as_str()).collect();
+        assert_eq!(labels, ["1", "10", "100", "lap"]);
+    }
+
+    fn row(label: &str, whole: bool, ap: f64, mining: [usize; 4]) -> ShapeRow {
+        ShapeRow {
+            label: label.into(),
+            n: label.parse().ok(),
+            whole,
+            ap: Some(ap),
+            mining: Some(mining),
+        }
+    }
+
+    #[test]
+    fn the_shape_compares_every_mid_size_and_counts_mining_per_n() {
+        // The paper's shape, given out of order: N=10 and N=100 both +0.20 over the generic
+        // model, N=1 below both, the whole lap below both, non-convergence rising.
+        let rows = vec![
+            row("lap", true, 0.30, [0, 1, 0, 0]),
+            row("100", false, 0.45, [5, 4, 1, 0]),
+            row("1", false, 0.35, [10, 0, 0, 0]),
+            row("10", false, 0.50, [9, 1, 0, 0]),
+        ];
+        let sh = Shape::from_rows("time", (1, 2), 0.2, rows);
+        assert_eq!((sh.map_lap, sh.test_lap), (1, 2));
+        let gains: Vec<(&str, bool)> = sh.gains.iter().map(|g| (g.n.as_str(), g.met)).collect();
+        assert_eq!(gains, [("10", true), ("100", true)]);
+        assert!((sh.gains[1].gain - 0.25).abs() < 1e-12);
+        assert_eq!(sh.gain_met, Some(true));
+        assert_eq!(
+            sh.best_mid,
+            Some(SizeAp {
+                n: "10".into(),
+                ap: 0.50
+            })
+        );
+        assert_eq!(sh.n1_below, Some(true));
+        assert_eq!(sh.whole_lap_falls, Some(true));
+        assert!((sh.whole_lap_vs_best_mid.unwrap() + 0.20).abs() < 1e-12);
+        assert_eq!(sh.whole_lap_below_generic, Some(false));
+        let shares: Vec<(&str, f64)> = sh
+            .not_converged
+            .iter()
+            .map(|m| (m.n.as_str(), m.share))
+            .collect();
+        assert_eq!(
+            shares,
+            [("1", 0.0), ("10", 0.1), ("100", 0.5), ("lap", 1.0)]
+        );
+        assert_eq!(sh.not_converged[2].models, 10);
+        assert_eq!(sh.not_converged_rises, Some(true));
+        let mut md = String::new();
+        sh.markdown(&mut md);
+        assert!(
+            md.contains("- N=1: AP 0.350 (below every N=10-100: 0.500 at N=10, 0.450 at N=100)"),
+            "{md}"
+        );
+        assert!(md.contains("- whole lap: AP 0.300 (-0.200 against the best of N=10-100; below every N=10-100; NOT below the generic model"), "{md}");
+        assert!(
+            md.contains(
+                "N=100 5/10 (4 stalled, 1 at the cap); N=lap 1/1 (1 stalled); rising with N"
+            ),
+            "{md}"
+        );
+
+        // "Every", not "the best": N=1 and the whole lap between N=10 and N=100 are not below
+        // them; one N short of +0.20 misses the target.
+        let rows = vec![
+            row("1", false, 0.46, [10, 0, 0, 0]),
+            row("10", false, 0.50, [10, 0, 0, 0]),
+            row("100", false, 0.39, [10, 0, 0, 0]),
+            row("lap", true, 0.47, [1, 0, 0, 0]),
+        ];
+        let sh = Shape::from_rows("time", (2, 1), 0.2, rows);
+        assert_eq!(sh.gain_met, Some(false));
+        assert_eq!(
+            (sh.n1_below, sh.whole_lap_falls),
+            (Some(false), Some(false))
+        );
+        assert_eq!(sh.not_converged_rises, Some(false));
+        assert_eq!(sh.not_converged_trend, Some("the same at every N"));
+        let mut md = String::new();
+        sh.markdown(&mut md);
+        assert!(
+            md.contains("N=100: AP 0.390 vs generic 0.200 (+0.190; target >= +0.20: NOT met)"),
+            "{md}"
+        );
+        assert!(
+            md.contains("- N=1: AP 0.460 (NOT below every N=10-100"),
+            "{md}"
+        );
+
+        // An N of at least the lap's length is the whole lap: not a mid size. With no mid size
+        // the verdicts that need one are absent, not false.
+        let rows = vec![
+            row("1", false, 0.40, [6, 0, 0, 0]),
+            row("100", true, 0.30, [1, 0, 0, 0]),
+            row("lap", true, 0.30, [1, 0, 0, 0]),
+        ];
+        let sh = Shape::from_rows("gist", (1, 2), 0.2, rows);
+        assert!(sh.gains.is_empty());
+        assert_eq!(sh.mid_as_whole_lap, ["100"]);
+        assert_eq!(sh.gain_met, None);
+        assert_eq!((sh.n1_below, sh.whole_lap_falls), (None, None));
+        assert_eq!(sh.whole_lap_ap, Some(0.30));
+        assert_eq!(sh.whole_lap_below_generic, Some(false));
+        let mut md = String::new();
+        sh.markdown(&mut md);
+        assert!(
+            md.contains("no place model of N=10-100 was run (N=100 is the whole lap here)"),
+            "{md}"
+        );
+        assert!(
+            md.contains("- whole lap: AP 0.300 (NOT below the generic model"),
+            "{md}"
+        );
+        assert!(!md.contains("- N=1:"), "{md}");
     }
 }
