@@ -326,6 +326,26 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
         );
         assert!(md.contains(&line), "{line} not in the report");
     }
+    // Table II's numbers: only N=10 depends on the place definition (N=1 and the whole lap are
+    // one model for every definition).
+    let defs = report["place_definitions"].as_array().unwrap();
+    assert_eq!(defs.len(), 2);
+    for d in defs {
+        let tl = d["test_lap"].as_u64().unwrap();
+        let rows = d["rows"].as_array().unwrap();
+        assert_eq!(rows.len(), 1, "{d}");
+        assert_eq!(rows[0]["n"], "10");
+        let ap = |name: String| by_name(&report, &name)["summary"]["ap"].as_f64().unwrap();
+        let (t, g) = (
+            ap(format!("time-n10-lap{tl}")),
+            ap(format!("gist-n10-lap{tl}")),
+        );
+        assert!(close(&rows[0]["ap"]["time"], t) && close(&rows[0]["ap"]["gist"], g));
+        assert!(close(&rows[0]["vs_time"]["gist"], g - t));
+        assert!(rows[0]["mi_lowest"].is_null());
+        let line = format!("- N=10: time {t:.3}, gist {g:.3} ({:+.3}); best ", g - t);
+        assert!(md.contains(&line), "{line} not in the report");
+    }
     let stages: Vec<&str> = report["stages_seconds"]
         .as_array()
         .unwrap()

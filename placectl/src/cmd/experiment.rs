@@ -1128,6 +1128,12 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
             )
         })
         .collect();
+    let definitions: Vec<PlaceDefinitions> = map_laps
+        .iter()
+        .filter_map(|&ml| {
+            PlaceDefinitions::measure(&evals, &banks, &bank_of, &sizes, &places, (ml, other(ml)))
+        })
+        .collect();
     let mut v = json!({
         "command": std::env::args().collect::<Vec<_>>(),
         "config": {
@@ -1146,6 +1152,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
         "evaluations": evals.iter().map(eval_json).collect::<Result<Vec<_>>>()?,
         "banks": bank_json,
         "shape": serde_json::to_value(&shapes)?,
+        "place_definitions": serde_json::to_value(&definitions)?,
         "detection": { "frames": frames.len(), "pyramids": frames.len(), "model_scorings": scorings, "seconds": detect_s },
         "stages_seconds": stages.iter().map(|(k, s)| json!({"stage": k, "seconds": s})).collect::<Vec<_>>(),
         "total_seconds": total_s,
@@ -1153,8 +1160,20 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
     });
     // The report.
     let md = report_md(
-        a, &v, &evals, &banks, &bank_of, &sizes, &places, &map_laps, &laps, localise, &targets,
-        &decoys, &shapes,
+        a,
+        &v,
+        &evals,
+        &banks,
+        &bank_of,
+        &sizes,
+        &places,
+        &map_laps,
+        &laps,
+        localise,
+        &targets,
+        &decoys,
+        &shapes,
+        &definitions,
     )?;
     placed_model_bank::atomic::write_atomic(&out.join("report.md"), md.as_bytes())?;
     // Headline numbers (also on stdout).
@@ -1491,6 +1510,174 @@ impl Shape {
                 None => String::new(),
             }
         );
+    }
+}
+
+/// One place size's APs by place definition (the paper's Table II), against time's and the
+/// generic model's.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+struct DefinitionRow {
+    /// The place size as given to `--n`.
+    n: String,
+    /// AP on the test lap per place definition run.
+    ap: BTreeMap<String, f64>,
+    /// Each other definition's AP minus time's (empty when time was not run).
+    vs_time: BTreeMap<String, f64>,
+    /// The definition with the highest AP at this N.
+    best: String,
+    /// Every definition above the generic model.
+    all_above_generic: bool,
+    /// Mutual information below both time and GIST, as in the paper (`None` unless all three
+    /// were run).
+    mi_lowest: Option<bool>,
+}
+
+/// Table II's numbers on one test lap, in report.json as `place_definitions`: the sizes whose
+/// models depend on the place definition (not N = 1 or the whole lap), with two or more
+/// definitions run.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+struct PlaceDefinitions {
+    /// The lap scored.
+    test_lap: u32,
+    /// The lap the models were built on.
+    map_lap: u32,
+    /// The generic model's AP on the test lap.
+    generic_ap: f64,
+    /// In increasing N.
+    rows: Vec<DefinitionRow>,
+}
+
+impl PlaceDefinitions {
+    /// Measures it on test lap `tl` (models built on `ml`); `None` without a generic model or
+    /// with fewer than two place definitions.
+    fn measure(
+        evals: &[Evaluated],
+        banks: &[LoadedBank],
+        bank_of: &BTreeMap<(String, String, u32), usize>,
+        sizes: &[Size],
+        places: &[String],
+        (ml, tl): (u32, u32),
+    ) -> Option<PlaceDefinitions> {
+        if places.len() < 2 {
+            return None;
+        }
+        let generic_ap = evals
+            .iter()
+            .find(|e| e.lap == tl && e.kind == "generic")?
+            .result
+            .ap;
+        let per_size = sizes
+            .iter()
+            .map(|n| {
+                let aps = places
+                    .iter()
+                    .filter(|p| {
+                        bank_of
+                            .get(&(p.to_string(), n.label.clone(), ml))
+                            .is_some_and(|&i| banks[i].key.place != "any")
+                    })
+                    .filter_map(|p| {
+                        evals
+                            .iter()
+                            .find(|e| {
+                                e.kind == "place"
+                                    && e.lap == tl
+                                    && e.place.as_deref() == Some(p.as_str())
+                                    && e.size.as_deref() == Some(n.label.as_str())
+                            })
+                            .map(|e| (p.clone(), e.result.ap))
+                    })
+                    .collect();
+                (n.label.clone(), aps)
+            })
+            .collect();
+        Some(PlaceDefinitions::from_aps((ml, tl), generic_ap, per_size))
+    }
+
+    /// From each size's APs by definition; sizes with fewer than two are left out.
+    fn from_aps(
+        (ml, tl): (u32, u32),
+        generic_ap: f64,
+        per_size: Vec<(String, BTreeMap<String, f64>)>,
+    ) -> PlaceDefinitions {
+        let rows = per_size
+            .into_iter()
+            .filter(|(_, ap)| ap.len() >= 2)
+            .map(|(n, ap)| {
+                let vs_time = match ap.get("time") {
+                    Some(&t) => ap
+                        .iter()
+                        .filter(|(p, _)| *p != "time")
+                        .map(|(p, &a)| (p.clone(), a - t))
+                        .collect(),
+                    None => BTreeMap::new(),
+                };
+                let best = ap
+                    .iter()
+                    .max_by(|a, b| a.1.total_cmp(b.1))
+                    .map(|(p, _)| p.clone())
+                    .unwrap_or_default();
+                let mi_lowest = match (ap.get("time"), ap.get("gist"), ap.get("mi")) {
+                    (Some(&t), Some(&g), Some(&m)) => Some(m < t && m < g),
+                    _ => None,
+                };
+                DefinitionRow {
+                    all_above_generic: ap.values().all(|&a| a > generic_ap),
+                    n,
+                    ap,
+                    vs_time,
+                    best,
+                    mi_lowest,
+                }
+            })
+            .collect();
+        PlaceDefinitions {
+            test_lap: tl,
+            map_lap: ml,
+            generic_ap,
+            rows,
+        }
+    }
+
+    /// report.md's section under Table II.
+    fn markdown(&self, s: &mut String) {
+        if self.rows.is_empty() {
+            return;
+        }
+        let _ = writeln!(
+            s,
+            "\nAgainst the paper's Table II (GIST about as good as time, mutual information below both, all above the generic model):\n"
+        );
+        for r in &self.rows {
+            let order = |p: &str| ["time", "gist", "mi"].iter().position(|x| *x == p);
+            let mut items: Vec<(&String, &f64)> = r.ap.iter().collect();
+            items.sort_by_key(|(p, _)| order(p));
+            let parts: Vec<String> = items
+                .into_iter()
+                .map(|(p, &a)| match r.vs_time.get(p) {
+                    Some(d) => format!("{p} {} ({d:+.3})", fmt3(a)),
+                    None => format!("{p} {}", fmt3(a)),
+                })
+                .collect();
+            let _ = writeln!(
+                s,
+                "- N={}: {}; best {}; {} above the generic model ({}){}",
+                r.n,
+                parts.join(", "),
+                r.best,
+                if r.all_above_generic {
+                    "all"
+                } else {
+                    "NOT all"
+                },
+                fmt3(self.generic_ap),
+                match r.mi_lowest {
+                    Some(true) => "; MI the lowest, as in the paper",
+                    Some(false) => "; MI NOT the lowest",
+                    None => "",
+                }
+            );
+        }
     }
 }
 
@@ -2111,6 +2298,7 @@ fn report_md(
     targets: &Targets,
     decoys: &[Object],
     shapes: &[Shape],
+    definitions: &[PlaceDefinitions],
 ) -> Result<String> {
     let other = |l: u32| if l == laps[0] { laps[1] } else { laps[0] };
     let mut s = String::new();
@@ -2282,6 +2470,9 @@ fn report_md(
                     separated(b)
                 );
             }
+        }
+        if let Some(d) = definitions.iter().find(|x| x.test_lap == tl) {
+            d.markdown(&mut s);
         }
         // The paper's shape, measured.
         let _ = writeln!(s, "\n### The paper's shape on this lap ({main_place})\n");
@@ -2587,6 +2778,57 @@ mod tests {
         let s = parse_sizes("lap,100,1,10,100").unwrap();
         let labels: Vec<&str> = s.iter().map(|x| x.label.as_str()).collect();
         assert_eq!(labels, ["1", "10", "100", "lap"]);
+    }
+
+    #[test]
+    fn table_two_compares_the_place_definitions_per_n() {
+        let aps = |v: &[(&str, f64)]| -> BTreeMap<String, f64> {
+            v.iter().map(|(p, a)| (p.to_string(), *a)).collect()
+        };
+        let d = PlaceDefinitions::from_aps(
+            (1, 2),
+            0.3,
+            vec![
+                // N=1 is one model for every definition: one AP, left out.
+                ("1".into(), aps(&[("time", 0.5)])),
+                (
+                    "10".into(),
+                    aps(&[("time", 0.6), ("gist", 0.62), ("mi", 0.5)]),
+                ),
+                (
+                    "100".into(),
+                    aps(&[("time", 0.6), ("gist", 0.4), ("mi", 0.25)]),
+                ),
+            ],
+        );
+        assert_eq!((d.map_lap, d.test_lap), (1, 2));
+        let ns: Vec<&str> = d.rows.iter().map(|r| r.n.as_str()).collect();
+        assert_eq!(ns, ["10", "100"]);
+        let r = &d.rows[0];
+        assert!((r.vs_time["gist"] - 0.02).abs() < 1e-12 && (r.vs_time["mi"] + 0.1).abs() < 1e-12);
+        assert!(!r.vs_time.contains_key("time"));
+        assert_eq!(
+            (r.best.as_str(), r.all_above_generic, r.mi_lowest),
+            ("gist", true, Some(true))
+        );
+        let r = &d.rows[1];
+        assert_eq!(
+            (r.best.as_str(), r.all_above_generic, r.mi_lowest),
+            ("time", false, Some(true))
+        );
+        let mut md = String::new();
+        d.markdown(&mut md);
+        assert!(md.contains("- N=10: time 0.600, gist 0.620 (+0.020), mi 0.500 (-0.100); best gist; all above the generic model (0.300); MI the lowest, as in the paper"), "{md}");
+        assert!(md.contains("- N=100: time 0.600, gist 0.400 (-0.200), mi 0.250 (-0.350); best time; NOT all above"), "{md}");
+        // Without MI there is no verdict on it; without time, no differences.
+        let d = PlaceDefinitions::from_aps(
+            (2, 1),
+            0.3,
+            vec![("10".into(), aps(&[("gist", 0.6), ("mi", 0.7)]))],
+        );
+        assert_eq!(d.rows[0].mi_lowest, None);
+        assert!(d.rows[0].vs_time.is_empty());
+        assert_eq!(d.rows[0].best, "mi");
     }
 
     fn row(label: &str, whole: bool, ap: f64, mining: [usize; 4]) -> ShapeRow {
