@@ -326,6 +326,28 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
         );
         assert!(md.contains(&line), "{line} not in the report");
     }
+    // How far each bank's places reach from their map frames (poses in metres): N=1 is its
+    // own frame, N=10 by time a few frames either side, the whole lap farther.
+    for b in banks {
+        let sp = &b["place_spread_m"];
+        let (m, x) = (sp["mean"].as_f64().unwrap(), sp["max"].as_f64().unwrap());
+        assert!(x >= m && m >= 0.0, "{}", b["bank"]);
+        match (b["place"].as_str().unwrap(), b["n"].as_str().unwrap()) {
+            (_, "1") => assert_eq!((m, x), (0.0, 0.0), "{}", b["bank"]),
+            ("time", "10") => {
+                let whole = banks
+                    .iter()
+                    .find(|w| w["n"] == "lap" && w["map_lap"] == b["map_lap"])
+                    .unwrap();
+                assert!(
+                    m > 0.0 && m < whole["place_spread_m"]["mean"].as_f64().unwrap(),
+                    "{b}"
+                );
+            }
+            _ => {}
+        }
+    }
+    assert!(md.contains("place spread, mean / max (m)"), "{md}");
     // Table II's numbers: only N=10 depends on the place definition (N=1 and the whole lap are
     // one model for every definition).
     let defs = report["place_definitions"].as_array().unwrap();

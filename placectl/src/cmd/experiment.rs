@@ -697,6 +697,11 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
     }
     stages.push(("banks".into(), t.elapsed().as_secs_f64()));
 
+    // How far each bank's places reach from their map frames (the paper's Fig. 8).
+    let t = Instant::now();
+    let spreads = pool.install(|| place_spreads(&banks, &lap_frames))?;
+    stages.push(("place spread".into(), t.elapsed().as_secs_f64()));
+
     // 3. Localisation of each test frame to a built map frame.
     let t = Instant::now();
     let all_pose = route.frames.iter().all(|f| f.pose.is_some());
@@ -1075,7 +1080,8 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
     };
     let bank_json: Vec<Value> = banks
         .iter()
-        .map(|b| {
+        .zip(&spreads)
+        .map(|(b, spread)| {
             let conv = b.summaries.iter().filter(|s| s.converged).count();
             let [no_fp, stalled, cap_fp, fp_unrecorded] = mining_ends(&b.summaries);
             let rounds: Vec<u32> = b.summaries.iter().map(|s| s.rounds).collect();
@@ -1102,6 +1108,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
                     "positives": mean(errs.iter().map(|e| f64::from(e[0]))),
                     "negatives": mean(errs.iter().map(|e| f64::from(e[1]))),
                 },
+                "place_spread_m": spread.map(|[m, x]| json!({"mean": m, "max": x})),
                 "mean_rounds": mean(rounds.iter().map(|&r| r as f64)),
                 "mean_negatives": mean(b.summaries.iter().map(|s| s.negatives as f64)),
                 "built_now": b.built,
@@ -1679,6 +1686,87 @@ impl PlaceDefinitions {
             );
         }
     }
+}
+
+/// How far each bank's places reach along the route: per bank, `[mean, max]` over its built
+/// models of the pose distance (m) of the place's frames from the model's own map frame (the
+/// mean per model, then averaged; the largest of all), as the paper's Fig. 8 measures its
+/// places' training data. The places are the builder's (the N nearest frames by the bank's
+/// definition, with the same descriptors). `None` when a frame of the lap has no pose.
+fn place_spreads(
+    banks: &[LoadedBank],
+    lap_frames: &HashMap<u32, Vec<&RouteFrame>>,
+) -> Result<Vec<Option<[f64; 2]>>> {
+    use placed_trainer::places::{
+        DescriptorParams, PlaceKind, PlaceSize, map_frames_from_paths, try_nearest_frames,
+    };
+    let kind_of = |place: &str| match place {
+        "gist" => PlaceKind::Gist,
+        "mi" => PlaceKind::Mi,
+        _ => PlaceKind::Time,
+    };
+    // Descriptors once per map lap, only those its banks need.
+    let mut maps = HashMap::new();
+    for (&ml, lap) in lap_frames {
+        let kinds: Vec<PlaceKind> = banks
+            .iter()
+            .filter(|b| b.key.lap == ml)
+            .map(|b| kind_of(&b.key.place))
+            .collect();
+        if kinds.is_empty() || lap.iter().any(|f| f.pose.is_none()) {
+            continue;
+        }
+        let all = DescriptorParams::default();
+        let dp = DescriptorParams {
+            gist: if kinds.contains(&PlaceKind::Gist) {
+                all.gist
+            } else {
+                None
+            },
+            mi_size: if kinds.contains(&PlaceKind::Mi) {
+                all.mi_size
+            } else {
+                None
+            },
+            ..all
+        };
+        let times: Vec<f64> = lap.iter().map(|f| f.t).collect();
+        let paths: Vec<PathBuf> = lap.iter().map(|f| f.path.clone()).collect();
+        maps.insert(ml, map_frames_from_paths(&times, &paths, &dp)?);
+    }
+    banks
+        .iter()
+        .map(|b| {
+            let Some(map) = maps.get(&b.key.lap) else {
+                return Ok(None);
+            };
+            let lap = &lap_frames[&b.key.lap];
+            let size = match b.key.n.as_str() {
+                "lap" => PlaceSize::Lap,
+                n => PlaceSize::N(n.parse().context("a bank's place size")?),
+            };
+            let per_model = b
+                .positions
+                .par_iter()
+                .map(|&p| {
+                    let near = try_nearest_frames(kind_of(&b.key.place), map, p, size)?;
+                    let home = lap[p].pose.expect("checked: every frame has a pose");
+                    let d: Vec<f64> = near
+                        .iter()
+                        .map(|&j| lap[j].pose.expect("checked").dist(&home))
+                        .collect();
+                    Ok([
+                        mean(d.iter().copied()),
+                        d.iter().copied().fold(0.0, f64::max),
+                    ])
+                })
+                .collect::<Result<Vec<[f64; 2]>>>()?;
+            Ok(Some([
+                mean(per_model.iter().map(|x| x[0])),
+                per_model.iter().map(|x| x[1]).fold(0.0, f64::max),
+            ]))
+        })
+        .collect()
 }
 
 /// The place definition the report's Table I and shape use: time when run, else the first.
@@ -2433,13 +2521,31 @@ fn report_md(
         );
         let _ = writeln!(
             s,
-            "| model | AP | LAMR | max F1 | capacity AP | HNM converged / stalled / hit cap | training set separated / not |"
+            "| model | AP | LAMR | max F1 | capacity AP | HNM converged / stalled / hit cap | training set separated / not | place spread, mean / max (m) |"
         );
-        let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+        // How far the bank's places reach from their map frames (`place_spread_m`).
+        let spread = |b: Option<&LoadedBank>| {
+            b.and_then(|b| {
+                v["banks"]
+                    .as_array()?
+                    .iter()
+                    .find(|x| x["bank"] == b.key.stem())
+            })
+            .and_then(|x| {
+                let sp = &x["place_spread_m"];
+                Some(format!(
+                    "{:.1} / {:.1}",
+                    sp["mean"].as_f64()?,
+                    sp["max"].as_f64()?
+                ))
+            })
+            .unwrap_or_else(|| "-".into())
+        };
         if let Some(e) = evals.iter().find(|e| e.lap == tl && e.kind == "generic") {
             let _ = writeln!(
                 s,
-                "| Baseline: generic | {} | {} | {} | | | |",
+                "| Baseline: generic | {} | {} | {} | | | | |",
                 fmt3(e.result.ap),
                 fmt3(e.result.lamr),
                 fmt3(e.result.max_f1)
@@ -2455,7 +2561,7 @@ fn report_md(
                 let shared = b.is_some_and(|b| b.key.place == "any");
                 let _ = writeln!(
                     s,
-                    "| P.D. {place}: N={}{} | {} | {} | {} | {} | {} | {} |",
+                    "| P.D. {place}: N={}{} | {} | {} | {} | {} | {} | {} | {} |",
                     n.label,
                     if shared {
                         " (same for every place)"
@@ -2467,10 +2573,15 @@ fn report_md(
                     fmt3(e.result.max_f1),
                     c.map_or("-".into(), |c| fmt3(c.result.ap)),
                     hnm(b),
-                    separated(b)
+                    separated(b),
+                    spread(b)
                 );
             }
         }
+        let _ = writeln!(
+            s,
+            "\nPlace spread: how far a place reaches, the pose distance of its frames from the model's own map frame, averaged per model and over the bank's models (mean) and the farthest of all (max); `-` without poses."
+        );
         if let Some(d) = definitions.iter().find(|x| x.test_lap == tl) {
             d.markdown(&mut s);
         }
