@@ -128,6 +128,24 @@ const PALETTE: [[u8; 3]; 8] = [
 ];
 
 const ROC_X: (f64, f64) = (3.1e-3, 10.0);
+
+/// A miss-rate/FPPI curve (points in increasing FPPI, a step function) as drawn in the
+/// figure's range: points past the right edge are cut, the curve held flat at the miss rate
+/// it has there (that of the last point at or below it, as the LAMR reads it) instead of
+/// dropping down the edge; the rest clamped into the axes (the left edge gathers the points
+/// of fewer false positives).
+pub fn roc_in_view(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let clamp = |(x, y): (f64, f64)| (x.clamp(ROC_X.0, ROC_X.1), y.clamp(ROC_Y.0, ROC_Y.1));
+    let mut v: Vec<(f64, f64)> = pts
+        .iter()
+        .take_while(|p| p.0 <= ROC_X.1)
+        .map(|&p| clamp(p))
+        .collect();
+    if let (Some(&last), true) = (v.last(), pts.len() > v.len()) {
+        v.push((ROC_X.1, last.1));
+    }
+    v
+}
 const ROC_Y: (f64, f64) = (0.05, 1.0);
 /// The miss-rate ticks of Dollar's figures.
 const ROC_Y_TICKS: [f64; 9] = [0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.64, 0.8, 1.0];
@@ -249,9 +267,7 @@ impl Figure {
                     .axis_desc_style((FONT, 16))
                     .draw()
                     .map_err(e)?;
-                let clamp =
-                    |(x, y): (f64, f64)| (x.clamp(ROC_X.0, ROC_X.1), y.clamp(ROC_Y.0, ROC_Y.1));
-                self.draw_curves(&mut chart, clamp).map_err(e)?;
+                self.draw_curves(&mut chart, roc_in_view).map_err(e)?;
                 draw_legend(&mut chart).map_err(e)
             }
             FigureKind::Pr => {
@@ -266,7 +282,11 @@ impl Figure {
                     .axis_desc_style((FONT, 16))
                     .draw()
                     .map_err(e)?;
-                let clamp = |(x, y): (f64, f64)| (x.clamp(0.0, 1.0), y.clamp(0.0, 1.0));
+                let clamp = |pts: &[(f64, f64)]| {
+                    pts.iter()
+                        .map(|&(x, y)| (x.clamp(0.0, 1.0), y.clamp(0.0, 1.0)))
+                        .collect()
+                };
                 self.draw_curves(&mut chart, clamp).map_err(e)?;
                 draw_legend(&mut chart).map_err(e)
             }
@@ -276,7 +296,7 @@ impl Figure {
     fn draw_curves<'a, DB, CT>(
         &self,
         chart: &mut ChartContext<'a, DB, CT>,
-        clamp: impl Fn((f64, f64)) -> (f64, f64),
+        in_view: impl Fn(&[(f64, f64)]) -> Vec<(f64, f64)>,
     ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>
     where
         DB: DrawingBackend + 'a,
@@ -291,7 +311,7 @@ impl Figure {
             });
             let color = RGBColor(rgb[0], rgb[1], rgb[2]);
             let style = color.stroke_width(2);
-            let pts: Vec<(f64, f64)> = c.points.iter().copied().map(&clamp).collect();
+            let pts = in_view(&c.points);
             match c.line {
                 LineKind::Solid => {
                     chart

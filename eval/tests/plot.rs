@@ -90,3 +90,24 @@ fn png_and_svg_with_several_curves() {
     let e = roc.save(dir.join("roc.jpg")).unwrap_err().to_string();
     assert!(e.contains(".png or .svg"), "{e}");
 }
+
+#[test]
+fn a_miss_rate_curve_past_the_right_edge_is_cut_flat_not_dropped_down_the_edge() {
+    use placed_eval::plot::roc_in_view;
+    // FPPI 0.001 (left of the axis), 1, 5, then 20 and 50 past the edge at 10.
+    let pts = [
+        (0.001, 0.9),
+        (1.0, 0.5),
+        (5.0, 0.3),
+        (20.0, 0.2),
+        (50.0, 0.1),
+    ];
+    let v = roc_in_view(&pts);
+    assert_eq!(v.len(), 4);
+    assert_eq!(v[0], (3.1e-3, 0.9), "clamped onto the left edge");
+    assert_eq!(&v[1..3], &pts[1..3]);
+    assert_eq!(v[3], (10.0, 0.3), "held at the miss rate it has at FPPI 10");
+    // A curve inside the axes is drawn as it is.
+    assert_eq!(roc_in_view(&pts[1..3]), pts[1..3].to_vec());
+    assert!(roc_in_view(&[]).is_empty());
+}
