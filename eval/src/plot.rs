@@ -128,27 +128,31 @@ const PALETTE: [[u8; 3]; 8] = [
 ];
 
 const ROC_X: (f64, f64) = (3.1e-3, 10.0);
+const ROC_Y: (f64, f64) = (0.05, 1.0);
+/// The miss-rate ticks of Dollar's figures.
+const ROC_Y_TICKS: [f64; 9] = [0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.64, 0.8, 1.0];
 
-/// A miss-rate/FPPI curve (points in increasing FPPI, a step function) as drawn in the
-/// figure's range: points past the right edge are cut, the curve held flat at the miss rate
-/// it has there (that of the last point at or below it, as the LAMR reads it) instead of
-/// dropping down the edge; the rest clamped into the axes (the left edge gathers the points
-/// of fewer false positives).
+/// A miss-rate/FPPI curve (a step function of FPPI) as drawn in the figure's range: points
+/// past the right edge are cut and the curve held flat to the edge at the miss rate it has
+/// there (that of the last point at or below it, as the LAMR reads it; 1 when there is none)
+/// instead of dropping down the edge; the rest clamped into the axes (the left edge gathers
+/// the points of fewer false positives).
 pub fn roc_in_view(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
     let clamp = |(x, y): (f64, f64)| (x.clamp(ROC_X.0, ROC_X.1), y.clamp(ROC_Y.0, ROC_Y.1));
     let mut v: Vec<(f64, f64)> = pts
         .iter()
-        .take_while(|p| p.0 <= ROC_X.1)
+        .filter(|p| p.0 <= ROC_X.1)
         .map(|&p| clamp(p))
         .collect();
-    if let (Some(&last), true) = (v.last(), pts.len() > v.len()) {
-        v.push((ROC_X.1, last.1));
+    if v.len() < pts.len() {
+        let at_edge = v.last().map_or(1.0, |p| p.1);
+        if v.is_empty() {
+            v.push((ROC_X.0, at_edge));
+        }
+        v.push((ROC_X.1, at_edge));
     }
     v
 }
-const ROC_Y: (f64, f64) = (0.05, 1.0);
-/// The miss-rate ticks of Dollar's figures.
-const ROC_Y_TICKS: [f64; 9] = [0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.64, 0.8, 1.0];
 
 impl Figure {
     /// An empty miss-rate/FPPI figure.

@@ -110,4 +110,11 @@ fn a_miss_rate_curve_past_the_right_edge_is_cut_flat_not_dropped_down_the_edge()
     // A curve inside the axes is drawn as it is.
     assert_eq!(roc_in_view(&pts[1..3]), pts[1..3].to_vec());
     assert!(roc_in_view(&[]).is_empty());
+    // A point exactly at the edge is drawn; with none past it nothing is added.
+    assert_eq!(
+        roc_in_view(&[(1.0, 0.5), (10.0, 0.4)]),
+        [(1.0, 0.5), (10.0, 0.4)]
+    );
+    // Every point past the edge: the miss rate is 1 up to it (no detection counted yet).
+    assert_eq!(roc_in_view(&[(20.0, 0.2)]), [(3.1e-3, 1.0), (10.0, 1.0)]);
 }

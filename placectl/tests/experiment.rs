@@ -330,24 +330,30 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
     // own frame, N=10 by time a few frames either side, the whole lap farther.
     for b in banks {
         let sp = &b["place_spread_m"];
-        let (m, x) = (sp["mean"].as_f64().unwrap(), sp["max"].as_f64().unwrap());
-        assert!(x >= m && m >= 0.0, "{}", b["bank"]);
+        let (m, f, x) = (
+            sp["mean"].as_f64().unwrap(),
+            sp["mean_farthest"].as_f64().unwrap(),
+            sp["max"].as_f64().unwrap(),
+        );
+        assert!(x >= f && f >= m && m >= 0.0, "{}", b["bank"]);
+        let whole = banks
+            .iter()
+            .find(|w| w["n"] == "lap" && w["map_lap"] == b["map_lap"])
+            .unwrap();
+        let whole_mean = whole["place_spread_m"]["mean"].as_f64().unwrap();
         match (b["place"].as_str().unwrap(), b["n"].as_str().unwrap()) {
-            (_, "1") => assert_eq!((m, x), (0.0, 0.0), "{}", b["bank"]),
-            ("time", "10") => {
-                let whole = banks
-                    .iter()
-                    .find(|w| w["n"] == "lap" && w["map_lap"] == b["map_lap"])
-                    .unwrap();
-                assert!(
-                    m > 0.0 && m < whole["place_spread_m"]["mean"].as_f64().unwrap(),
-                    "{b}"
-                );
-            }
-            _ => {}
+            (_, "1") => assert_eq!((m, f, x), (0.0, 0.0, 0.0), "{}", b["bank"]),
+            // 10 frames of a 60-frame lap, by time or GIST: some way, not the whole lap's.
+            (_, "10") => assert!(m > 0.0 && m < whole_mean, "{b}"),
+            // The whole lap: every frame of the lap, from each built map frame.
+            (_, "lap") => assert!(m > 0.0, "{b}"),
+            (p, n) => panic!("unexpected bank {p} N={n}"),
         }
     }
-    assert!(md.contains("place spread, mean / max (m)"), "{md}");
+    assert!(
+        md.contains("place spread, mean / mean farthest / farthest (m)"),
+        "{md}"
+    );
     // Table II's numbers: only N=10 depends on the place definition (N=1 and the whole lap are
     // one model for every definition).
     let defs = report["place_definitions"].as_array().unwrap();
@@ -365,6 +371,11 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
         assert!(close(&rows[0]["ap"]["time"], t) && close(&rows[0]["ap"]["gist"], g));
         assert!(close(&rows[0]["vs_time"]["gist"], g - t));
         assert!(rows[0]["mi_lowest"].is_null());
+        assert_eq!(rows[0]["best"], if g > t { "gist" } else { "time" });
+        assert_eq!(
+            rows[0]["all_above_generic"],
+            t.min(g) > ap(format!("generic-lap{tl}"))
+        );
         let line = format!("- N=10: time {t:.3}, gist {g:.3} ({:+.3}); best ", g - t);
         assert!(md.contains(&line), "{line} not in the report");
     }

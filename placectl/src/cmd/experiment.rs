@@ -699,7 +699,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
 
     // How far each bank's places reach from their map frames (the paper's Fig. 8).
     let t = Instant::now();
-    let spreads = pool.install(|| place_spreads(&banks, &lap_frames))?;
+    let spreads = pool.install(|| place_spreads(&banks, &lap_frames, a.training.frame_step))?;
     stages.push(("place spread".into(), t.elapsed().as_secs_f64()));
 
     // 3. Localisation of each test frame to a built map frame.
@@ -1108,7 +1108,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
                     "positives": mean(errs.iter().map(|e| f64::from(e[0]))),
                     "negatives": mean(errs.iter().map(|e| f64::from(e[1]))),
                 },
-                "place_spread_m": spread.map(|[m, x]| json!({"mean": m, "max": x})),
+                "place_spread_m": spread,
                 "mean_rounds": mean(rounds.iter().map(|&r| r as f64)),
                 "mean_negatives": mean(b.summaries.iter().map(|s| s.negatives as f64)),
                 "built_now": b.built,
@@ -1530,7 +1530,7 @@ struct DefinitionRow {
     ap: BTreeMap<String, f64>,
     /// Each other definition's AP minus time's (empty when time was not run).
     vs_time: BTreeMap<String, f64>,
-    /// The definition with the highest AP at this N.
+    /// The definition with the highest AP at this N (of equal APs, the last by name).
     best: String,
     /// Every definition above the generic model.
     all_above_generic: bool,
@@ -1688,24 +1688,38 @@ impl PlaceDefinitions {
     }
 }
 
-/// How far each bank's places reach along the route: per bank, `[mean, max]` over its built
-/// models of the pose distance (m) of the place's frames from the model's own map frame (the
-/// mean per model, then averaged; the largest of all), as the paper's Fig. 8 measures its
-/// places' training data. The places are the builder's (the N nearest frames by the bank's
-/// definition, with the same descriptors). `None` when a frame of the lap has no pose.
+/// How far one bank's places reach along the route (m), by the pose distance of each built
+/// model's training frames from the model's own map frame.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+struct Spread {
+    /// Mean over the models of their frames' mean distance.
+    mean: f64,
+    /// Mean over the models of their farthest frame's distance (the paper's Fig. 8 caption:
+    /// a 100-frame place by time "on average" reaches "up to 22 metres").
+    mean_farthest: f64,
+    /// The farthest frame of any model.
+    max: f64,
+}
+
+/// Every bank's [`Spread`], in `banks`' order: the places are the builder's (the N nearest
+/// frames by the bank's definition, from the same descriptors, thinned by `--frame-step` as
+/// the builder thins them). The whole-lap model's one place is measured from each built map
+/// frame, as it is used. `None` for a lap with a frame without a pose.
 fn place_spreads(
     banks: &[LoadedBank],
     lap_frames: &HashMap<u32, Vec<&RouteFrame>>,
-) -> Result<Vec<Option<[f64; 2]>>> {
+    frame_step: usize,
+) -> Result<Vec<Option<Spread>>> {
     use placed_trainer::places::{
-        DescriptorParams, PlaceKind, PlaceSize, map_frames_from_paths, try_nearest_frames,
+        DescriptorParams, MapFrame, PlaceKind, PlaceSize, map_frames_from_paths, try_nearest_frames,
     };
     let kind_of = |place: &str| match place {
         "gist" => PlaceKind::Gist,
         "mi" => PlaceKind::Mi,
         _ => PlaceKind::Time,
     };
-    // Descriptors once per map lap, only those its banks need.
+    // Descriptors once per map lap, only those its banks need (none for places by time: no
+    // frame is read).
     let mut maps = HashMap::new();
     for (&ml, lap) in lap_frames {
         let kinds: Vec<PlaceKind> = banks
@@ -1716,24 +1730,26 @@ fn place_spreads(
         if kinds.is_empty() || lap.iter().any(|f| f.pose.is_none()) {
             continue;
         }
-        let all = DescriptorParams::default();
-        let dp = DescriptorParams {
-            gist: if kinds.contains(&PlaceKind::Gist) {
-                all.gist
-            } else {
-                None
-            },
-            mi_size: if kinds.contains(&PlaceKind::Mi) {
-                all.mi_size
-            } else {
-                None
-            },
-            ..all
-        };
+        let (gist, mi) = (
+            kinds.contains(&PlaceKind::Gist),
+            kinds.contains(&PlaceKind::Mi),
+        );
         let times: Vec<f64> = lap.iter().map(|f| f.t).collect();
-        let paths: Vec<PathBuf> = lap.iter().map(|f| f.path.clone()).collect();
-        maps.insert(ml, map_frames_from_paths(&times, &paths, &dp)?);
+        let map = if gist || mi {
+            let all = DescriptorParams::default();
+            let dp = DescriptorParams {
+                gist: if gist { all.gist } else { None },
+                mi_size: if mi { all.mi_size } else { None },
+                ..all
+            };
+            let paths: Vec<PathBuf> = lap.iter().map(|f| f.path.clone()).collect();
+            map_frames_from_paths(&times, &paths, &dp)?
+        } else {
+            times.iter().map(|&t| MapFrame::at(t)).collect()
+        };
+        maps.insert(ml, map);
     }
+    let step = frame_step.max(1);
     banks
         .iter()
         .map(|b| {
@@ -1749,22 +1765,32 @@ fn place_spreads(
                 .positions
                 .par_iter()
                 .map(|&p| {
-                    let near = try_nearest_frames(kind_of(&b.key.place), map, p, size)?;
-                    let home = lap[p].pose.expect("checked: every frame has a pose");
+                    let mut near = try_nearest_frames(kind_of(&b.key.place), map, p, size)?;
+                    if step > 1 {
+                        near.sort_unstable();
+                        near = near.into_iter().step_by(step).collect();
+                    }
+                    let pose = |i: usize| {
+                        lap[i]
+                            .pose
+                            .context("a frame without a pose (checked before)")
+                    };
+                    let home = pose(p)?;
                     let d: Vec<f64> = near
                         .iter()
-                        .map(|&j| lap[j].pose.expect("checked").dist(&home))
-                        .collect();
+                        .map(|&j| Ok(pose(j)?.dist(&home)))
+                        .collect::<Result<_>>()?;
                     Ok([
                         mean(d.iter().copied()),
                         d.iter().copied().fold(0.0, f64::max),
                     ])
                 })
                 .collect::<Result<Vec<[f64; 2]>>>()?;
-            Ok(Some([
-                mean(per_model.iter().map(|x| x[0])),
-                per_model.iter().map(|x| x[1]).fold(0.0, f64::max),
-            ]))
+            Ok(Some(Spread {
+                mean: mean(per_model.iter().map(|x| x[0])),
+                mean_farthest: mean(per_model.iter().map(|x| x[1])),
+                max: per_model.iter().map(|x| x[1]).fold(0.0, f64::max),
+            }))
         })
         .collect()
 }
@@ -2521,7 +2547,7 @@ fn report_md(
         );
         let _ = writeln!(
             s,
-            "| model | AP | LAMR | max F1 | capacity AP | HNM converged / stalled / hit cap | training set separated / not | place spread, mean / max (m) |"
+            "| model | AP | LAMR | max F1 | capacity AP | HNM converged / stalled / hit cap | training set separated / not | place spread, mean / mean farthest / farthest (m) |"
         );
         let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
         // How far the bank's places reach from their map frames (`place_spread_m`).
@@ -2535,8 +2561,9 @@ fn report_md(
             .and_then(|x| {
                 let sp = &x["place_spread_m"];
                 Some(format!(
-                    "{:.1} / {:.1}",
+                    "{:.1} / {:.1} / {:.1}",
                     sp["mean"].as_f64()?,
+                    sp["mean_farthest"].as_f64()?,
                     sp["max"].as_f64()?
                 ))
             })
@@ -2580,7 +2607,7 @@ fn report_md(
         }
         let _ = writeln!(
             s,
-            "\nPlace spread: how far a place reaches, the pose distance of its frames from the model's own map frame, averaged per model and over the bank's models (mean) and the farthest of all (max); `-` without poses."
+            "\nPlace spread: how far a place reaches, by the pose distance of its training frames from the model's own map frame: the mean over the bank's models of each model's mean distance and of its farthest frame, and the farthest frame of all (the whole lap's one place measured from each built map frame); `-` without poses."
         );
         if let Some(d) = definitions.iter().find(|x| x.test_lap == tl) {
             d.markdown(&mut s);
