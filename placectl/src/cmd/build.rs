@@ -27,7 +27,7 @@ use placed_trainer::hnm::{
     train_hnm_seeded,
 };
 use placed_trainer::places::{
-    DescriptorParams, PlaceKind, PlaceSize, map_frames_from_paths, try_nearest_frames,
+    DescriptorParams, MapFrame, PlaceKind, PlaceSize, map_frames_from_paths, try_nearest_frames,
 };
 use rayon::prelude::*;
 use std::collections::{BTreeSet, HashMap};
@@ -190,6 +190,42 @@ fn work_dir(out: &Path) -> PathBuf {
     PathBuf::from(s)
 }
 
+/// The descriptors places of these kinds need (GIST for GIST, the MI image for MI; none for
+/// time), the default parameters otherwise.
+pub(crate) fn descriptors_for(kinds: &[PlaceKind]) -> DescriptorParams {
+    let all = DescriptorParams::default();
+    DescriptorParams {
+        gist: if kinds.contains(&PlaceKind::Gist) {
+            all.gist
+        } else {
+            None
+        },
+        mi_size: if kinds.contains(&PlaceKind::Mi) {
+            all.mi_size
+        } else {
+            None
+        },
+        ..all
+    }
+}
+
+/// The frames map frame `i`'s place model is trained on: its place (the `n` nearest frames of
+/// `map` by `kind`), every `frame_step`-th of them in frame order when `frame_step` > 1.
+pub(crate) fn training_frames(
+    kind: PlaceKind,
+    map: &[MapFrame],
+    i: usize,
+    n: PlaceSize,
+    frame_step: usize,
+) -> Result<Vec<usize>> {
+    let mut p = try_nearest_frames(kind, map, i, n)?;
+    if frame_step > 1 {
+        p.sort_unstable();
+        p = p.into_iter().step_by(frame_step).collect();
+    }
+    Ok(p)
+}
+
 fn parse_shard(s: Option<&str>) -> Result<(usize, usize)> {
     let Some(s) = s else { return Ok((0, 1)) };
     let (i, k) = s
@@ -277,22 +313,7 @@ pub fn build_with(a: &BuildArgs, t: &PlaceTraining) -> Result<()> {
     // Descriptors of the lap (GIST on every frame is the expensive part; only when needed).
     let times: Vec<f64> = lap.iter().map(|f| f.t).collect();
     let paths: Vec<PathBuf> = lap.iter().map(|f| f.path.clone()).collect();
-    let dp = match kind {
-        PlaceKind::Time => DescriptorParams {
-            gist: None,
-            mi_size: None,
-            ..DescriptorParams::default()
-        },
-        PlaceKind::Gist => DescriptorParams {
-            mi_size: None,
-            ..DescriptorParams::default()
-        },
-        PlaceKind::Mi => DescriptorParams {
-            gist: None,
-            ..DescriptorParams::default()
-        },
-    };
-    let map = map_frames_from_paths(&times, &paths, &dp)?;
+    let map = map_frames_from_paths(&times, &paths, &descriptors_for(&[kind]))?;
     // Positives: the people of the mapping lap, cropped with the INRIA framing (and mirrored).
     let mut pp = PyramidParams::for_model(&g);
     pp.lambdas = Some(generic.lambdas);
@@ -440,22 +461,11 @@ pub fn build_with(a: &BuildArgs, t: &PlaceTraining) -> Result<()> {
         })
         .collect::<Result<_>>()?;
     let warm = (!a.cold).then_some((generic.weights.as_slice(), generic.bias));
+    anyhow::ensure!(t.frame_step >= 1, "--frame-step must be at least 1");
     let places: Vec<Vec<usize>> = todo
         .iter()
-        .map(|&i| try_nearest_frames(kind, &map, i, n))
-        .collect::<Result<_, _>>()?;
-    anyhow::ensure!(t.frame_step >= 1, "--frame-step must be at least 1");
-    let places: Vec<Vec<usize>> = if t.frame_step == 1 {
-        places
-    } else {
-        places
-            .into_iter()
-            .map(|mut p| {
-                p.sort_unstable();
-                p.into_iter().step_by(t.frame_step).collect()
-            })
-            .collect()
-    };
+        .map(|&i| training_frames(kind, &map, i, n, t.frame_step))
+        .collect::<Result<_>>()?;
     // A round can mine up to `per_image` negatives per mined image but takes at most half a
     // pool of them (the hardest); past that, HNM needs more rounds to take in a place's hard
     // negatives and may hit the round cap (README: the long synthetic lap). Say so before

@@ -1026,14 +1026,8 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
             for (pi, place) in gplaces.iter().enumerate() {
                 for (si, size) in sizes.iter().enumerate() {
                     let color = palette(si, pi, gplaces.len());
-                    let find = |kind: &str, lap: u32| {
-                        evals.iter().find(|e| {
-                            e.kind == kind
-                                && e.lap == lap
-                                && e.place.as_deref() == Some(place)
-                                && e.size.as_deref() == Some(&size.label)
-                        })
-                    };
+                    let find =
+                        |kind: &str, lap: u32| find_eval(&evals, kind, lap, place, &size.label);
                     if let Some(e) = find("place", tl) {
                         add(e, color, false);
                     }
@@ -1327,15 +1321,7 @@ impl Shape {
                     label: n.label.clone(),
                     n: n.n,
                     whole: n.n.is_none() || bank.is_some_and(|b| b.key.n == "lap"),
-                    ap: evals
-                        .iter()
-                        .find(|e| {
-                            e.kind == "place"
-                                && e.lap == tl
-                                && e.place.as_deref() == Some(place)
-                                && e.size.as_deref() == Some(n.label.as_str())
-                        })
-                        .map(|e| e.result.ap),
+                    ap: find_eval(evals, "place", tl, place, &n.label).map(|e| e.result.ap),
                     mining: bank.map(|b| mining_ends(&b.summaries)),
                 }
             })
@@ -1584,15 +1570,7 @@ impl PlaceDefinitions {
                             .is_some_and(|&i| banks[i].key.place != "any")
                     })
                     .filter_map(|p| {
-                        evals
-                            .iter()
-                            .find(|e| {
-                                e.kind == "place"
-                                    && e.lap == tl
-                                    && e.place.as_deref() == Some(p.as_str())
-                                    && e.size.as_deref() == Some(n.label.as_str())
-                            })
-                            .map(|e| (p.clone(), e.result.ap))
+                        find_eval(evals, "place", tl, p, &n.label).map(|e| (p.clone(), e.result.ap))
                     })
                     .collect();
                 (n.label.clone(), aps)
@@ -1710,9 +1688,8 @@ fn place_spreads(
     lap_frames: &HashMap<u32, Vec<&RouteFrame>>,
     frame_step: usize,
 ) -> Result<Vec<Option<Spread>>> {
-    use placed_trainer::places::{
-        DescriptorParams, MapFrame, PlaceKind, PlaceSize, map_frames_from_paths, try_nearest_frames,
-    };
+    use crate::cmd::build::{descriptors_for, training_frames};
+    use placed_trainer::places::{MapFrame, PlaceKind, PlaceSize, map_frames_from_paths};
     let kind_of = |place: &str| match place {
         "gist" => PlaceKind::Gist,
         "mi" => PlaceKind::Mi,
@@ -1730,26 +1707,15 @@ fn place_spreads(
         if kinds.is_empty() || lap.iter().any(|f| f.pose.is_none()) {
             continue;
         }
-        let (gist, mi) = (
-            kinds.contains(&PlaceKind::Gist),
-            kinds.contains(&PlaceKind::Mi),
-        );
         let times: Vec<f64> = lap.iter().map(|f| f.t).collect();
-        let map = if gist || mi {
-            let all = DescriptorParams::default();
-            let dp = DescriptorParams {
-                gist: if gist { all.gist } else { None },
-                mi_size: if mi { all.mi_size } else { None },
-                ..all
-            };
+        let map = if kinds.iter().any(|&k| k != PlaceKind::Time) {
             let paths: Vec<PathBuf> = lap.iter().map(|f| f.path.clone()).collect();
-            map_frames_from_paths(&times, &paths, &dp)?
+            map_frames_from_paths(&times, &paths, &descriptors_for(&kinds))?
         } else {
             times.iter().map(|&t| MapFrame::at(t)).collect()
         };
         maps.insert(ml, map);
     }
-    let step = frame_step.max(1);
     banks
         .iter()
         .map(|b| {
@@ -1765,11 +1731,7 @@ fn place_spreads(
                 .positions
                 .par_iter()
                 .map(|&p| {
-                    let mut near = try_nearest_frames(kind_of(&b.key.place), map, p, size)?;
-                    if step > 1 {
-                        near.sort_unstable();
-                        near = near.into_iter().step_by(step).collect();
-                    }
+                    let near = training_frames(kind_of(&b.key.place), map, p, size, frame_step)?;
                     let pose = |i: usize| {
                         lap[i]
                             .pose
@@ -1793,6 +1755,22 @@ fn place_spreads(
             }))
         })
         .collect()
+}
+
+/// The evaluation of `kind` (`place`, `capacity`) on `lap` for `place` and place size `n`.
+fn find_eval<'a>(
+    evals: &'a [Evaluated],
+    kind: &str,
+    lap: u32,
+    place: &str,
+    n: &str,
+) -> Option<&'a Evaluated> {
+    evals.iter().find(|e| {
+        e.kind == kind
+            && e.lap == lap
+            && e.place.as_deref() == Some(place)
+            && e.size.as_deref() == Some(n)
+    })
 }
 
 /// The place definition the report's Table I and shape use: time when run, else the first.
@@ -2437,14 +2415,7 @@ fn report_md(
         localise,
         a.min_height
     );
-    let find = |kind: &str, lap: u32, place: &str, n: &str| {
-        evals.iter().find(|e| {
-            e.kind == kind
-                && e.lap == lap
-                && e.place.as_deref() == Some(place)
-                && e.size.as_deref() == Some(n)
-        })
-    };
+    let find = |kind: &str, lap: u32, place: &str, n: &str| find_eval(evals, kind, lap, place, n);
     let bank_for = |place: &str, n: &Size, ml: u32| {
         bank_of
             .get(&(place.to_string(), n.label.clone(), ml))
