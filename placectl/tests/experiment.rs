@@ -460,6 +460,41 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
         by_name(&report2, "time-n10-lap2")["summary"],
         by_name(&report, "time-n10-lap2")["summary"]
     );
+    // Their place spread is read from its cache beside the bank, the same numbers.
+    let bank_named = |r: &Value, stem: &str| {
+        r["banks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|b| b["bank"] == stem)
+            .unwrap()
+            .clone()
+    };
+    let b1 = bank_named(&report, "time-n10-lap1");
+    let spread_cache = format!("{}.spread.json", b1["path"].as_str().unwrap());
+    assert!(Path::new(&spread_cache).is_file(), "{spread_cache}");
+    let s1 = &b1["place_spread_m"];
+    let s2 = &bank_named(&report2, "time-n10-lap1")["place_spread_m"];
+    for k in ["mean", "mean_farthest", "max"] {
+        assert!(close(&s2[k], s1[k].as_f64().unwrap()), "{k}: {s1} vs {s2}");
+    }
+    // The cache is what the report reads (a marked value comes back), and only for the map
+    // frames it was measured for (other positions: measured again).
+    let mut c: Value = read_json(Path::new(&spread_cache));
+    c["spread"]["mean"] = 123.0.into();
+    std::fs::write(&spread_cache, c.to_string()).unwrap();
+    placectl_ok(&args);
+    let marked = read_json(&rep.join("report.json"));
+    assert_eq!(
+        bank_named(&marked, "time-n10-lap1")["place_spread_m"]["mean"],
+        123.0
+    );
+    c["positions"] = serde_json::json!([0]);
+    std::fs::write(&spread_cache, c.to_string()).unwrap();
+    placectl_ok(&args);
+    let remeasured = read_json(&rep.join("report.json"));
+    let s3 = &bank_named(&remeasured, "time-n10-lap1")["place_spread_m"];
+    assert!(close(&s3["mean"], s1["mean"].as_f64().unwrap()), "{s3}");
     // The baseline is evaluated on the test lap like the generic model it copies.
     assert_eq!(
         by_name(&report2, "copy-lap2")["summary"],

@@ -1668,7 +1668,7 @@ impl PlaceDefinitions {
 
 /// How far one bank's places reach along the route (m), by the pose distance of each built
 /// model's training frames from the model's own map frame.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Spread {
     /// Mean over the models of their frames' mean distance.
     mean: f64,
@@ -1682,7 +1682,9 @@ struct Spread {
 /// Every bank's [`Spread`], in `banks`' order: the places are the builder's (the N nearest
 /// frames by the bank's definition, from the same descriptors, thinned by `--frame-step` as
 /// the builder thins them). The whole-lap model's one place is measured from each built map
-/// frame, as it is used. `None` for a lap with a frame without a pose.
+/// frame, as it is used. `None` for a lap with a frame without a pose. Each is cached beside
+/// its bank (`<bank>.spread.json`, with the map frames and frame step it was measured for), so
+/// a rerun reads no frame for banks it has measured.
 fn place_spreads(
     banks: &[LoadedBank],
     lap_frames: &HashMap<u32, Vec<&RouteFrame>>,
@@ -1695,14 +1697,30 @@ fn place_spreads(
         "mi" => PlaceKind::Mi,
         _ => PlaceKind::Time,
     };
-    // Descriptors once per map lap, only those its banks need (none for places by time: no
-    // frame is read).
+    #[derive(serde::Serialize, serde::Deserialize)]
+    struct Cached {
+        positions: Vec<usize>,
+        frame_step: usize,
+        spread: Spread,
+    }
+    let cache_of = |b: &LoadedBank| PathBuf::from(format!("{}.spread.json", b.path.display()));
+    let cached: Vec<Option<Spread>> = banks
+        .iter()
+        .map(|b| {
+            let text = std::fs::read_to_string(cache_of(b)).ok()?;
+            let c: Cached = serde_json::from_str(&text).ok()?;
+            (c.positions == b.positions && c.frame_step == frame_step).then_some(c.spread)
+        })
+        .collect();
+    // Descriptors once per map lap, only those its unmeasured banks need (none for places by
+    // time: no frame is read).
     let mut maps = HashMap::new();
     for (&ml, lap) in lap_frames {
         let kinds: Vec<PlaceKind> = banks
             .iter()
-            .filter(|b| b.key.lap == ml)
-            .map(|b| kind_of(&b.key.place))
+            .zip(&cached)
+            .filter(|(b, c)| b.key.lap == ml && c.is_none())
+            .map(|(b, _)| kind_of(&b.key.place))
             .collect();
         if kinds.is_empty() || lap.iter().any(|f| f.pose.is_none()) {
             continue;
@@ -1718,7 +1736,11 @@ fn place_spreads(
     }
     banks
         .iter()
-        .map(|b| {
+        .zip(cached)
+        .map(|(b, cached)| {
+            if cached.is_some() {
+                return Ok(cached);
+            }
             let Some(map) = maps.get(&b.key.lap) else {
                 return Ok(None);
             };
@@ -1748,11 +1770,21 @@ fn place_spreads(
                     ])
                 })
                 .collect::<Result<Vec<[f64; 2]>>>()?;
-            Ok(Some(Spread {
+            let spread = Spread {
                 mean: mean(per_model.iter().map(|x| x[0])),
                 mean_farthest: mean(per_model.iter().map(|x| x[1])),
                 max: per_model.iter().map(|x| x[1]).fold(0.0, f64::max),
-            }))
+            };
+            let c = Cached {
+                positions: b.positions.clone(),
+                frame_step,
+                spread,
+            };
+            placed_model_bank::atomic::write_atomic(
+                &cache_of(b),
+                serde_json::to_string(&c)?.as_bytes(),
+            )?;
+            Ok(Some(spread))
         })
         .collect()
 }
