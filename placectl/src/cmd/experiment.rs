@@ -226,6 +226,8 @@ struct LoadedBank {
     seconds: f64,
     /// Models built and seconds spent building them, over every run that used this cache.
     build_log: (usize, f64),
+    /// How far its places reach ([`place_spreads`], set once every bank is loaded).
+    spread: Option<Spread>,
 }
 
 /// One detection file the experiment writes.
@@ -700,6 +702,9 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
     // How far each bank's places reach from their map frames (the paper's Fig. 8).
     let t = Instant::now();
     let spreads = pool.install(|| place_spreads(&banks, &lap_frames, a.training.frame_step))?;
+    for (b, sp) in banks.iter_mut().zip(spreads) {
+        b.spread = sp;
+    }
     stages.push(("place spread".into(), t.elapsed().as_secs_f64()));
 
     // 3. Localisation of each test frame to a built map frame.
@@ -1074,8 +1079,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
     };
     let bank_json: Vec<Value> = banks
         .iter()
-        .zip(&spreads)
-        .map(|(b, spread)| {
+        .map(|b| {
             let conv = b.summaries.iter().filter(|s| s.converged).count();
             let [no_fp, stalled, cap_fp, fp_unrecorded] = mining_ends(&b.summaries);
             let rounds: Vec<u32> = b.summaries.iter().map(|s| s.rounds).collect();
@@ -1102,7 +1106,7 @@ pub fn experiment(a: &ExperimentArgs) -> Result<Value> {
                     "positives": mean(errs.iter().map(|e| f64::from(e[0]))),
                     "negatives": mean(errs.iter().map(|e| f64::from(e[1]))),
                 },
-                "place_spread_m": spread,
+                "place_spread_m": b.spread,
                 "mean_rounds": mean(rounds.iter().map(|&r| r as f64)),
                 "mean_negatives": mean(b.summaries.iter().map(|s| s.negatives as f64)),
                 "built_now": b.built,
@@ -2144,6 +2148,7 @@ fn load_bank(
         built,
         seconds: t.elapsed().as_secs_f64(),
         build_log: (models_timed, seconds_all_runs),
+        spread: None,
     })
 }
 
@@ -2554,23 +2559,9 @@ fn report_md(
         );
         let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
         // How far the bank's places reach from their map frames (`place_spread_m`).
-        let spread = |b: Option<&LoadedBank>| {
-            b.and_then(|b| {
-                v["banks"]
-                    .as_array()?
-                    .iter()
-                    .find(|x| x["bank"] == b.key.stem())
-            })
-            .and_then(|x| {
-                let sp = &x["place_spread_m"];
-                Some(format!(
-                    "{:.1} / {:.1} / {:.1}",
-                    sp["mean"].as_f64()?,
-                    sp["mean_farthest"].as_f64()?,
-                    sp["max"].as_f64()?
-                ))
-            })
-            .unwrap_or_else(|| "-".into())
+        let spread = |b: Option<&LoadedBank>| match b.and_then(|b| b.spread) {
+            Some(sp) => format!("{:.1} / {:.1} / {:.1}", sp.mean, sp.mean_farthest, sp.max),
+            None => "-".into(),
         };
         if let Some(e) = evals.iter().find(|e| e.lap == tl && e.kind == "generic") {
             let _ = writeln!(
