@@ -4,17 +4,20 @@
 //! Owns: service names ([`ServiceNames`]), the plain-data `#[repr(C)]` payloads ([`wire`]:
 //! frames, localisation events, detections, stats, each with a version, sequence numbers and
 //! CLOCK_MONOTONIC timestamps), typed publishers/subscribers over iceoryx2 0.10 with blocking
-//! and polling receive ([`ports`]), and whether the daemon is there ([`liveness`]). The same
-//! structs are described for C/C++ in `include/placed.h` and for Python in
+//! and polling receive ([`ports`]), frames written into shared memory without exposing
+//! uninitialised bytes ([`frame_writer`]), and whether the daemon is there ([`liveness`]).
+//! The same structs are described for C/C++ in `include/placed.h` and for Python in
 //! `python/placed_client.py`; a test checks that the layouts agree byte for byte.
 //!
 //! Does not own: detection, models, or the daemon's policies (dropping, model choice).
 
+pub mod frame_writer;
 pub mod liveness;
 pub mod names;
 pub mod ports;
 pub mod wire;
 
+pub use frame_writer::{FrameWriteError, FrameWriter, write_frame};
 pub use liveness::{DaemonState, DaemonWatch};
 pub use names::{NameError, ServiceNames};
 pub use ports::{

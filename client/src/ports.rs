@@ -2,10 +2,10 @@
 //! the same name beside it; a publisher notifies after each send, so a subscriber can sleep in
 //! a `WaitSet` (or [`Subscriber::receive_timeout`]) instead of spinning.
 
+use crate::frame_writer::{FrameWriteError, FrameWriter, write_frame};
 use crate::names::ServiceNames;
 use crate::wire::{Detections, FrameHeader, Localisation, Stats};
 use core::fmt::Debug;
-use core::mem::MaybeUninit;
 use core::time::Duration;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -333,33 +333,35 @@ impl<T: Debug + ZeroCopySend + 'static> Debug for Publisher<T> {
 impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> {
     /// Sends a copy of `value` (fine for small payloads).
     pub fn send(&self, value: &T) -> Result<(), ClientError> {
-        self.send_with(|p| *p = *value)
-    }
-}
-
-impl<T: Debug + ZeroCopySend + 'static> Publisher<T> {
-    /// Loans a sample in shared memory, zero-fills it, lets `fill` write it in place (no copy
-    /// on the stack, no allocation), sends it and notifies. `T` must be plain data for which
-    /// all-zero bytes are a valid value (every payload in [`crate::wire`] is).
-    pub fn send_with(&self, fill: impl FnOnce(&mut T)) -> Result<(), ClientError> {
-        let mut sample = self
+        let sample = self
             .publisher
             .loan_uninit()
             .map_err(err("loaning a sample"))?;
-        let p: *mut T = sample.payload_mut().as_mut_ptr();
-        // SAFETY: the loaned memory is valid for one T and exclusively ours; the wire types
-        // are repr(C) plain data (integers, floats, arrays of them) for which zero is valid.
-        unsafe {
-            core::ptr::write_bytes(p, 0, 1);
-            fill(&mut *p);
-        }
-        // SAFETY: fully initialised above.
-        let sample = unsafe { sample.assume_init() };
+        // `write_payload` initialises the loan with `value` (no `unsafe` here).
+        let sample = sample.write_payload(*value);
         sample.send().map_err(err("sending a sample"))?;
         self.notifier.notify().map_err(err("notifying"))?;
         Ok(())
     }
+}
 
+impl<T: Debug + ZeroCopySend + Default + 'static> Publisher<T> {
+    /// Loans a sample in shared memory, initialises it to `T::default()`, lets `fill` change
+    /// it in place (no allocation), sends it and notifies.
+    ///
+    /// The loan is initialised before `fill` sees it, so `fill` gets a valid `&mut T` whatever
+    /// `T` is (this needs no `unsafe`: zero bytes are not a valid value of every `ZeroCopySend`
+    /// type, e.g. an enum without a zero discriminant, so the loan is not zero-filled).
+    pub fn send_with(&self, fill: impl FnOnce(&mut T)) -> Result<(), ClientError> {
+        let mut sample = self.publisher.loan().map_err(err("loaning a sample"))?;
+        fill(sample.payload_mut());
+        sample.send().map_err(err("sending a sample"))?;
+        self.notifier.notify().map_err(err("notifying"))?;
+        Ok(())
+    }
+}
+
+impl<T: Debug + ZeroCopySend + 'static> Publisher<T> {
     /// Connects subscribers that appeared since the last send (sends do this too).
     pub fn update_connections(&self) {
         let _ = self.publisher.update_connections();
@@ -420,23 +422,35 @@ impl Debug for FramePublisher {
     }
 }
 
+/// The error of a frame that `fill` could not write (the frame is not sent).
+fn fill_error(len: usize) -> impl FnOnce(FrameWriteError) -> ClientError {
+    move |e| ClientError {
+        what: format!("writing a {len}-byte frame"),
+        detail: e.to_string(),
+    }
+}
+
 impl FramePublisher {
-    /// Loans `len` bytes of shared memory, lets `fill` write the pixels (every byte must be
-    /// written), stamps `header` and sends. This is the zero-copy path: a driver writes from
-    /// its capture buffer (or a decoder writes) directly into the sample.
+    /// Loans `len` bytes of shared memory, lets `fill` write the pixels through a
+    /// [`FrameWriter`], stamps `header` and sends. This is the zero-copy path: a driver writes
+    /// from its capture buffer (or a decoder writes) directly into the sample.
+    ///
+    /// Bytes `fill` leaves unwritten are sent as zeros (nothing to do when it writes the whole
+    /// frame, the normal case). When `fill` returns an error, nothing is sent.
     pub fn send_with(
         &self,
         header: &FrameHeader,
         len: usize,
-        fill: impl FnOnce(&mut [MaybeUninit<u8>]),
+        fill: impl FnOnce(&mut FrameWriter<'_>) -> Result<(), FrameWriteError>,
     ) -> Result<(), ClientError> {
         let mut sample = self
             .publisher
             .loan_slice_uninit(len)
             .map_err(err_with(|| format!("loaning a {len}-byte frame")))?;
         *sample.user_header_mut() = *header;
-        fill(sample.payload_mut());
-        // SAFETY: `fill` is documented to initialise every byte.
+        write_frame(sample.payload_mut(), fill).map_err(fill_error(len))?;
+        // SAFETY: `write_frame` returned `Ok`, so every byte of this payload is initialised
+        // (it zero-fills what `fill` left, and refuses a writer swapped for another buffer's).
         let sample = unsafe { sample.assume_init() };
         sample.send().map_err(err("sending a frame"))?;
         self.notifier.notify().map_err(err("notifying"))?;
@@ -450,17 +464,17 @@ impl FramePublisher {
         &self,
         header: &FrameHeader,
         len: usize,
-        fill: impl FnOnce(&mut [MaybeUninit<u8>]),
+        fill: impl FnOnce(&mut FrameWriter<'_>) -> Result<(), FrameWriteError>,
     ) -> Result<u64, ClientError> {
         let mut sample = self
             .publisher
             .loan_slice_uninit(len)
             .map_err(err_with(|| format!("loaning a {len}-byte frame")))?;
-        fill(sample.payload_mut());
+        write_frame(sample.payload_mut(), fill).map_err(fill_error(len))?;
         let mut h = *header;
         h.timestamp_ns = crate::monotonic_ns();
         *sample.user_header_mut() = h;
-        // SAFETY: `fill` is documented to initialise every byte.
+        // SAFETY: as in `send_with`: `write_frame` returned `Ok` for this payload.
         let sample = unsafe { sample.assume_init() };
         sample.send().map_err(err("sending a frame"))?;
         self.notifier.notify().map_err(err("notifying"))?;
@@ -469,11 +483,7 @@ impl FramePublisher {
 
     /// Sends `pixels` (one copy, into shared memory).
     pub fn send(&self, header: &FrameHeader, pixels: &[u8]) -> Result<(), ClientError> {
-        self.send_with(header, pixels.len(), |dst| {
-            for (d, &s) in dst.iter_mut().zip(pixels) {
-                d.write(s);
-            }
-        })
+        self.send_with(header, pixels.len(), |w| w.extend_from_slice(pixels))
     }
 
     /// Connects new subscribers now.

@@ -335,6 +335,33 @@ pub struct Detections {
     pub boxes: [DetBox; MAX_BOXES],
 }
 
+impl Default for Detections {
+    /// All fields zero (what a publisher's loan starts as before it is filled).
+    fn default() -> Detections {
+        Detections {
+            version: 0,
+            status: 0,
+            frame_sequence: 0,
+            frame_timestamp_ns: 0,
+            frame_id: 0,
+            localisation_sequence: 0,
+            model_frame: 0,
+            model_index: 0,
+            flags: 0,
+            received_ns: 0,
+            published_ns: 0,
+            lookup_ns: 0,
+            pyramid_ns: 0,
+            score_ns: 0,
+            nms_ns: 0,
+            frames_dropped: 0,
+            n_boxes: 0,
+            reserved: 0,
+            boxes: [DetBox::default(); MAX_BOXES],
+        }
+    }
+}
+
 impl Detections {
     /// The valid boxes (`n_boxes` clamped to [`MAX_BOXES`]).
     pub fn boxes(&self) -> &[DetBox] {
@@ -460,7 +487,7 @@ mod tests {
 
     #[test]
     fn boxes_clamps_a_hostile_count() {
-        let mut d: Detections = unsafe { core::mem::zeroed() };
+        let mut d = Detections::default();
         d.n_boxes = u32::MAX;
         assert_eq!(d.boxes().len(), MAX_BOXES);
         d.n_boxes = 3;

@@ -174,14 +174,20 @@ fn c_header_matches_rust() {
         "#include \"placed.h\"\nint main(){return sizeof(placed_Detections) > 0 ? 0 : 1;}\n",
     )
     .unwrap();
-    let o = Command::new("c++")
-        .args(["-std=c++17", "-Wall", "-Werror", "-I"])
-        .arg(&inc)
-        .arg(&cpp)
-        .arg("-o")
-        .arg(dir.path().join("layoutpp"))
-        .output();
-    if let Ok(o) = o {
+    // Without a C++ compiler this part skips, reported (a failure under CI).
+    if placed_testkit::require(
+        placed_testkit::command_succeeds("c++", &["--version"]),
+        "no C++ compiler `c++` for the header's C++ check",
+        "apt-get install g++",
+    ) {
+        let o = Command::new("c++")
+            .args(["-std=c++17", "-Wall", "-Werror", "-I"])
+            .arg(&inc)
+            .arg(&cpp)
+            .arg("-o")
+            .arg(dir.path().join("layoutpp"))
+            .output()
+            .expect("run c++");
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
 }

@@ -96,3 +96,83 @@ fn a_client_that_never_reads_loses_its_oldest_results_and_never_blocks_the_publi
     let want: Vec<u64> = (total - limits::DETECTIONS_BUFFER as u64..total).collect();
     assert_eq!(seen, want);
 }
+
+#[test]
+fn a_frame_fill_that_writes_nothing_sends_zeros_not_stale_memory() {
+    let n = names("unwritten");
+    let a = Transport::new("pub").unwrap();
+    let b = Transport::new("sub").unwrap();
+    let sub = b.frame_subscriber(&n).unwrap();
+    let publ = a.frame_publisher(&n, 48).unwrap();
+    let h = FrameHeader::new(PixelFormat::Rgb8, 4, 4, 1);
+    // Leave 0xFF in the segment, so that unwritten bytes would show as stale data.
+    for _ in 0..3 {
+        publ.send(&h, &[0xFF; 48]).unwrap();
+        let got = sub.receive_timeout(Duration::from_secs(2)).unwrap();
+        assert_eq!(got.expect("a frame").payload(), &[0xFF; 48][..]);
+    }
+    publ.send_with(&h, 48, |_| Ok(())).unwrap();
+    let got = sub
+        .receive_timeout(Duration::from_secs(2))
+        .unwrap()
+        .expect("a frame");
+    assert_eq!(got.payload(), &[0u8; 48][..]);
+    drop(got);
+    // A partial write keeps what was written and zero-fills the rest.
+    let ts = publ
+        .send_with_stamped(&h, 48, |w| w.write_rows(&[7; 40], 2, 12, 16))
+        .unwrap();
+    let got = sub
+        .receive_timeout(Duration::from_secs(2))
+        .unwrap()
+        .expect("a frame");
+    assert_eq!(got.user_header().timestamp_ns, ts);
+    assert_eq!(&got.payload()[..24], &[7u8; 24][..]);
+    assert_eq!(&got.payload()[24..], &[0u8; 24][..]);
+}
+
+#[test]
+fn a_frame_fill_that_fails_or_overflows_sends_nothing() {
+    let n = names("failfill");
+    let a = Transport::new("pub").unwrap();
+    let b = Transport::new("sub").unwrap();
+    let sub = b.frame_subscriber(&n).unwrap();
+    let publ = a.frame_publisher(&n, 16).unwrap();
+    let h = FrameHeader::new(PixelFormat::Rgb8, 4, 4, 1);
+    let e = publ
+        .send_with(&h, 16, |w| w.extend_from_slice(&[1; 17]))
+        .unwrap_err();
+    assert!(e.to_string().contains("17 bytes"), "{e}");
+    let e = publ
+        .send_with(&h, 16, |w| {
+            w.push(1)?;
+            Err(FrameWriteError::fill("no image"))
+        })
+        .unwrap_err();
+    assert!(e.to_string().contains("no image"), "{e}");
+    // Only the refused frames were dropped: a short write is still sent (zero-filled), and it
+    // is the only frame waiting.
+    publ.send_with(&h, 16, |w| w.extend_from_slice(&[1; 8]))
+        .unwrap();
+    let got = sub
+        .receive_timeout(Duration::from_secs(2))
+        .unwrap()
+        .expect("a frame");
+    assert_eq!(
+        got.payload(),
+        &[1, 1, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0]
+    );
+    drop(got);
+    assert!(sub.try_receive().unwrap().is_none());
+    // The failed loans were returned: the publisher keeps working.
+    for _ in 0..4 {
+        publ.send(&h, &[3; 16]).unwrap();
+        assert_eq!(
+            sub.receive_timeout(Duration::from_secs(2))
+                .unwrap()
+                .expect("a frame")
+                .payload(),
+            &[3u8; 16][..]
+        );
+    }
+}

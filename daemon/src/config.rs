@@ -91,7 +91,7 @@ pub struct DetectorSection {
     /// Scorer instruction set: `auto`, `scalar`, `avx2`, `neon`.
     pub cpu: String,
     /// Screen windows with the 8-bit scorer and score exactly those within this margin of the
-    /// threshold (absent: score every window exactly). See the README's Speed section.
+    /// threshold (absent: score every window exactly). See docs/engine.md, "Stages".
     pub quant_margin: Option<f32>,
     /// Largest frame accepted (buffers are sized for it at start); larger frames are refused.
     pub max_width: u32,
@@ -256,10 +256,10 @@ impl Config {
             w.push("running as root: run placed as an unprivileged user (deploy/systemd/placed.service)".into());
         }
         for (what, p) in [("config", config_path), ("bank", self.bank.path.as_path())] {
-            if let Ok(m) = std::fs::metadata(p) {
-                if m.mode() & 0o002 != 0 {
-                    w.push(format!("{what} {} is writable by every user", p.display()));
-                }
+            if let Ok(m) = std::fs::metadata(p)
+                && m.mode() & 0o002 != 0
+            {
+                w.push(format!("{what} {} is writable by every user", p.display()));
             }
         }
         if self.models.prefetch_ahead == 0 {
@@ -275,10 +275,10 @@ impl Config {
             err,
         })?;
         let mut c = Config::parse(&text, &path.display().to_string())?;
-        if c.bank.path.is_relative() {
-            if let Some(dir) = path.parent() {
-                c.bank.path = dir.join(&c.bank.path);
-            }
+        if c.bank.path.is_relative()
+            && let Some(dir) = path.parent()
+        {
+            c.bank.path = dir.join(&c.bank.path);
         }
         Ok(c)
     }
@@ -363,10 +363,10 @@ impl Config {
         if l.queue == 0 || l.queue > 4096 {
             return bad("localisation.queue", "must be in 1..=4096".into());
         }
-        if let Some(p) = self.runtime.sched_fifo_priority {
-            if !(1..=99).contains(&p) {
-                return bad("runtime.sched_fifo_priority", format!("{p} not in 1..=99"));
-            }
+        if let Some(p) = self.runtime.sched_fifo_priority
+            && !(1..=99).contains(&p)
+        {
+            return bad("runtime.sched_fifo_priority", format!("{p} not in 1..=99"));
         }
         if self.stats.interval_ms == 0 {
             return bad("stats.interval_ms", "must be positive".into());

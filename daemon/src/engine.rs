@@ -332,10 +332,10 @@ impl Engine {
             return;
         }
         self.newest_event_ns = Some(ev.timestamp_ns);
-        if self.queue.len() == self.queue_cap {
-            if let Some(old) = self.queue.pop_front() {
-                self.apply(&old);
-            }
+        if self.queue.len() == self.queue_cap
+            && let Some(old) = self.queue.pop_front()
+        {
+            self.apply(&old);
         }
         self.queue.push_back(*ev);
     }
@@ -450,7 +450,7 @@ impl Engine {
                 // driver must not flood the log); the counter counts them all.
                 let n = self.rejected_by_cause[cause];
                 self.rejected_by_cause[cause] += 1;
-                if n % 1000 == 0 {
+                if n.is_multiple_of(1000) {
                     tracing::warn!(sequence = hdr.sequence, times = n + 1, "frame refused: {e}");
                 }
                 out.status = status::REJECTED;
@@ -549,10 +549,10 @@ impl Engine {
     /// a gap means frames lost before the daemon (the driver's queue overflowed), counted as
     /// dropped. A smaller number means the driver restarted: a new stream, no gap.
     pub fn note_sequence(&mut self, sequence: u64) {
-        if let Some(last) = self.last_sequence {
-            if sequence > last {
-                self.counters.frames_dropped += sequence - last - 1;
-            }
+        if let Some(last) = self.last_sequence
+            && sequence > last
+        {
+            self.counters.frames_dropped += sequence - last - 1;
         }
         self.last_sequence = Some(sequence);
     }

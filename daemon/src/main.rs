@@ -5,9 +5,11 @@ use placed_daemon::{Config, Daemon};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// Small blocks from a per-thread pool: the hot path never reaches `malloc` after warm-up.
+/// Small blocks from a bounded per-thread pool: the hot path never reaches `malloc` after
+/// warm-up.
 #[global_allocator]
-static ALLOC: placed_daemon::pool::PoolAlloc = placed_daemon::pool::PoolAlloc(std::alloc::System);
+static ALLOC: placed_daemon::pool::PoolAlloc =
+    placed_daemon::pool::PoolAlloc::new(&std::alloc::System);
 
 /// placed: place-dependent pedestrian detection daemon.
 #[derive(Parser, Debug)]

@@ -25,25 +25,30 @@ static ALLOCS: AtomicU64 = AtomicU64::new(0);
 struct System2;
 static SYSTEM: AtomicU64 = AtomicU64::new(0);
 
+// SAFETY: forwards to `System`, counting.
 unsafe impl GlobalAlloc for System2 {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
         if ON.with(|c| c.get()) {
             SYSTEM.fetch_add(1, Ordering::Relaxed);
         }
+        // SAFETY: forwarded as given.
         unsafe { System.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        // SAFETY: forwarded as given.
         unsafe { System.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
         if ON.with(|c| c.get()) {
             SYSTEM.fetch_add(1, Ordering::Relaxed);
         }
+        // SAFETY: forwarded as given.
         unsafe { System.realloc(p, l, n) }
     }
 }
 
-static POOL: placed_daemon::pool::PoolAlloc<System2> = placed_daemon::pool::PoolAlloc(System2);
+static POOL: placed_daemon::pool::PoolAlloc<System2> =
+    placed_daemon::pool::PoolAlloc::new(&System2);
 /// Allocations of another size than iceoryx2's per-loan state.
 static OTHER: AtomicU64 = AtomicU64::new(0);
 const LOAN_STATE_BYTES: usize = 48;
@@ -51,6 +56,7 @@ thread_local! {
     static ON: Cell<bool> = const { Cell::new(false) };
 }
 
+// SAFETY: forwards to the pool, counting.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
         if ON.with(|c| c.get()) {
@@ -59,9 +65,11 @@ unsafe impl GlobalAlloc for Counting {
                 OTHER.fetch_add(1, Ordering::Relaxed);
             }
         }
+        // SAFETY: forwarded as given.
         unsafe { POOL.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        // SAFETY: forwarded as given.
         unsafe { POOL.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
@@ -69,6 +77,7 @@ unsafe impl GlobalAlloc for Counting {
             ALLOCS.fetch_add(1, Ordering::Relaxed);
             OTHER.fetch_add(1, Ordering::Relaxed);
         }
+        // SAFETY: forwarded as given.
         unsafe { POOL.realloc(p, l, n) }
     }
 }

@@ -1,32 +1,13 @@
 //! The lap-spec adapter on the real PETS 2009 S2.L1 sequence in `shared/data` (skips, saying
-//! so, when it is absent).
+//! so, when it is absent; fails under CI).
 
 use placed_dataset::{LapSpec, Route};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-/// `$PLACED_SHARED` if set, else `<crate>/../../shared` or `<crate>/../shared`.
-fn shared_dir() -> Option<PathBuf> {
-    if let Some(p) = std::env::var_os("PLACED_SHARED") {
-        let p = PathBuf::from(p);
-        return p.is_dir().then_some(p);
-    }
-    let c = Path::new(env!("CARGO_MANIFEST_DIR"));
-    [c.join("../../shared"), c.join("../shared")]
-        .into_iter()
-        .find(|p| p.is_dir())
-}
-
+/// `../shared/data/pets09-s2l1` with its `gt.csv` and `frames/`: `None`, reported as a skip,
+/// when missing outside CI; under CI that fails the test (`placed_testkit::shared_with`).
 fn pets() -> Option<PathBuf> {
-    let d = shared_dir().map(|s| s.join("data/pets09-s2l1"));
-    match d {
-        Some(d) if d.join("gt.csv").is_file() && d.join("frames").is_dir() => Some(d),
-        _ => {
-            eprintln!(
-                "SKIP pets: shared/data/pets09-s2l1 not found (set PLACED_SHARED to the shared dir)"
-            );
-            None
-        }
-    }
+    placed_testkit::shared_with("data/pets09-s2l1", &["gt.csv", "frames"])
 }
 
 #[test]

@@ -62,7 +62,7 @@ pub struct DetectorConfig {
     /// only of those whose screened score is above `threshold - margin`; `None` (the default)
     /// scores every window exactly. Every reported score is exact either way; a window the
     /// screen rules out wrongly is lost (counted by `StageTimes::rescored` only as the work
-    /// done; its cost in AP is measured, see the README).
+    /// done; its cost in AP is measured, see docs/benchmarks.md, "The 8-bit screen on PETS").
     pub quant_margin: Option<f32>,
 }
 

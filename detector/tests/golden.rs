@@ -1,5 +1,6 @@
 //! The engine against the outputs of Dollar's toolbox in `../shared/golden/acf-toolbox/`
-//! (see its README for the layout and tolerances). Skips, saying so, when `../shared` is absent.
+//! (see its README for the layout and tolerances). Skips, saying so, when `../shared` is absent
+//! (fails under CI).
 
 use placed_detector::chns::{self, ChnsWorkspace, Resampler};
 use placed_detector::features::FeatureMap;
@@ -8,17 +9,10 @@ use placed_detector::params::{ChnsParams, ModelGeometry, PyramidParams};
 use placed_detector::pyramid::{self, Pyramid, get_scales};
 use std::path::{Path, PathBuf};
 
+/// `../shared/golden/acf-toolbox`: `None`, reported as a skip, when it is missing outside CI;
+/// under CI that fails the test (`placed_testkit::shared`).
 fn golden_dir() -> Option<PathBuf> {
-    let base = std::env::var_os("PLACED_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared"));
-    let d = base.join("golden/acf-toolbox");
-    if d.is_dir() {
-        Some(d)
-    } else {
-        eprintln!("skipping: {} not found (set PLACED_SHARED)", d.display());
-        None
-    }
+    placed_testkit::shared("golden/acf-toolbox")
 }
 
 const IMAGES: [&str; 4] = [

@@ -1,6 +1,7 @@
 //! Every channel stage compiled for each supported instruction set gives bit-identical output
 //! to the portable build (the stages are the same Rust code, vectorised by the compiler; FMA
-//! contraction is never applied, so rounding is the same).
+//! contraction is never applied, so rounding is the same). On a CPU with the portable level
+//! only there is nothing to compare: each case says so, and fails under CI (`CI` set).
 
 use placed_detector::CpuLevel;
 use placed_detector::chns::{self, Resampler};
@@ -27,6 +28,7 @@ proptest! {
         let data = img(w, h, seed);
         let v = RgbView::new(&data, w, h, w * 3).unwrap();
         let mut reference: Option<Vec<Vec<f32>>> = None;
+        let mut compared = 0;
         for level in CpuLevel::supported() {
             let mut luv = FeatureMap::new();
             chns::rgb_to_luv_at(level, &v, w, h, &mut luv);
@@ -62,11 +64,23 @@ proptest! {
             match &reference {
                 None => reference = Some(outs),
                 Some(r0) => {
+                    prop_assert_eq!(r0.len(), outs.len());
                     for (k, (a, b)) in r0.iter().zip(&outs).enumerate() {
+                        prop_assert_eq!(a.len(), b.len(), "stage {} size at {}", k, level);
                         prop_assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()), "stage {} differs at {}", k, level);
                     }
+                    compared += 1;
                 }
             }
+        }
+        // One level only (a CPU without AVX2+FMA, not aarch64): nothing was compared. Said
+        // on every case; a failure under CI, whose machines must have a SIMD level.
+        if compared == 0 {
+            prop_assert!(
+                std::env::var_os("CI").is_none(),
+                "only {:?} is supported here: the SIMD twins compared nothing", CpuLevel::supported()
+            );
+            eprintln!("simd_twins: only {:?} is supported on this CPU: nothing compared", CpuLevel::supported());
         }
     }
 }

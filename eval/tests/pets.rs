@@ -37,7 +37,7 @@ fn pets09_public_acf_detections() {
     eprintln!("{}", serde_json::to_string_pretty(&v).unwrap());
     let get = |k: &str| v[k].as_f64().unwrap();
     assert_eq!(v["n_frames"], 398);
-    // What the issue expects for these public detections on these frames (3 decimals).
+    // The expected metrics of these public detections on these frames (3 decimals).
     let near = |k: &str, want: f64| {
         let got = get(k);
         assert!(

@@ -1,12 +1,7 @@
-//! The daemon's TOML config: any text is parsed into a config or refused with an error.
+//! The daemon's TOML config: see [`placed_fuzz_checks::config`].
+//!
+//! The check is a library function so that `cargo test -p placed-fuzz-checks` replays
+//! `fuzz/regressions/config/` and `fuzz/seeds/config/` through the same code.
 #![no_main]
 
-use libfuzzer_sys::fuzz_target;
-
-fuzz_target!(|data: &[u8]| {
-    if let Ok(text) = std::str::from_utf8(data)
-        && let Ok(cfg) = placed_daemon::Config::parse(text, "fuzz")
-    {
-        let _ = cfg.warnings(std::path::Path::new("fuzz.toml"));
-    }
-});
+libfuzzer_sys::fuzz_target!(|data: &[u8]| placed_fuzz_checks::config(data));

@@ -872,13 +872,15 @@ mod tests {
     #[test]
     fn every_truncation_is_an_error_and_flips_are_caught() {
         let b = sample(2);
-        for len in 0..b.len() {
+        // Miri interprets every byte: there, a spread of lengths and flips instead of all.
+        let (len_step, flip_step) = if cfg!(miri) { (97, 211) } else { (1, 13) };
+        for len in (0..b.len()).step_by(len_step).chain([b.len() - 1]) {
             assert!(Bank::new(&b[..len]).is_err(), "truncated to {len} accepted");
         }
         let bank = Bank::new(b.as_slice()).unwrap();
         let blocks_at = bank.blocks_at;
         // A flip in the preamble, metadata or index fails at open; in a weight block, at verify.
-        for i in (0..b.len()).step_by(13) {
+        for i in (0..b.len()).step_by(flip_step) {
             let mut c = b.clone();
             c[i] ^= 0x04;
             match Bank::new(c.as_slice()) {

@@ -11,8 +11,8 @@
 //! | 4 n | weights, `f32`, canonical order `[channel][cell row][cell column]` |
 //! | 4 | CRC-32 (IEEE) of everything before it |
 //!
-//! The bank format (issue 4) will hold many of these; until then this is what `placectl`
-//! trains, reads and detects with.
+//! A bank (`crate::bank`, docs/formats.md) holds many of these; a single model file is what
+//! `placectl train` writes and `placectl detect --model` reads.
 
 use crate::atomic::write_atomic;
 use placed_detector::cascade::{Cascade, Stage};
@@ -355,7 +355,9 @@ mod tests {
         }
     }
 
+    // File I/O is refused under Miri's isolation; `from_bytes` is also run by the next test.
     #[test]
+    #[cfg_attr(miri, ignore)]
     fn round_trip() {
         let m = sample();
         let b = m.to_bytes().unwrap();
@@ -370,13 +372,15 @@ mod tests {
     #[test]
     fn every_truncation_and_flip_is_an_error() {
         let b = sample().to_bytes().unwrap();
-        for len in 0..b.len() {
+        // Miri interprets every byte: there, a spread of lengths and flips instead of all.
+        let (len_step, flip_step) = if cfg!(miri) { (53, 97) } else { (1, 7) };
+        for len in (0..b.len()).step_by(len_step).chain([b.len() - 1]) {
             assert!(
                 ModelFile::from_bytes(&b[..len]).is_err(),
                 "truncated to {len} accepted"
             );
         }
-        for i in (0..b.len()).step_by(7) {
+        for i in (0..b.len()).step_by(flip_step) {
             let mut c = b.clone();
             c[i] ^= 0x10;
             assert!(ModelFile::from_bytes(&c).is_err(), "flip at {i} accepted");

@@ -8,11 +8,6 @@ mod cmd;
 mod frames;
 mod synth;
 
-/// The daemon's allocator (small blocks from a per-thread pool), also here because `demo` and
-/// `bench latency` run the daemon inside this process.
-#[global_allocator]
-static ALLOC: placed_daemon::pool::PoolAlloc = placed_daemon::pool::PoolAlloc(std::alloc::System);
-
 /// placed: place-dependent pedestrian detection for robots on fixed routes.
 #[derive(Parser, Debug)]
 #[command(name = "placectl", version, about)]
@@ -31,27 +26,23 @@ enum Command {
     Bank(cmd::bank::BankArgs),
     /// Inspect a model file.
     Model(cmd::model::ModelArgs),
-    /// The whole offline pipeline on built-in synthetic data (no downloads): routes, a generic
-    /// model by hard negative mining, detection and evaluation on the demo route.
+    /// The whole pipeline on built-in synthetic data: train, detect, evaluate, serve.
     Demo(cmd::demo::DemoArgs),
     /// Route datasets: `dataset synth` (the built-in synthetic route), `dataset info`.
     Dataset(cmd::dataset::DatasetArgs),
     /// The N nearest frames of the mapping lap to given frames, by time, GIST or MI.
     Places(cmd::places::PlacesArgs),
-    /// The paper's experiments: generic vs place models per N and place definition, capacity,
-    /// Tables I and II, curves and plots (a report folder).
+    /// The paper's experiments: generic vs place models, Tables I and II, plots.
     Experiment(Box<cmd::experiment::ExperimentArgs>),
     /// Train models: `train generic` (hard negative mining).
     Train(cmd::train::TrainArgs),
     /// Benchmarks that print ratios against a baseline run in the same process.
     Bench(cmd::bench::BenchArgs),
-    /// Camera driver and localiser for recorded data: publish a lap's frames and localisation
-    /// events to the daemon over shared memory.
+    /// Camera driver and localiser: publish a recorded lap to the daemon.
     Replay(cmd::replay::ReplayArgs),
     /// A client of the daemon: print, save (CSV) or draw (PNG) the boxes it publishes.
     Watch(cmd::watch::WatchArgs),
-    /// The daemon as a process under a long load: the route replayed in a loop, clients
-    /// killed and restarted; checks memory, shared memory and that every frame is accounted for.
+    /// The daemon under a long load, clients restarted: memory and frames checked.
     Soak(cmd::soak::SoakArgs),
 }
 

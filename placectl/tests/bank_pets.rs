@@ -3,7 +3,8 @@
 //! recording whose `frames/` are symbolic links to the shared frames (nothing is copied) and
 //! whose `gt.csv` is the shared one restricted to them. `bank verify` must pass on the bank and
 //! fail clearly on a truncated copy, a flipped byte in a weight block and a wrong version.
-//! Skips, saying so, when the shared directory is absent (set `PLACED_SHARED` to point at it).
+//! Skips, saying so, when the shared directory is absent (set `PLACED_SHARED` to point at it);
+//! fails under CI.
 
 mod common;
 use common::{generic_model, placectl};
@@ -11,12 +12,10 @@ use placed_detector::score::PackedModel;
 use placed_model_bank::{Bank, ModelFile};
 use std::path::{Path, PathBuf};
 
+/// `../shared/data/pets09-s2l1` with its `gt.csv`: `None`, reported as a skip, when missing
+/// outside CI; under CI that fails the test (`placed_testkit::shared_with`).
 fn pets_dir() -> Option<PathBuf> {
-    let base = std::env::var_os("PLACED_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared"));
-    let d = base.join("data/pets09-s2l1");
-    d.join("gt.csv").is_file().then_some(d)
+    placed_testkit::shared_with("data/pets09-s2l1", &["gt.csv"])
 }
 
 /// The map lap's frames and the second lap's (a few of each).
@@ -49,12 +48,7 @@ fn small_pets(src: &Path, dst: &Path) {
 
 #[test]
 fn a_pets_bank_verifies_and_its_corruptions_fail_clearly() {
-    let Some(pets) = pets_dir() else {
-        eprintln!(
-            "SKIP: ../shared/data/pets09-s2l1 not found (set PLACED_SHARED to the shared dir)"
-        );
-        return;
-    };
+    let Some(pets) = pets_dir() else { return };
     let d = std::env::temp_dir().join(format!("placectl-bank-pets-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();

@@ -487,28 +487,45 @@ fn bank_build_resumes_after_a_kill_and_shards_merge_to_the_same_bank() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    let t0 = std::time::Instant::now();
-    loop {
-        let done = std::fs::read_dir(&work)
+    // The finished models in the work folder: file name -> inode (each is written to a
+    // temporary file and renamed, so a rebuilt model is another inode).
+    let models = || -> std::collections::BTreeMap<String, u64> {
+        use std::os::unix::fs::MetadataExt;
+        std::fs::read_dir(&work)
             .map(|r| {
-                r.filter(|e| {
-                    e.as_ref()
-                        .is_ok_and(|e| e.path().extension().is_some_and(|x| x == "model"))
-                })
-                .count()
+                r.filter_map(|e| e.ok())
+                    .filter(|e| e.path().extension().is_some_and(|x| x == "model"))
+                    .map(|e| {
+                        let ino = e.metadata().map(|m| m.ino()).unwrap_or(0);
+                        (e.file_name().to_string_lossy().into_owned(), ino)
+                    })
+                    .collect()
             })
-            .unwrap_or(0);
-        if done >= 5 || t0.elapsed().as_secs() > 60 {
-            break;
+            .unwrap_or_default()
+    };
+    // Killed as soon as five of the 60 models are done (at most ten minutes, for a hung build).
+    let t0 = std::time::Instant::now();
+    while models().len() < 5 {
+        if let Some(s) = child.try_wait().unwrap() {
+            panic!("the build ended before it could be killed: {s:?}");
         }
+        assert!(t0.elapsed().as_secs() < 600, "the build made no progress");
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     child.kill().unwrap();
-    child.wait().unwrap();
-    let kept = std::fs::read_dir(&work).unwrap().count();
+    let status = child.wait().unwrap();
+    // It really was interrupted: killed (not exited), no bank, part of the models done.
+    use std::os::unix::process::ExitStatusExt;
+    assert_eq!(status.signal(), Some(libc::SIGKILL), "{status:?}");
     assert!(
-        kept >= 5,
-        "the build should have finished some models before the kill"
+        !killed.exists(),
+        "a killed build must not have written the bank"
+    );
+    let kept = models();
+    assert!(
+        (5..60).contains(&kept.len()),
+        "{} of 60 models done when killed",
+        kept.len()
     );
     build(&killed, &[]);
     assert_eq!(
@@ -516,6 +533,11 @@ fn bank_build_resumes_after_a_kill_and_shards_merge_to_the_same_bank() {
         reference,
         "resumed build differs from an uninterrupted one"
     );
+    // It resumed: the models finished before the kill are the same files, not rebuilt.
+    let after = models();
+    for (name, ino) in &kept {
+        assert_eq!(after.get(name), Some(ino), "{name} was rebuilt");
+    }
     // Two shards in their own folders, merged.
     let s0 = d.join("s0.bank");
     let s1 = d.join("s1.bank");

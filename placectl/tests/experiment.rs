@@ -98,7 +98,7 @@ fn tiny_experiment_reports_what_the_evaluator_says() {
     assert!(md.contains("Table I") && md.contains("Table II"), "{md}");
     assert_eq!(report["localisation"]["method"], "pose");
 
-    // Every detection file the issue names, for both directions.
+    // Every detection file the report documents (docs/experiments.md), for both directions.
     for lap in [1, 2] {
         for name in [
             format!("generic-lap{lap}"),

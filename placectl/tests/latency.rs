@@ -81,10 +81,15 @@ fn latency_harness_accounts_for_every_frame() {
     let s = &v["swap"];
     assert!(s["lookup_miss_cold"]["count"].as_u64().unwrap() > 0);
     assert!(s["lookup_hit"]["count"].as_u64().unwrap() > 0);
-    assert!(
-        s["route_miss_rate_prefetch_on"].as_f64().unwrap()
-            <= s["route_miss_rate_prefetch_off"].as_f64().unwrap()
-    );
+    // Without prefetch, every place of the route pass is a miss (the count prefetching has to
+    // beat); with it, at most a tenth of them remain (on a quiet machine, one: the first).
+    let places = s["route_places"].as_u64().unwrap();
+    let off = s["route_misses_prefetch_off"].as_u64().unwrap();
+    let on = s["route_misses_prefetch_on"].as_u64().unwrap();
+    assert!(places >= 10, "{s}");
+    assert_eq!(off, places, "{s}");
+    assert!(on <= off / 10, "prefetch left {on} of {off} misses: {s}");
+    assert!(s["route_prefetches"].as_u64().unwrap() >= off - on, "{s}");
     for f in [
         "latency.csv",
         "summary.md",

@@ -1,13 +1,13 @@
-//! The paper's shape, from a clean clone: `placectl experiment` on the README's cut-out route
+//! The paper's shape, from a clean clone: `placectl experiment` on the 300-frame cut-out route
 //! (300 frames per lap, half the decoy groups life-size cut-outs of people, a model every 10
 //! map frames; the generic model the demo's, trained by the experiment) shows what Hawke et al.
 //! report: place models with N = 10–100 at least 0.20 AP above the generic model, N = 1 below
 //! them, the whole-lap model below every one of them, and mining that does not converge (the
 //! paper's way: false positives left) more often as N grows.
 //!
-//! This is the README's "The paper's shape in 4 minutes" run, forward direction (map lap 1,
-//! test lap 2); about 3 minutes in release on 2 cores (the README's test command; a debug
-//! build takes many times longer). The verdicts are read from
+//! This is the "paper's shape in 4 minutes" run of docs/results/2026-12-synthetic.md, forward
+//! direction (map lap 1, test lap 2); about 3 minutes in release on 2 cores (a debug build
+//! takes many times longer). The verdicts are read from
 //! `report.json`'s `shape`, which the tiny experiment test checks against the evaluator; here
 //! the per-N APs are printed so a failure shows what moved.
 
@@ -74,7 +74,8 @@ fn cutout_route_shows_the_papers_shape() {
     );
     // Not checked: the paper's full-lap model also fell below its generic one. Here the
     // generic model never saw a cut-out and fires on all of them, so no place model falls
-    // that far (the README's table; `whole_lap_below_generic` in the report).
+    // that far (the table in docs/results/2026-12-synthetic.md; `whole_lap_below_generic` in
+    // the report).
     let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
     assert!(md.contains("rising with N, as in the paper"), "{md}");
     let _ = std::fs::remove_dir_all(&d);

@@ -107,10 +107,10 @@ impl Proc {
         None
     }
 
-    /// Sends SIGTERM and asserts a clean exit (status 0) within ten seconds.
+    /// Sends SIGTERM and asserts a clean exit (status 0), waiting at most [`HUNG`].
     pub fn terminate_ok(&mut self) {
         self.signal(libc::SIGTERM);
-        let s = self.wait_for(Duration::from_secs(10));
+        let s = self.wait_for(HUNG);
         assert_eq!(
             s.map(|s| s.success()),
             Some(true),
@@ -120,10 +120,10 @@ impl Proc {
     }
 }
 
-/// Starts `placed --config cfg` with its output in `<log>.out` / `<log>.err`, and waits (up
-/// to 20 s) until it says it is ready.
+/// Starts `placed --config cfg` with its output in `<log>.out` / `<log>.err`, and waits (at
+/// most [`HUNG`]) until it logs that it is ready (its services are open).
 pub fn start_placed(cfg: &Path, log: &Path) -> Proc {
-    let p = Proc::spawn(
+    let mut p = Proc::spawn(
         "placed",
         Command::new(bin("placed")).arg("--config").arg(cfg),
         log,
@@ -134,10 +134,10 @@ pub fn start_placed(cfg: &Path, log: &Path) -> Proc {
         if text.contains("ready") {
             return p;
         }
-        assert!(
-            t.elapsed() < Duration::from_secs(20),
-            "placed did not start:\n{text}"
-        );
+        if let Some(s) = p.child.try_wait().unwrap() {
+            panic!("placed exited while starting ({s}):\n{text}");
+        }
+        assert!(t.elapsed() < HUNG, "placed did not start:\n{text}");
         std::thread::sleep(Duration::from_millis(20));
     }
 }
@@ -248,4 +248,53 @@ pub fn synth_route_and_bank(dir: &Path, frames: u32) -> (PathBuf, PathBuf) {
     let bank = dir.join("route.bank");
     write_bank(&bank, meta, &vec![0.001; n], &places).unwrap();
     (route, bank)
+}
+
+/// The upper bound every wait in these tests has: long enough for a machine whose cores are
+/// all busy, short enough that a hung process fails the test instead of stalling the suite.
+pub const HUNG: Duration = Duration::from_secs(60);
+
+/// Polls `ready` every 10 ms until it returns true; panics with `what` (and the last value
+/// `ready` reported) after [`HUNG`].
+pub fn wait_until<T: std::fmt::Debug>(what: &str, mut ready: impl FnMut() -> Result<(), T>) {
+    let t = Instant::now();
+    loop {
+        match ready() {
+            Ok(()) => return,
+            Err(last) => assert!(
+                t.elapsed() < HUNG,
+                "{what}: still not so after {HUNG:?}: {last:?}"
+            ),
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Waits until the results service of `namespace`/`camera` has at least `n` subscribers: the
+/// point from which every result the daemon publishes reaches all of them. It reads the
+/// service's own registry (iceoryx2's dynamic config), so it works for any client process,
+/// whatever it prints.
+pub fn wait_for_result_subscribers(namespace: &str, camera: &str, n: usize) {
+    use iceoryx2::prelude::*;
+    let names = placed_client::ServiceNames::new(namespace, camera).expect("service names");
+    let tr = placed_client::Transport::new("e2e-probe").expect("a node");
+    let name = ServiceName::new(&names.detections()).expect("service name");
+    let mut svc = None;
+    wait_until(
+        &format!("{n} subscribers on {}", names.detections()),
+        || {
+            if svc.is_none() {
+                svc = tr
+                    .node()
+                    .service_builder(&name)
+                    .publish_subscribe::<placed_client::Detections>()
+                    .open()
+                    .ok();
+            }
+            let have = svc
+                .as_ref()
+                .map_or(0, |s| s.dynamic_config().number_of_subscribers());
+            if have >= n { Ok(()) } else { Err(have) }
+        },
+    );
 }

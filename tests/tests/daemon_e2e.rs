@@ -8,7 +8,6 @@
 use placed_e2e::*;
 use std::path::Path;
 use std::process::Command;
-use std::time::Duration;
 
 fn placectl() -> Command {
     Command::new(bin("placectl"))
@@ -78,14 +77,13 @@ fn route_through_the_daemon_equals_offline_detection() {
             .arg(dir.join("watch-models.csv")),
         &dir.join("watch"),
     );
-    let python = python_has_iceoryx2();
-    if !python {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must install the iceoryx2 Python package (.ci/run does)"
-        );
-        eprintln!("skipping the Python client: `pip install iceoryx2==0.10.0` to run it");
-    }
+    // Without iceoryx2's Python package the Python client is skipped, reported (a failure
+    // under CI, whose .ci/run installs it).
+    let python = placed_testkit::require(
+        python_has_iceoryx2(),
+        "python3 cannot import iceoryx2, which the Python client needs",
+        placed_testkit::PIP_ICEORYX2,
+    );
     let mut py = python.then(|| {
         Proc::spawn(
             "python client",
@@ -107,8 +105,9 @@ fn route_through_the_daemon_equals_offline_detection() {
             &dir.join("py"),
         )
     });
-    // Give the clients time to subscribe before the first frame (they are separate processes).
-    std::thread::sleep(Duration::from_millis(1500));
+    // The first frame only once the clients are subscribed to the results: the service's
+    // registry lists them (they are separate processes).
+    wait_for_result_subscribers(&ns, "cam0", 1 + usize::from(py.is_some()));
     let o = run_ok(
         placectl()
             .args([
@@ -130,12 +129,12 @@ fn route_through_the_daemon_equals_offline_detection() {
     assert_eq!(sent["frames"], 60);
     assert_eq!(sent["results"], 60);
     assert_eq!(
-        watch.wait_for(Duration::from_secs(30)).map(|s| s.success()),
+        watch.wait_for(HUNG).map(|s| s.success()),
         Some(true),
         "watch"
     );
     if let Some(p) = py.as_mut() {
-        let s = p.wait_for(Duration::from_secs(30));
+        let s = p.wait_for(HUNG);
         assert_eq!(
             s.map(|s| s.success()),
             Some(true),
@@ -217,6 +216,11 @@ fn route_through_the_daemon_equals_offline_detection() {
             }
         }
         let pym = read_table(&dir.join("py-models.csv"));
+        assert_eq!(
+            pym.len(),
+            models.len(),
+            "rows of the two clients' model lists"
+        );
         for (a, b) in models.iter().zip(&pym) {
             assert_eq!(
                 (&a["frame"], &a["model_frame"]),

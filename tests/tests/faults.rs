@@ -2,13 +2,14 @@
 //! a client killed, the daemon killed (-9) and restarted ten times under a client that never
 //! restarts, and no shared-memory leak over those cycles.
 
-use placed_client::{ServiceNames, Transport};
+use placed_client::{ServiceNames, Stats, Subscriber, Transport};
 use placed_e2e::*;
+use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const FRAMES: u32 = 20;
 
@@ -54,12 +55,42 @@ fn client(ns: &str) -> (Arc<AtomicBool>, Collected, std::thread::JoinHandle<()>)
 }
 
 fn replay(route: &Path, ns: &str, extra: &[&str]) -> Command {
+    replay_lap(route, ns, 2, extra)
+}
+
+fn replay_lap(route: &Path, ns: &str, lap: u32, extra: &[&str]) -> Command {
     let mut c = Command::new(bin("placectl"));
-    c.args(["replay", "--lap", "2", "--namespace", ns])
+    c.args(["replay", "--lap", &lap.to_string(), "--namespace", ns])
         .arg("--data")
         .arg(route)
         .args(extra);
     c
+}
+
+/// Waits for a stats message stamped after `after_ns` (CLOCK_MONOTONIC) for which `done`
+/// holds, and returns it: the daemon's own word on what it has done by then.
+fn stats_until(
+    sub: &Subscriber<Stats>,
+    what: &str,
+    after_ns: u64,
+    done: impl Fn(&Stats) -> bool,
+) -> Stats {
+    let mut newest: Option<Stats> = None;
+    wait_until(what, || {
+        while let Some(s) = sub.try_receive().unwrap() {
+            newest = Some(*s);
+        }
+        match &newest {
+            Some(s) if s.timestamp_ns > after_ns && done(s) => Ok(()),
+            other => Err(other.map(|s| (s.timestamp_ns, s.frames_in, s.frames_out))),
+        }
+    });
+    newest.unwrap()
+}
+
+/// How many results `got` holds.
+fn count(got: &Collected) -> usize {
+    got.lock().unwrap().len()
 }
 
 fn shm_files() -> usize {
@@ -80,6 +111,10 @@ fn camera_driver_and_client_killed_then_restarted() {
     let ns = format!("placed-fault-a-{}", std::process::id());
     let cfg = config(d.path(), &ns);
     let mut daemon = start_placed(&cfg, &d.path().join("placed"));
+    let tr = Transport::new("fault-stats").unwrap();
+    let stats = tr
+        .stats_subscriber(&ServiceNames::new(&ns, "cam0").unwrap())
+        .unwrap();
     let (stop, got, h) = client(&ns);
     // Another client, killed mid-stream: no one else notices.
     let mut other = Proc::spawn(
@@ -87,36 +122,77 @@ fn camera_driver_and_client_killed_then_restarted() {
         Command::new(bin("placectl")).args(["watch", "--quiet", "--namespace", &ns]),
         &d.path().join("watch"),
     );
-    // The driver at 10 Hz, killed -9 after ~0.8 s.
+    wait_for_result_subscribers(&ns, "cam0", 2);
+    // The driver replays lap 1 (frames 1..=20) at 2 Hz and is killed -9 as soon as results
+    // flow: mid-stream, with most of the lap still to send.
     let mut driver = Proc::spawn(
         "replay",
-        &mut replay(&route, &ns, &["--rate", "10"]),
+        &mut replay_lap(&route, &ns, 1, &["--rate", "2"]),
         &d.path().join("replay1"),
     );
-    std::thread::sleep(Duration::from_millis(800));
+    wait_until("a first result from the driver", || match count(&got) {
+        0 => Err(0),
+        _ => Ok(()),
+    });
     driver.signal(libc::SIGKILL);
     other.signal(libc::SIGKILL);
-    assert!(driver.wait_for(Duration::from_secs(5)).is_some());
-    assert!(other.wait_for(Duration::from_secs(5)).is_some());
-    let before = got.lock().unwrap().len();
-    assert!(
-        before > 0 && before < FRAMES as usize,
-        "{before} results before the kill"
+    let status = driver.wait_for(HUNG).expect("the killed driver exits");
+    assert_eq!(
+        status.signal(),
+        Some(libc::SIGKILL),
+        "the driver was still streaming when killed: {status:?}"
     );
-    // Restarted: every frame of the new run is scored and reaches the client.
+    assert!(other.wait_for(HUNG).is_some());
+    // Whatever the daemon took from the dead driver, it has published and the client has
+    // received: its stats, stamped after the kill, count as many results as the client holds.
+    let killed_at = placed_client::monotonic_ns();
+    stats_until(
+        &stats,
+        "the killed driver's last frames delivered",
+        killed_at,
+        |s| s.frames_out == count(&got) as u64,
+    );
+    // Restarted, on lap 2 (frames 21..=40): every frame of the new run is scored and reaches
+    // the client.
     let o = run_ok(&mut replay(&route, &ns, &["--rate", "0", "--lockstep"]));
     let sent: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(sent["results"], FRAMES);
-    std::thread::sleep(Duration::from_millis(300));
+    let lap2 = |all: &[(u64, u64)]| -> Vec<u64> {
+        all.iter()
+            .map(|r| r.0)
+            .filter(|&f| f > FRAMES as u64)
+            .collect()
+    };
+    wait_until("the restarted driver's results at the client", || {
+        let n = lap2(&got.lock().unwrap()).len();
+        if n >= FRAMES as usize { Ok(()) } else { Err(n) }
+    });
     stop.store(true, Ordering::Relaxed);
     h.join().unwrap();
     let all = got.lock().unwrap().clone();
-    let after: Vec<u64> = all[before..].iter().map(|r| r.0).collect();
     let want: Vec<u64> = (FRAMES as u64 + 1..=2 * FRAMES as u64).collect();
     assert_eq!(
-        after, want,
+        lap2(&all),
+        want,
         "the restarted driver's frames, all of them, in order"
     );
+    // Before the kill: the first frames of lap 1, in order, not the whole lap.
+    let before: Vec<u64> = all
+        .iter()
+        .map(|r| r.0)
+        .filter(|&f| f <= FRAMES as u64)
+        .collect();
+    let want_before: Vec<u64> = (1..=before.len() as u64).collect();
+    assert_eq!(
+        before, want_before,
+        "lap 1's frames up to the kill, in order"
+    );
+    assert!(
+        !before.is_empty() && before.len() < FRAMES as usize,
+        "{} results before the kill",
+        before.len()
+    );
+    assert_eq!(all.len(), before.len() + want.len(), "{all:?}");
     daemon.terminate_ok();
 }
 
@@ -131,7 +207,7 @@ fn daemon_killed_and_restarted_ten_times_clients_resume_nothing_leaks() {
     let (stop, got, h) = client(&ns);
     for cycle in 0..10 {
         let mut daemon = start_placed(&cfg, &d.path().join(format!("placed{cycle}")));
-        let n0 = got.lock().unwrap().len();
+        let n0 = count(&got);
         let o = run_ok(&mut replay(
             &route,
             &ns,
@@ -140,16 +216,12 @@ fn daemon_killed_and_restarted_ten_times_clients_resume_nothing_leaks() {
         let sent: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(sent["results"], 3, "cycle {cycle}");
         // The client, never restarted, gets every result of this daemon too.
-        let t = Instant::now();
-        while got.lock().unwrap().len() < n0 + 3 {
-            assert!(
-                t.elapsed() < Duration::from_secs(10),
-                "cycle {cycle}: client did not resume"
-            );
-            std::thread::sleep(Duration::from_millis(10));
-        }
+        wait_until(&format!("cycle {cycle}: the client resumes"), || {
+            let n = count(&got);
+            if n >= n0 + 3 { Ok(()) } else { Err(n) }
+        });
         daemon.signal(libc::SIGKILL);
-        assert!(daemon.wait_for(Duration::from_secs(5)).is_some());
+        assert!(daemon.wait_for(HUNG).is_some());
     }
     // One more start cleans the last dead daemon's resources; then everyone leaves cleanly.
     let mut daemon = start_placed(&cfg, &d.path().join("placed-last"));
@@ -164,27 +236,54 @@ fn daemon_killed_and_restarted_ten_times_clients_resume_nothing_leaks() {
     );
 }
 
+/// SIGTERM while the daemon starts: it is kept, and the daemon finishes starting, stops at
+/// once and exits 0. Deterministically during start-up: the configuration file is a FIFO, so
+/// the daemon sits in its first read of it (its signal handlers already installed) until the
+/// test, having sent the signal, writes the configuration.
 #[test]
 fn sigterm_during_start_up_is_a_clean_exit() {
+    use std::io::Write;
+    use std::os::unix::fs::OpenOptionsExt;
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let d = tempfile::tempdir().unwrap();
     let (_route, _bank) = setup(d.path());
     let ns = format!("placed-fault-c-{}", std::process::id());
-    let cfg = config(d.path(), &ns);
+    let text = std::fs::read(config(d.path(), &ns)).unwrap();
+    let fifo = d.path().join("placed-fifo.toml");
+    let c = std::ffi::CString::new(fifo.as_os_str().as_encoded_bytes()).unwrap();
+    // SAFETY: a NUL-terminated path; mkfifo only creates the file.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0, "mkfifo");
     let mut p = Proc::spawn(
         "placed",
-        Command::new(bin("placed")).arg("--config").arg(&cfg),
+        Command::new(bin("placed")).arg("--config").arg(&fifo),
         &d.path().join("placed"),
     );
-    // While it opens the bank and warms its buffers up.
-    std::thread::sleep(Duration::from_millis(100));
+    // A non-blocking open for writing succeeds once the daemon has the FIFO open for reading.
+    let mut w = None;
+    wait_until("the daemon reading its configuration", || {
+        if let Some(s) = p.child.try_wait().unwrap() {
+            panic!("placed exited before reading its configuration: {s:?}");
+        }
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .custom_flags(libc::O_NONBLOCK)
+            .open(&fifo)
+        {
+            Ok(f) => {
+                w = Some(f);
+                Ok(())
+            }
+            Err(e) => Err(e.kind()),
+        }
+    });
     p.signal(libc::SIGTERM);
-    assert_eq!(
-        p.wait_for(Duration::from_secs(20)).map(|s| s.success()),
-        Some(true),
-        "{}",
-        std::fs::read_to_string(d.path().join("placed.err")).unwrap_or_default()
-    );
+    let mut w = w.unwrap();
+    w.write_all(&text).unwrap();
+    drop(w);
+    let status = p.wait_for(HUNG);
+    let log = std::fs::read_to_string(d.path().join("placed.err")).unwrap_or_default();
+    assert_eq!(status.map(|s| s.success()), Some(true), "{status:?}: {log}");
+    assert!(log.contains("stopped"), "{log}");
 }
 
 /// Least privilege: every shared-memory file, event socket and service file the daemon and a
@@ -251,23 +350,25 @@ fn a_client_sees_the_daemon_go_and_come_back() {
     let mut w = DaemonWatch::new(&tr, &names, Duration::from_millis(100)).unwrap();
     assert_eq!(w.poll().unwrap(), DaemonState::Unknown);
     let until = |w: &mut DaemonWatch, what: &str, f: &dyn Fn(DaemonState) -> bool| {
-        let t = Instant::now();
-        loop {
+        wait_until(what, || {
             let s = w.poll().unwrap();
-            if f(s) {
-                return t.elapsed();
-            }
-            assert!(t.elapsed() < Duration::from_secs(10), "never {what}: {s:?}");
-            std::thread::sleep(Duration::from_millis(10));
-        }
+            if f(s) { Ok(()) } else { Err(s) }
+        })
     };
     let mut daemon = start_placed(&cfg, &d.path().join("placed1"));
     until(&mut w, "alive", &|s| s == DaemonState::Alive);
     daemon.signal(libc::SIGKILL);
-    assert!(daemon.wait_for(Duration::from_secs(5)).is_some());
-    let gone_after = until(&mut w, "gone", &|s| matches!(s, DaemonState::Gone { .. }));
-    // Three 100 ms intervals, plus scheduling slack; not a hang.
-    assert!(gone_after < Duration::from_secs(2), "{gone_after:?}");
+    assert!(daemon.wait_for(HUNG).is_some());
+    // Not a hang: it is called gone (within the wait's bound).
+    until(&mut w, "gone", &|s| matches!(s, DaemonState::Gone { .. }));
+    // Exactly when three intervals passed without stats, counted from the newest one.
+    let newest = w.stats().unwrap().timestamp_ns;
+    let limit = newest + u64::from(DaemonWatch::MISSED) * 100_000_000;
+    assert_eq!(w.poll_at(limit).unwrap(), DaemonState::Alive);
+    assert!(matches!(
+        w.poll_at(limit + 1).unwrap(),
+        DaemonState::Gone { silent_for } if silent_for > Duration::from_millis(300)
+    ));
     assert_eq!(w.restarts(), 0);
     let mut daemon = start_placed(&cfg, &d.path().join("placed2"));
     until(&mut w, "back", &|s| s == DaemonState::Alive);

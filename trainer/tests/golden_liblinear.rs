@@ -15,7 +15,7 @@ fn solver_name(loss: Loss) -> &'static str {
 
 fn check(case_name: &str, loss: Loss) {
     let test = format!("golden {case_name} {loss:?}");
-    let Some(dir) = common::liblinear_golden_dir(&test) else {
+    let Some(dir) = common::liblinear_golden_dir() else {
         return;
     };
     let case = common::Case::load(&dir, case_name);
@@ -77,10 +77,10 @@ fn check(case_name: &str, loss: Loss) {
         model.primal_objective,
         reference.primal_objective
     );
-    // LIBLINEAR's hinge-loss solve of `overlap` stopped at its 300-pass limit (README), far
-    // from the optimum (its objective is 3.6x ours); the optimum's training accuracy is what
-    // it is, 8 samples in 3000 below that unconverged model's. Everywhere else LIBLINEAR
-    // converged and we must match or beat its accuracy.
+    // LIBLINEAR's hinge-loss solve of `overlap` stopped at its 300-pass limit (the goldens'
+    // README.md), far from the optimum (its objective is 3.6x ours); the optimum's training
+    // accuracy is what it is, 8 samples in 3000 below that unconverged model's. Everywhere else
+    // LIBLINEAR converged and we must match or beat its accuracy.
     let liblinear_stopped_early = case_name == "overlap" && loss == Loss::Hinge;
     let slack = if liblinear_stopped_early { 0.005 } else { 0.0 };
     assert!(

@@ -6,7 +6,7 @@ use placed_trainer::primal::{PrimalParams, train_primal};
 use placed_trainer::{Loss, Problem, SvmParams};
 
 fn solve(case_name: &str) -> Option<()> {
-    let dir = common::liblinear_golden_dir(&format!("primal {case_name}"))?;
+    let dir = common::liblinear_golden_dir()?;
     let case = common::Case::load(&dir, case_name);
     let reference = case.reference("l2loss_dual");
     let problem = Problem::new(&case.x, case.n, case.d, &case.y).with_bias(case.bias_feature);

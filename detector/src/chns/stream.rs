@@ -406,11 +406,13 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(24))]
+        #![proptest_config(ProptestConfig::with_cases(if cfg!(miri) { 2 } else { 24 }))]
         /// Streamed channels are bit-identical to the stage-by-stage planes at every level,
         /// from a plane and from rows resampled on the fly (shrinking and growing).
         #[test]
-        fn streamed_equals_planes(cw in 1usize..30, ch in 1usize..24, seed in any::<u64>(),
+        // Under Miri, which interprets every operation, small images only.
+        fn streamed_equals_planes(cw in 1usize..if cfg!(miri) { 3 } else { 30 },
+                                  ch in 1usize..if cfg!(miri) { 3 } else { 24 }, seed in any::<u64>(),
                                   rad in 2usize..=5, cs in prop_oneof![Just(1.0f32), Just(0.5)],
                                   grow_w in 0usize..3, grow_h in 0usize..3) {
             let (w, h) = (4 * cw, 4 * ch);

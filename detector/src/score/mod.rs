@@ -1307,7 +1307,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(160))]
+        #![proptest_config(ProptestConfig::with_cases(if cfg!(miri) { 3 } else { 160 }))]
         #[test]
         fn levels_agree_small_models(
             cw in 1usize..=6, ch in 1usize..=8, channels in 1usize..=4,
@@ -1339,8 +1339,10 @@ mod tests {
     #[test]
     fn every_small_output_shape() {
         let m = random_model(3, 2, 2, 11);
-        for ow in 1..=52 {
-            for oh in 1..=9 {
+        // Under Miri: every column tail of the 16- and 24-column tiles, a few row tails.
+        let (max_w, h_step) = if cfg!(miri) { (25, 4) } else { (52, 1) };
+        for ow in 1..=max_w {
+            for oh in (1..=9).step_by(h_step) {
                 let map = Map::random(
                     ow + 2,
                     oh + 1,

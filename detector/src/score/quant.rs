@@ -16,7 +16,8 @@
 //! screened score is above `threshold - margin`, so every score it reports is the linear score (to rounding); what the
 //! screen can cost is a window whose exact score is above the threshold but whose screened
 //! score fell below `threshold - margin`. That loss is measured on data (`placectl bench
-//! detect` prints how many such windows a frame had; the README has the AP), not assumed.
+//! detect` prints how many such windows a frame had; docs/benchmarks.md, "The 8-bit screen on
+//! PETS", has the AP), not assumed.
 //!
 //! # Back ends
 //! Integer arithmetic, so every back end gives the *same bits*:
@@ -750,7 +751,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(48))]
+        #![proptest_config(ProptestConfig::with_cases(if cfg!(miri) { 3 } else { 48 }))]
 
         /// Every kernel gives the scalar kernel's bits, on odd sizes and channel counts that
         /// leave bytes of the last word empty; the screen is within its quantisation bound of

@@ -3,23 +3,10 @@
 
 use std::path::PathBuf;
 
-/// The project's `shared/` folder: `$PLACED_SHARED`, else `<crate>/../../shared`. `None` (with a
-/// message on stderr) if it is not there, so that tests needing it can skip.
+/// `<shared>/<what>` (see `placed_testkit::shared`): `None`, reported as a skip, if it is not
+/// there outside CI; under CI a missing folder fails the test.
 pub fn shared_dir(what: &str) -> Option<PathBuf> {
-    let dir = match std::env::var_os("PLACED_SHARED") {
-        Some(d) => PathBuf::from(d),
-        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared"),
-    };
-    let p = dir.join(what);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!(
-            "SKIP: {} not found (set PLACED_SHARED to the shared/ folder)",
-            p.display()
-        );
-        None
-    }
+    placed_testkit::shared(what)
 }
 
 /// Rows of a simple CSV file (header skipped), fields trimmed.

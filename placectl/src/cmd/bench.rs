@@ -77,12 +77,10 @@ pub struct DetectBench {
     /// Frames of --images to use, e.g. `398-405`.
     #[arg(long)]
     frames: Option<FrameRanges>,
-    /// Model file; default a fixed pseudo-random 64x128 model (timing does not depend on the
-    /// weights except through the number of windows above threshold).
+    /// Model file (default: a fixed pseudo-random 64x128 model).
     #[arg(long, conflicts_with = "bank")]
     model: Option<PathBuf>,
-    /// Take the model from a bank instead (with `--place`), as `placectl detect --bank`: e.g. a
-    /// place model built by `placectl experiment`.
+    /// Take the model from a bank instead (with `--place`), as `detect --bank`.
     #[arg(long, requires = "place")]
     bank: Option<PathBuf>,
     /// With `--bank`: the map frame whose place model to time, or `fallback`.
@@ -91,31 +89,28 @@ pub struct DetectBench {
     /// Timed repetitions per frame (after one warm-up).
     #[arg(long, default_value_t = 10)]
     iters: usize,
-    /// Smallest person height for the pyramid (pixels); 100 = no upsampling for a 64x128 model.
+    /// Smallest person height for the pyramid, pixels (100: no upsampling).
     #[arg(long, default_value_t = 100.0)]
     min_height: f64,
-    /// Detection threshold (default -1 with --model, as `placectl detect`; 3.0 for the built-in
-    /// timing model, which keeps about as many windows as a trained model does).
+    /// Detection threshold (default: -1 with a model or bank, 3.0 without).
     #[arg(long, allow_hyphen_values = true)]
     threshold: Option<f32>,
     /// Scorer instruction set for the fast path (default: best).
     #[arg(long)]
     cpu: Option<String>,
-    /// OpenCV HOG peer: `auto` (install opencv-python-headless<5 with pip if missing), `skip`,
-    /// or `require`.
+    /// OpenCV HOG peer: `auto` (pip-installs it if missing), `skip`, `require`.
     #[arg(long, default_value = "auto")]
     hog: String,
-    /// Upscale factor for the HOG peer (PETS people need 1.6 to be seen by a 64x128 HOG window).
+    /// Upscale factor of the images for the HOG peer.
     #[arg(long, default_value_t = 1.0)]
     hog_upscale: f64,
     /// Use the model's early-rejection cascade for the whole-frame timing.
     #[arg(long)]
     cascade: bool,
-    /// Margin of the 8-bit screen (`detect --quant-margin`) timed and measured beside dense
-    /// scoring [default: 0.5].
+    /// Margin of the 8-bit screen timed beside dense scoring [default: 0.5].
     #[arg(long, allow_hyphen_values = true)]
     quant_margin: Option<f32>,
-    /// Also write the results as JSON here.
+    /// Also write the results as JSON here (default: not written).
     #[arg(long)]
     json: Option<PathBuf>,
 }
@@ -711,7 +706,8 @@ fn print_report(
     println!("|---|---|---|---|---|---|---|---|---|");
     for r in rs {
         let ph = &r.pyramid_phases;
-        // The target is for 640x480 with 19 scales only.
+        // The pyramid's speed target (docs/benchmarks.md, "Against the speed targets") is for
+        // 640x480 with 19 scales only.
         let verdict = if (r.width, r.height, r.scales) == (640, 480, 19) {
             if r.pyramid_ms.median_ms <= 5.0 {
                 "met"

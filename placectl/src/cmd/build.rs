@@ -37,13 +37,13 @@ use std::path::{Path, PathBuf};
 #[derive(Args, Debug)]
 pub struct BuildArgs {
     /// The route recording.
-    #[arg(long)]
+    #[arg(long, value_name = "DIR")]
     pub data: PathBuf,
     /// Lap spec for recordings without route.csv, e.g. `1-397,398-795`.
     #[arg(long)]
     pub laps: Option<LapSpec>,
     /// The mapping lap whose frames get models.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, value_name = "L", default_value_t = 1)]
     pub lap: u32,
     /// Place size: frames per place, or `lap`.
     #[arg(long, default_value = "10")]
@@ -51,27 +51,23 @@ pub struct BuildArgs {
     /// Place definition: time, gist or mi.
     #[arg(long, default_value = "time")]
     pub place: String,
-    /// The generic model: the warm start of every place model and the bank's fallback.
-    #[arg(long)]
+    /// The generic model: every place model's warm start, the fallback.
+    #[arg(long, value_name = "MODEL")]
     pub generic: PathBuf,
     /// Most mining rounds per place model.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, value_name = "R", default_value_t = 20)]
     pub rounds: usize,
-    /// A window overlapping a person by more IoU than this is never mined as a negative. The
-    /// default (0.1) never shows a model part of a person as wrong; on crowded routes (PETS)
-    /// place models then fire on parts of people: 0.4 fixes most of it (README, experiments).
-    #[arg(long, default_value_t = 0.1)]
+    /// No negative overlaps a person by more IoU than this.
+    #[arg(long, value_name = "IOU", default_value_t = 0.1)]
     pub avoid_iou: f32,
-    /// Positives from a directory of INRIA-style crops (96x160 around a 64x128 window, scaled
-    /// to the model), as the paper's place models take them, instead of the mapping lap's own
-    /// people (the default, which needs nothing from outside the route).
-    #[arg(long)]
+    /// INRIA-style positive crops (default: the map lap's people).
+    #[arg(long, value_name = "DIR")]
     pub positives: Option<PathBuf>,
-    /// Build only the map frames at positions `i` modulo `k` of the lap (`i/k`).
-    #[arg(long)]
+    /// Build only the map frames at positions `i` modulo `k` (`i/k`).
+    #[arg(long, value_name = "I/K")]
     pub shard: Option<String>,
-    /// Output bank (written once every model of the lap exists in the work folder).
-    #[arg(long)]
+    /// Output bank (written once every model of the lap is built).
+    #[arg(long, value_name = "BANK")]
     pub out: PathBuf,
     /// Build only the first K map frames of the lap (benchmarks; no bank is written).
     #[arg(long, hide = true)]
@@ -89,66 +85,43 @@ pub struct BuildArgs {
 /// from the place's frames only, C = 100).
 #[derive(Args, Debug, Clone)]
 pub struct PlaceTraining {
-    /// With `--positives` or `--positives-route`: use the mapping lap's own people as well.
+    /// Add the map lap's people to `--positives`/`--positives-route`.
     #[arg(long)]
     pub map_positives: bool,
-    /// Positives from the people of another route recording (every frame, boxes >= 60 px
-    /// that are not ignore regions, INRIA framing, mirrored), e.g. the generic model's
-    /// synthetic training world: a positive set fixed for every place model and every lap
-    /// length, as the paper's place models all take INRIA's, instead of the mapping lap's own
-    /// people (whose number grows with the lap). With `--positives` too, both are used.
-    #[arg(long)]
+    /// Positives: the people of another route recording (default: none).
+    #[arg(long, value_name = "DIR")]
     pub positives_route: Option<PathBuf>,
-    /// Extra jittered copies of every mapping-lap positive (shifted by up to a cell and scaled
-    /// by up to 5%, deterministic), so that a slightly misaligned window of a person still
-    /// scores as one.
-    #[arg(long, default_value_t = 0)]
+    /// Shifted, scaled copies per map-lap positive.
+    #[arg(long, value_name = "K", default_value_t = 0)]
     pub jitter: usize,
-    /// People-free images whose random windows (`--seed-windows` each) join every place
-    /// model's seed negatives, as the paper's place models start (10 random patches of every
-    /// INRIA negative image); mining still runs on the place's frames only. Or a route
-    /// recording (a folder with `gt.csv`, e.g. the generic model's synthetic training world):
-    /// then its frames with their people kept out, as the generic model saw them.
-    #[arg(long)]
+    /// People-free images or a route: seed negatives (default: none).
+    #[arg(long, value_name = "DIR")]
     pub seed_negatives: Option<PathBuf>,
-    /// Take every K-th of the `--seed-negatives` images or route frames (in name order).
-    #[arg(long, default_value_t = 1)]
+    /// Take every K-th `--seed-negatives` image or frame.
+    #[arg(long, value_name = "K", default_value_t = 1)]
     pub seed_frame_step: usize,
-    /// With `--seed-negatives`: mine those images too, every round, beside the place's frames
-    /// (the generic model's hard negatives joined to the place's).
+    /// With `--seed-negatives`: mine those images too, every round.
     #[arg(long)]
     pub mine_seed_images: bool,
-    /// Random seed windows per image (place frames and `--seed-negatives` images).
-    #[arg(long, default_value_t = 10)]
+    /// Random seed windows per place frame and seed image.
+    #[arg(long, value_name = "N", default_value_t = 10)]
     pub seed_windows: usize,
-    /// SVM cost of the place models (class-balanced; the paper: 100).
+    /// SVM cost of the place models (class-balanced).
     #[arg(long, default_value_t = 100.0)]
     pub c: f64,
-    /// Most hard negatives added per frame per mining round.
-    #[arg(long, default_value_t = 25)]
+    /// Most hard negatives per frame per round.
+    #[arg(long, value_name = "N", default_value_t = 25)]
     pub per_image: usize,
-    /// Smallest person height (pixels) the mining pyramid looks for (default: the model's
-    /// person height, no upsampling). Lower values upsample the place's frames while mining,
-    /// so that parts of its people seen larger than they ever were in the map lap (people
-    /// walking closer to the camera) are mined as negatives too.
-    #[arg(long)]
+    /// Smallest person height mined for, px (default: the model's).
+    #[arg(long, value_name = "PX")]
     pub mine_min_height: Option<f64>,
-    /// Mine only every K-th frame of each place (in frame order; consecutive frames of a slow
-    /// or static camera are near-duplicates): K times less mining work for large places.
-    #[arg(long, default_value_t = 1)]
+    /// Mine only every K-th frame of each place.
+    #[arg(long, value_name = "K", default_value_t = 1)]
     pub frame_step: usize,
-    /// Most negatives a place model's mining pool holds between rounds. A round takes at most
-    /// half this many new ones (the hardest), retrains on old and new together, then drops
-    /// what the retrained model scores lowest. When a place's hard negatives outnumber the
-    /// pool HNM cannot converge: size it to the largest place (README, the long-lap runs).
-    #[arg(long, default_value_t = 30_000)]
+    /// Most negatives in a mining pool between rounds.
+    #[arg(long, value_name = "N", default_value_t = 30_000)]
     pub max_negatives: usize,
-    /// Mine a window already taken again whenever the model still scores it above 0 (a false
-    /// positive on its own training frames), adding another copy: the paper's loop, which it
-    /// reports ran to the round cap on places it could not separate. Mining goes on until
-    /// the copies outweigh the false positives or the cap is reached. Default: each window is
-    /// taken once, and mining stops when nothing new is found (the bank records the training
-    /// errors left either way).
+    /// Take a window again while it scores above 0 (default: once).
     #[arg(long)]
     pub remine_false_positives: bool,
 }
@@ -468,8 +441,8 @@ pub fn build_with(a: &BuildArgs, t: &PlaceTraining) -> Result<()> {
         .collect::<Result<_>>()?;
     // A round can mine up to `per_image` negatives per mined image but takes at most half a
     // pool of them (the hardest); past that, HNM needs more rounds to take in a place's hard
-    // negatives and may hit the round cap (README: the long synthetic lap). Say so before
-    // hours of training.
+    // negatives and may hit the round cap (docs/results/2026-12-synthetic-long-laps.md). Say
+    // so before hours of training.
     let largest = places.iter().map(Vec::len).max().unwrap_or(0) + extra_imgs.len();
     if largest * t.per_image > params.round_intake() {
         eprintln!(

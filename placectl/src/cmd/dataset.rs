@@ -34,7 +34,7 @@ pub struct SynthArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Frames per lap (two laps).
-    #[arg(long, default_value_t = 300)]
+    #[arg(long, value_name = "N", default_value_t = 300)]
     pub frames_per_lap: usize,
     /// Frame width in pixels.
     #[arg(long, default_value_t = 640)]
@@ -42,31 +42,26 @@ pub struct SynthArgs {
     /// Frame height in pixels.
     #[arg(long, default_value_t = 480)]
     pub height: u32,
-    /// Directory of png/jpg images blended into the facades.
-    #[arg(long)]
+    /// Directory of png/jpg images blended into the facades (default: none).
+    #[arg(long, value_name = "DIR")]
     pub textures: Option<PathBuf>,
     /// Person-shaped decoys (statues, mannequins, cut-outs) per 100 m of route.
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(long, value_name = "N", default_value_t = 60.0)]
     pub decoys_per_100m: f64,
-    /// Fraction of decoy groups that are life-size cut-outs of people, coloured from the
-    /// people's own palettes (0 = statues and mannequins only).
-    #[arg(long, default_value_t = 0.0)]
+    /// Fraction of decoy groups that are life-size cut-outs of people.
+    #[arg(long, value_name = "F", default_value_t = 0.0)]
     pub decoy_cutouts: f64,
-    /// Fraction of the other decoy groups that are statues (one colour); the rest are
-    /// mannequins (clothed, plaster skin and hair). 1 = statues only.
-    #[arg(long, default_value_t = 0.5)]
+    /// Fraction of the other decoy groups that are statues, not mannequins.
+    #[arg(long, value_name = "F", default_value_t = 0.5)]
     pub decoy_statues: f64,
-    /// Fraction of decoy groups that are props: person-like figures that are not people, of
-    /// a shape and colours drawn once per group (0 = none).
-    #[arg(long, default_value_t = 0.0)]
+    /// Fraction of decoy groups that are props (person-like figures).
+    #[arg(long, value_name = "F", default_value_t = 0.0)]
     pub decoy_props: f64,
-    /// Probability that a drawn person's box is missing from gt.csv in a frame (annotation
-    /// gaps: the person is drawn, but unlabelled there; 0 = every person labelled).
-    #[arg(long, default_value_t = 0.0)]
+    /// Probability that a drawn person's box is left out of gt.csv in a frame.
+    #[arg(long, value_name = "P", default_value_t = 0.0)]
     pub unlabelled: f64,
-    /// Kinds of place the loop is built from, comma-separated: facade, shopfront, colonnade,
-    /// park, fence, or all (e.g. a training world of streets only, `facade,shopfront`).
-    #[arg(long, default_value = "all")]
+    /// Kinds of place: facade, shopfront, colonnade, park, fence, or all.
+    #[arg(long, value_name = "KINDS", default_value = "all")]
     pub places: String,
 }
 

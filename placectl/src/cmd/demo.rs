@@ -34,7 +34,7 @@ pub struct DemoArgs {
     #[arg(long, default_value = "placed-demo")]
     out: PathBuf,
     /// Frames per lap of each synthetic route.
-    #[arg(long, default_value_t = 150)]
+    #[arg(long, value_name = "N", default_value_t = 150)]
     frames_per_lap: usize,
     /// Most hard-negative-mining rounds.
     #[arg(long, default_value_t = 10)]
@@ -43,10 +43,10 @@ pub struct DemoArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Frames per place of the demo route's bank.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, value_name = "N", default_value_t = 10)]
     place_n: usize,
     /// Most mining rounds per place model.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, value_name = "R", default_value_t = 3)]
     place_rounds: usize,
     /// Stop after the offline part (no bank, no daemon).
     #[arg(long)]
@@ -54,16 +54,14 @@ pub struct DemoArgs {
     /// Do not print a line per frame received from the daemon.
     #[arg(long)]
     quiet: bool,
-    /// Kinds of place the training world is built from (`dataset synth --places`); the demo
-    /// route always has all five.
-    #[arg(long, default_value = "all")]
+    /// Kinds of place in the training world (`dataset synth --places`).
+    #[arg(long, value_name = "KINDS", default_value = "all")]
     world_places: String,
-    /// SVM cost of the generic model (class-balanced; the paper's 100 by default).
-    #[arg(long, default_value_t = 100.0)]
+    /// SVM cost of the generic model (class-balanced).
+    #[arg(long, value_name = "C", default_value_t = 100.0)]
     generic_c: f64,
-    /// Windows overlapping a person of the training world by at most this IoU are the
-    /// generic model's negatives (0.1: none on a person; 0.4 mines parts of people).
-    #[arg(long, default_value_t = 0.1)]
+    /// No negative overlaps a person by more IoU than this.
+    #[arg(long, value_name = "IOU", default_value_t = 0.1)]
     generic_avoid_iou: f32,
 }
 

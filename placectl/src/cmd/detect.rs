@@ -18,7 +18,7 @@ pub struct DetectArgs {
     /// Model file (`.model`).
     #[arg(long, required_unless_present = "bank", conflicts_with = "bank")]
     pub model: Option<PathBuf>,
-    /// Take the model from a bank instead (with `--place`): exactly what the daemon scores with.
+    /// Take the model from a bank instead (with `--place`), as the daemon does.
     #[arg(long, requires = "place")]
     pub bank: Option<PathBuf>,
     /// With `--bank`: the map frame whose place model to use, or `fallback`.
@@ -33,7 +33,7 @@ pub struct DetectArgs {
     /// Only these frames (numbers from the file names), e.g. `398-795`.
     #[arg(long)]
     pub frames: Option<FrameRanges>,
-    /// Smallest person height to find, pixels (upsamples the pyramid as needed).
+    /// Smallest person height to find, pixels (upsamples as needed).
     #[arg(long, default_value_t = 50.0)]
     pub min_height: f64,
     /// Keep windows scoring above this before NMS.
@@ -42,15 +42,14 @@ pub struct DetectArgs {
     /// NMS overlap threshold (intersection over the smaller box).
     #[arg(long, default_value_t = 0.65)]
     pub nms: f32,
-    /// Scorer instruction set: scalar, avx2 or neon (default: the best this CPU has).
+    /// Scorer instruction set: scalar, avx2 or neon (default: the CPU's best).
     #[arg(long)]
     pub cpu: Option<String>,
     /// Use the model's early-rejection cascade (faster; see `train cascade`).
     #[arg(long)]
     pub cascade: bool,
-    /// Screen every window with the 8-bit scorer and score exactly only those within this
-    /// margin of the threshold (faster; see the README's Speed section for what it costs).
-    #[arg(long, conflicts_with = "cascade")]
+    /// 8-bit screen: rescore exactly within this margin (default: no screen).
+    #[arg(long, value_name = "M", conflicts_with = "cascade")]
     pub quant_margin: Option<f32>,
     /// Worker threads (default: all cores).
     #[arg(long)]

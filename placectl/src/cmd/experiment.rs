@@ -68,7 +68,7 @@ pub struct ExperimentArgs {
     /// Lap spec for recordings without route.csv, e.g. `1-397,398-795`.
     #[arg(long)]
     pub laps: Option<String>,
-    /// Place sizes: frames per place, or `lap`.
+    /// Place sizes (frames per place, or `lap`).
     #[arg(long, default_value = "1,10,100,1000,lap")]
     pub n: String,
     /// Place definitions: time, gist, mi.
@@ -77,70 +77,60 @@ pub struct ExperimentArgs {
     /// Report folder (also caches the generic model and the banks).
     #[arg(long)]
     pub out: PathBuf,
-    /// The generic model (default: train the demo's generic model once, cached in the report).
-    #[arg(long)]
+    /// The generic model (default: the demo's, trained once).
+    #[arg(long, value_name = "MODEL")]
     pub generic: Option<PathBuf>,
-    /// Baseline detections to include, `NAME=dets.csv` (evaluated on each test lap). Repeatable.
+    /// Baseline detections, `NAME=dets.csv`; repeatable.
     #[arg(long = "baseline", value_name = "NAME=CSV")]
     pub baseline: Vec<String>,
-    /// Most hard-negative-mining rounds per place model (the paper: 20).
-    #[arg(long, default_value_t = 20)]
+    /// Most mining rounds per place model.
+    #[arg(long, value_name = "R", default_value_t = 20)]
     pub rounds: usize,
-    /// Passed to `bank build --avoid-iou`: windows overlapping a person by more IoU than this
-    /// are never negatives (0.1 by default; 0.4 on PETS, see the README).
-    #[arg(long, default_value_t = 0.1)]
+    /// No negative overlaps a person by more IoU than this.
+    #[arg(long, value_name = "IOU", default_value_t = 0.1)]
     pub avoid_iou: f32,
-    /// Passed to `bank build --positives`: INRIA-style positive crops for the place models
-    /// (default: the mapping lap's own people).
-    #[arg(long)]
+    /// INRIA-style positive crops (default: the map lap's people).
+    #[arg(long, value_name = "DIR")]
     pub positives: Option<PathBuf>,
     /// Passed to `bank build`: how the place models are trained (positives from both sets,
     /// jitter, seed negatives and mining them, C, hard negatives per frame, upsampled mining,
     /// frame step); non-default options are part of the bank cache key.
     #[command(flatten)]
     pub training: PlaceTraining,
-    /// Build a model for every K-th map frame only (test frames localise to the nearest built
-    /// one; capacity is measured on the built ones).
-    #[arg(long, default_value_t = 1)]
+    /// Build a model for every K-th map frame only.
+    #[arg(long, value_name = "K", default_value_t = 1)]
     pub stride: usize,
-    /// Mapping laps, e.g. `1` (map lap 1, test lap 2 only); default both laps, each tested on
-    /// the other.
-    #[arg(long)]
+    /// Mapping laps, e.g. `1` (default: both, each tested on the other).
+    #[arg(long, value_name = "LAPS")]
     pub map_laps: Option<String>,
-    /// How a test frame finds its map frame: auto (pose when every frame has one, else gist),
-    /// pose, gist or time (relative position in the lap).
-    #[arg(long, default_value = "auto")]
+    /// How test frames localise: auto, pose, gist or time.
+    #[arg(long, value_name = "HOW", default_value = "auto")]
     pub localise: String,
-    /// Smallest person height to find, pixels (upsamples the pyramid as needed).
-    #[arg(long, default_value_t = 50.0)]
+    /// Smallest person height to find, px.
+    #[arg(long, value_name = "PX", default_value_t = 50.0)]
     pub min_height: f64,
-    /// Mining rounds of the generic model when it is trained here.
-    #[arg(long, default_value_t = 10)]
+    /// Mining rounds of a generic model trained here.
+    #[arg(long, value_name = "R", default_value_t = 10)]
     pub generic_rounds: usize,
-    /// Frames per lap of the synthetic training world of a generic model trained here.
-    #[arg(long, default_value_t = 150)]
+    /// Frames per lap of that model's synthetic world.
+    #[arg(long, value_name = "N", default_value_t = 150)]
     pub generic_frames_per_lap: usize,
-    /// Seed of a generic model trained here (its training world uses seed + 1000, as the demo).
-    #[arg(long, default_value_t = 1)]
+    /// Seed of that model (its world: seed + 1000).
+    #[arg(long, value_name = "SEED", default_value_t = 1)]
     pub generic_seed: u64,
-    /// Kinds of place in that training world (`dataset synth --places`), e.g.
-    /// `facade,shopfront` for a generic model that has never seen the route's parks.
-    #[arg(long, default_value = "all")]
+    /// That world's kinds of place (as `dataset synth`).
+    #[arg(long, value_name = "KINDS", default_value = "all")]
     pub generic_places: String,
-    /// SVM cost of a generic model trained here (the paper's 100 by default; 0.01 with
-    /// `--generic-avoid-iou 0.4` trains a far stronger one, see the README's session 9).
-    #[arg(long, default_value_t = 100.0)]
+    /// SVM cost of that generic model (the paper's 100).
+    #[arg(long, value_name = "C", default_value_t = 100.0)]
     pub generic_c: f64,
-    /// Mining overlap of a generic model trained here (as `--avoid-iou` for the place
-    /// models; 0.1 by default: no window on a person is a negative).
-    #[arg(long, default_value_t = 0.1)]
+    /// `--avoid-iou` of that generic model.
+    #[arg(long, value_name = "IOU", default_value_t = 0.1)]
     pub generic_avoid_iou: f32,
     /// Worker threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_name = "N")]
     pub threads: Option<usize>,
-    /// Targets to report against, `METRIC=VALUE` for `ap`, `lamr` and `f1` (comma-separated or
-    /// repeated), e.g. `ap=0.89,lamr=0.25,f1=0.93`: the report then says, for every model on
-    /// each test lap, which are met and by how much the others are missed, and why.
+    /// Targets, e.g. `ap=0.89,lamr=0.25,f1=0.93` (default: none).
     #[arg(long = "target", value_name = "METRIC=VALUE", value_delimiter = ',')]
     pub target: Vec<String>,
 }

@@ -64,12 +64,7 @@ pub struct LatencyArgs {
     /// Skip the swap and route passes.
     #[arg(long)]
     pub no_swap: bool,
-    /// Measure a daemon that is already running (systemd, or `placed --config ...`) on this
-    /// service namespace, instead of starting one in this process. Its own config decides its
-    /// wait mode, pinning and priority: pass the `--wait` it uses (the baseline and the
-    /// clients follow it) and a `--resolution` within its `max_width`/`max_height`. With
-    /// `--bank` (its bank) the harness walks the route with localisation events and runs the
-    /// swap passes on that bank in this process; without, it sends no events and skips them.
+    /// Measure the daemon running on this namespace (default: start one here).
     #[arg(long, value_name = "NAMESPACE")]
     pub attach: Option<String>,
     /// The attached daemon's camera name.
@@ -424,12 +419,7 @@ fn publish_frames(
             locp.send(&Localisation::at_frame(mf, k / every, monotonic_ns()))?;
         }
         let hd = FrameHeader::new(PixelFormat::Rgb8, w, h, k);
-        publ.send_with_stamped(&hd, len, |dst| {
-            // SAFETY: MaybeUninit<u8> and u8 have the same layout; we overwrite every byte.
-            let dst: &mut [u8] =
-                unsafe { std::slice::from_raw_parts_mut(dst.as_mut_ptr() as *mut u8, dst.len()) };
-            dst.copy_from_slice(&pixels);
-        })?;
+        publ.send_with_stamped(&hd, len, |w| w.extend_from_slice(&pixels))?;
     }
     Ok((n, late))
 }
@@ -938,6 +928,11 @@ fn swap_passes(bank: &Path, w: u32, h: u32) -> Result<Value> {
         "route_frames": lap.len(),
         "route_miss_rate_prefetch_on": rate(&on),
         "route_miss_rate_prefetch_off": rate(&off),
+        // The counts behind the rates: without prefetch every place is a miss (each is new to
+        // the LRU), so the run without records what prefetching has to remove.
+        "route_places": lap.iter().collect::<std::collections::BTreeSet<_>>().len(),
+        "route_misses_prefetch_on": on.model_misses,
+        "route_misses_prefetch_off": off.model_misses,
         "route_prefetches": on.model_prefetches,
     }))
 }

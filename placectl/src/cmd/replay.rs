@@ -15,14 +15,15 @@ use std::time::{Duration, Instant};
 /// How the replay localises the robot.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Localise {
-    /// Send the recorded pose; the daemon finds the nearest map frame.
+    // (Plain comments, so that `--help` lists the values on one line.)
+    // Send the recorded pose; the daemon finds the nearest map frame.
     Pose,
-    /// Send the map frame id: the map lap's frame nearest by pose (by position in the lap
-    /// when the route has no poses).
+    // Send the map frame id: the map lap's frame nearest by pose (by position in the lap when
+    // the route has no poses).
     Frame,
-    /// Send "lost" before every frame (the daemon uses its fallback model).
+    // Send "lost" before every frame (the daemon uses its fallback model).
     Lost,
-    /// Send no localisation events.
+    // Send no localisation events.
     None,
 }
 
@@ -47,10 +48,10 @@ pub struct ReplayArgs {
     /// Wait for each frame's result before sending the next (no frame is dropped).
     #[arg(long)]
     pub lockstep: bool,
-    /// How to localise.
+    /// Localisation events: the map frame, the pose, "lost", or none.
     #[arg(long, value_enum, default_value_t = Localise::Frame)]
     pub localise: Localise,
-    /// Send only the first N frames of the lap.
+    /// Send only the first N frames of the lap (default: all).
     #[arg(long)]
     pub limit: Option<usize>,
     /// Service namespace.

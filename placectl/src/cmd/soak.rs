@@ -32,11 +32,11 @@ use std::time::{Duration, Instant};
 /// Arguments of `placectl soak`.
 #[derive(Args, Debug, Clone)]
 pub struct SoakArgs {
-    /// Route directory (default: the demo's, `placed-demo/route`).
-    #[arg(long, default_value = "placed-demo/route")]
+    /// Route directory (the demo's).
+    #[arg(long, value_name = "DIR", default_value = "placed-demo/route")]
     pub data: PathBuf,
-    /// The route's bank (default: the demo's, `placed-demo/route.bank`).
-    #[arg(long, default_value = "placed-demo/route.bank")]
+    /// The route's bank (the demo's).
+    #[arg(long, value_name = "BANK", default_value = "placed-demo/route.bank")]
     pub bank: PathBuf,
     /// The lap to replay, in a loop.
     #[arg(long, default_value_t = 2)]
@@ -51,16 +51,16 @@ pub struct SoakArgs {
     #[arg(long, default_value_t = 600.0)]
     pub duration: f64,
     /// Restart the clients every this many seconds.
-    #[arg(long, default_value_t = 20.0)]
+    #[arg(long, value_name = "S", default_value_t = 20.0)]
     pub client_restart_every: f64,
     /// Sample memory and stats every this many seconds.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, value_name = "S", default_value_t = 1.0)]
     pub sample_every: f64,
     /// Allowed growth of the daemon's heap (RssAnon) after warm-up, KiB.
-    #[arg(long, default_value_t = 1024)]
+    #[arg(long, value_name = "KIB", default_value_t = 1024)]
     pub max_heap_growth_kib: u64,
     /// The daemon binary (default: `placed` next to this `placectl`).
-    #[arg(long)]
+    #[arg(long, value_name = "PATH")]
     pub placed: Option<PathBuf>,
     /// Report directory.
     #[arg(long, default_value = "soak-report")]

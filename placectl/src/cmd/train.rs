@@ -33,8 +33,8 @@ pub struct CascadeArgs {
     /// The trained model.
     #[arg(long)]
     model: PathBuf,
-    /// Positive crops; default `../shared/data/inria-person/train-pos-96x160` when it exists.
-    #[arg(long)]
+    /// Positive crops (default: `../shared/data/inria-person/train-pos-96x160`).
+    #[arg(long, value_name = "DIR")]
     positives: Option<PathBuf>,
     /// Fraction of positives kept at each stage (0 removes the cascade).
     #[arg(long, default_value_t = 0.995)]
@@ -77,18 +77,17 @@ fn cascade(a: &CascadeArgs) -> Result<()> {
 /// Arguments of `placectl train generic`.
 #[derive(Args, Debug)]
 pub struct GenericArgs {
-    /// Positive crops (96x160 around a 64x128 window, or exactly 64x128); default
-    /// `../shared/data/inria-person/train-pos-96x160` when it exists.
-    #[arg(long)]
+    /// Positive crops (default: `../shared/data/inria-person/train-pos-96x160`).
+    #[arg(long, value_name = "DIR")]
     positives: Option<PathBuf>,
-    /// People-free images; default `../shared/data/negatives` when it exists.
-    #[arg(long)]
+    /// People-free images (default: `../shared/data/negatives`).
+    #[arg(long, value_name = "DIR")]
     negatives: Option<PathBuf>,
     /// Output model file.
     #[arg(long)]
     out: PathBuf,
-    /// Use at most this many positives (0 = all), chosen deterministically from the seed.
-    #[arg(long, default_value_t = 0)]
+    /// Use at most this many positives, chosen from the seed (0 = all).
+    #[arg(long, value_name = "N", default_value_t = 0)]
     max_positives: usize,
     /// SVM cost (class-balanced).
     #[arg(long, default_value_t = 100.0)]
@@ -103,28 +102,25 @@ pub struct GenericArgs {
     #[arg(long, default_value_t = 25)]
     per_image: usize,
     /// Cap on the negative pool.
-    #[arg(long, default_value_t = 30_000)]
+    #[arg(long, value_name = "N", default_value_t = 30_000)]
     max_negatives: usize,
-    /// Smallest person height (px) mined for in the negative images (default: the model's
-    /// person height, i.e. no upsampling).
-    #[arg(long)]
+    /// Smallest person height mined for, px (default: the model's).
+    #[arg(long, value_name = "PX")]
     min_height: Option<f64>,
     /// Deterministic seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Model geometry: `inria` (64x128 window, 100 px person) or `caltech` (32x64 window,
-    /// 50 px person: finds small people without upsampling; positives are downscaled by 2).
+    /// Model geometry: `inria` (64x128 window) or `caltech` (32x64).
     #[arg(long, default_value = "inria")]
     geometry: String,
-    /// SVM stopping tolerance (relative gradient norm of the primal Newton solver).
+    /// SVM stopping tolerance (relative gradient norm).
     #[arg(long, default_value_t = 1e-3)]
     eps: f64,
     /// Most SVM passes per retraining.
     #[arg(long, default_value_t = 1000)]
     max_passes: usize,
-    /// Calibrate an early-rejection cascade keeping this fraction of the positives at each
-    /// stage (0 = no cascade). `detect --cascade` uses it.
-    #[arg(long, default_value_t = 0.995)]
+    /// Cascade: fraction of positives kept per stage (0 = no cascade).
+    #[arg(long, value_name = "F", default_value_t = 0.995)]
     cascade_keep: f64,
 }
 

@@ -20,21 +20,20 @@ pub struct WatchArgs {
     /// Camera name.
     #[arg(long, default_value = "cam0")]
     pub camera: String,
-    /// Stop after this many results.
-    #[arg(long)]
+    /// Stop after this many results (default: never).
+    #[arg(long, value_name = "N")]
     pub count: Option<u64>,
     /// Stop when no result came for this long, seconds (0: never).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, value_name = "S", default_value_t = 0.0)]
     pub idle_timeout: f64,
-    /// Write the boxes as `frame,x,y,w,h,score` CSV (frame = the frame's id, or its sequence
-    /// number when it has none).
+    /// Write the boxes as `frame,x,y,w,h,score` CSV (frame: id, else sequence).
     #[arg(long)]
     pub csv: Option<PathBuf>,
-    /// Write per frame: `frame,sequence,status,model_frame,model_index,flags,localisation_sequence,boxes,daemon_us,e2e_us`.
+    /// Write a CSV line per frame: status, model used, boxes, latencies.
     #[arg(long)]
     pub models: Option<PathBuf>,
-    /// Draw the boxes on the frames (read from the frame service) into PNGs in this directory.
-    #[arg(long)]
+    /// Draw the boxes on the frames into PNGs in this directory.
+    #[arg(long, value_name = "DIR")]
     pub overlay: Option<PathBuf>,
     /// Only boxes scoring at least this are printed and drawn (all go to --csv).
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
@@ -42,9 +41,8 @@ pub struct WatchArgs {
     /// No line per result.
     #[arg(long)]
     pub quiet: bool,
-    /// The daemon's `[stats] interval_ms`: after three intervals without stats the daemon is
-    /// reported gone (and back when it returns).
-    #[arg(long, default_value_t = 1000)]
+    /// The daemon's `[stats] interval_ms`; three without stats: daemon gone.
+    #[arg(long, value_name = "MS", default_value_t = 1000)]
     pub stats_interval_ms: u64,
     /// Print the lines on stderr (when stdout carries something else, e.g. the demo's JSON).
     #[arg(skip)]

@@ -3,32 +3,10 @@
 
 use std::path::{Path, PathBuf};
 
-/// The project's shared directory: `$PLACED_SHARED` if set, else the first of
-/// `<crate>/../../shared` (the workspace's sibling, as laid out here) and `<crate>/../shared`
-/// that exists.
-pub fn shared_dir() -> Option<PathBuf> {
-    if let Some(p) = std::env::var_os("PLACED_SHARED") {
-        let p = PathBuf::from(p);
-        return p.is_dir().then_some(p);
-    }
-    let crate_dir = Path::new(env!("CARGO_MANIFEST_DIR"));
-    [crate_dir.join("../../shared"), crate_dir.join("../shared")]
-        .into_iter()
-        .find(|p| p.is_dir())
-}
-
-/// `shared/golden/liblinear`, or `None` after printing why the caller skips.
-pub fn liblinear_golden_dir(test: &str) -> Option<PathBuf> {
-    let dir = shared_dir().map(|s| s.join("golden/liblinear"));
-    match dir {
-        Some(d) if d.join("cases.json").is_file() => Some(d),
-        _ => {
-            eprintln!(
-                "SKIP {test}: shared/golden/liblinear not found (set PLACED_SHARED to the shared dir)"
-            );
-            None
-        }
-    }
+/// `shared/golden/liblinear`: `None`, reported as a skip, if it or its `cases.json` is missing
+/// outside CI; under CI that fails the test.
+pub fn liblinear_golden_dir() -> Option<PathBuf> {
+    placed_testkit::shared_with("golden/liblinear", &["cases.json"])
 }
 
 pub fn read_f32(path: &Path) -> Vec<f32> {

@@ -1,8 +1,8 @@
-//! Fixtures for the fuzz targets: a tiny real bank, an engine on it (no transport: the engine
-//! is what reads frames and events), a route directory with four frames, and a cursor that
-//! reads fixed-size fields out of the fuzzer's bytes.
+//! Fixtures for the checks: a tiny real bank, an engine on it (no transport: the engine is what
+//! reads frames and events), a route directory with four frames, and a cursor that reads
+//! fixed-size fields out of the fuzzer's bytes.
 //!
-//! Owns nothing of the product; the targets call the product's own parsers and validators.
+//! Owns nothing of the product; the checks call the product's own parsers and validators.
 
 use placed_daemon::{Config, Engine};
 use placed_model_bank::bank::{BankMeta, PlaceEntry, Pose, TrainingSummary, write_bank};
