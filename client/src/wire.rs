@@ -487,8 +487,10 @@ mod tests {
 
     #[test]
     fn boxes_clamps_a_hostile_count() {
-        let mut d = Detections::default();
-        d.n_boxes = u32::MAX;
+        let mut d = Detections {
+            n_boxes: u32::MAX,
+            ..Detections::default()
+        };
         assert_eq!(d.boxes().len(), MAX_BOXES);
         d.n_boxes = 3;
         assert_eq!(d.boxes().len(), 3);

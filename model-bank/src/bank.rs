@@ -873,7 +873,7 @@ mod tests {
     fn every_truncation_is_an_error_and_flips_are_caught() {
         let b = sample(2);
         // Miri interprets every byte: there, a spread of lengths and flips instead of all.
-        let (len_step, flip_step) = if cfg!(miri) { (97, 211) } else { (1, 13) };
+        let (len_step, flip_step) = if cfg!(miri) { (409, 823) } else { (1, 13) };
         for len in (0..b.len()).step_by(len_step).chain([b.len() - 1]) {
             assert!(Bank::new(&b[..len]).is_err(), "truncated to {len} accepted");
         }

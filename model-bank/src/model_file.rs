@@ -373,7 +373,7 @@ mod tests {
     fn every_truncation_and_flip_is_an_error() {
         let b = sample().to_bytes().unwrap();
         // Miri interprets every byte: there, a spread of lengths and flips instead of all.
-        let (len_step, flip_step) = if cfg!(miri) { (53, 97) } else { (1, 7) };
+        let (len_step, flip_step) = if cfg!(miri) { (151, 307) } else { (1, 7) };
         for len in (0..b.len()).step_by(len_step).chain([b.len() - 1]) {
             assert!(
                 ModelFile::from_bytes(&b[..len]).is_err(),

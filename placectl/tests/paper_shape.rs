@@ -5,6 +5,9 @@
 //! them, the whole-lap model below every one of them, and mining that does not converge (the
 //! paper's way: false positives left) more often as N grows.
 //!
+//! Not in the default suite (the experiment's end-to-end run there is `experiment.rs`); run it
+//! with `cargo test --release -p placectl --test paper_shape -- --ignored`.
+//!
 //! This is the "paper's shape in 4 minutes" run of docs/results/2026-12-synthetic.md, forward
 //! direction (map lap 1, test lap 2); about 3 minutes in release on 2 cores (a debug build
 //! takes many times longer). The verdicts are read from
@@ -16,6 +19,7 @@ use common::{placectl_ok, tmpdir};
 use serde_json::Value;
 
 #[test]
+#[ignore = "a long experiment run (about 3 minutes): cargo test --release -p placectl --test paper_shape -- --ignored"]
 fn cutout_route_shows_the_papers_shape() {
     let d = tmpdir("shape");
     let route = d.join("route300c");

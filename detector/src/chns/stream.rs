@@ -406,7 +406,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(if cfg!(miri) { 2 } else { 24 }))]
+        #![proptest_config(ProptestConfig::with_cases(if cfg!(miri) { 1 } else { 24 }))]
         /// Streamed channels are bit-identical to the stage-by-stage planes at every level,
         /// from a plane and from rows resampled on the fly (shrinking and growing).
         #[test]

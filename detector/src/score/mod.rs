@@ -1307,7 +1307,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(if cfg!(miri) { 3 } else { 160 }))]
+        #![proptest_config(ProptestConfig::with_cases(if cfg!(miri) { 2 } else { 160 }))]
         #[test]
         fn levels_agree_small_models(
             cw in 1usize..=6, ch in 1usize..=8, channels in 1usize..=4,
@@ -1339,10 +1339,15 @@ mod tests {
     #[test]
     fn every_small_output_shape() {
         let m = random_model(3, 2, 2, 11);
-        // Under Miri: every column tail of the 16- and 24-column tiles, a few row tails.
-        let (max_w, h_step) = if cfg!(miri) { (25, 4) } else { (52, 1) };
-        for ow in 1..=max_w {
-            for oh in (1..=9).step_by(h_step) {
+        // Under Miri, which interprets every operation: the scalar fallback, part vectors, and
+        // one past the 16- and 24-column tiles, in one and in two row bands.
+        let (ows, ohs): (Vec<usize>, Vec<usize>) = if cfg!(miri) {
+            (vec![3, 5, 9, 17, 25], vec![1, 3])
+        } else {
+            ((1..=52).collect(), (1..=9).collect())
+        };
+        for &ow in &ows {
+            for &oh in &ohs {
                 let map = Map::random(
                     ow + 2,
                     oh + 1,

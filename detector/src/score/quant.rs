@@ -751,7 +751,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(if cfg!(miri) { 3 } else { 48 }))]
+        #![proptest_config(ProptestConfig::with_cases(if cfg!(miri) { 1 } else { 48 }))]
 
         /// Every kernel gives the scalar kernel's bits, on odd sizes and channel counts that
         /// leave bytes of the last word empty; the screen is within its quantisation bound of
