@@ -102,12 +102,8 @@ typedef struct placed_Detections {
     placed_DetBox boxes[PLACED_MAX_BOXES];
 } placed_Detections;
 
-typedef struct placed_Stats {
-    uint32_t version;
-    uint32_t lru_models;
-    uint64_t sequence;
-    uint64_t timestamp_ns;
-    uint64_t uptime_ns;
+/* The daemon's event counters since it started (each only grows while it runs). */
+typedef struct placed_Counters {
     uint64_t frames_in;
     uint64_t frames_out;
     uint64_t frames_dropped;
@@ -123,6 +119,15 @@ typedef struct placed_Stats {
     uint64_t model_prefetches;
     uint64_t model_errors;
     uint64_t fallback_frames;
+} placed_Counters;
+
+typedef struct placed_Stats {
+    uint32_t version;
+    uint32_t lru_models;
+    uint64_t sequence;
+    uint64_t timestamp_ns;
+    uint64_t uptime_ns;
+    placed_Counters counters;
     uint64_t daemon_p50_ns;
     uint64_t daemon_p99_ns;
     uint64_t daemon_max_ns;
@@ -135,9 +140,13 @@ typedef struct placed_Stats {
 #ifdef __cplusplus
 static_assert(sizeof(placed_FrameHeader) == 48, "placed_FrameHeader layout");
 static_assert(sizeof(placed_Localisation) == 64, "placed_Localisation layout");
+static_assert(sizeof(placed_Counters) == 120, "placed_Counters layout");
+static_assert(sizeof(placed_Stats) == 208, "placed_Stats layout");
 #else
 _Static_assert(sizeof(placed_FrameHeader) == 48, "placed_FrameHeader layout");
 _Static_assert(sizeof(placed_Localisation) == 64, "placed_Localisation layout");
+_Static_assert(sizeof(placed_Counters) == 120, "placed_Counters layout");
+_Static_assert(sizeof(placed_Stats) == 208, "placed_Stats layout");
 #endif
 
 #endif /* PLACED_H */

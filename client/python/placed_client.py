@@ -112,34 +112,57 @@ class Detections(ctypes.Structure):
 _U64 = ctypes.c_uint64
 
 
-class Stats(ctypes.Structure):
-    """The daemon's counters."""
+class Counters(ctypes.Structure):
+    """The daemon's event counters since it started (each only grows while it runs)."""
 
-    _fields_ = [("version", ctypes.c_uint32), ("lru_models", ctypes.c_uint32)] + [
+    _fields_ = [
         (name, _U64)
         for name in (
-            "sequence timestamp_ns uptime_ns frames_in frames_out frames_dropped "
-            "frames_rejected loc_events loc_out_of_order loc_unknown loc_lost loc_rejected "
-            "model_hits model_misses model_swaps model_prefetches model_errors "
-            "fallback_frames daemon_p50_ns daemon_p99_ns daemon_max_ns e2e_p50_ns "
-            "e2e_p99_ns e2e_max_ns lru_bytes"
+            "frames_in frames_out frames_dropped frames_rejected loc_events loc_out_of_order "
+            "loc_unknown loc_lost loc_rejected model_hits model_misses model_swaps "
+            "model_prefetches model_errors fallback_frames"
         ).split()
     ]
+
+
+class Stats(ctypes.Structure):
+    """The daemon's state: the counters (`counters`), latency percentiles, the LRU's size."""
+
+    _fields_ = (
+        [("version", ctypes.c_uint32), ("lru_models", ctypes.c_uint32)]
+        + [(name, _U64) for name in "sequence timestamp_ns uptime_ns".split()]
+        + [("counters", Counters)]
+        + [
+            (name, _U64)
+            for name in (
+                "daemon_p50_ns daemon_p99_ns daemon_max_ns e2e_p50_ns e2e_p99_ns e2e_max_ns "
+                "lru_bytes"
+            ).split()
+        ]
+    )
 
     @staticmethod
     def type_name() -> str:
         return "placed::Stats"
 
 
+def _offsets(cls, prefix="", base=0):
+    """{field: offset} of a structure, nested structures' fields as `outer.inner` too."""
+    out = {}
+    for name, typ in cls._fields_:
+        offset = base + getattr(cls, name).offset
+        out[prefix + name] = offset
+        if isinstance(typ, type) and issubclass(typ, ctypes.Structure):
+            out.update(_offsets(typ, f"{prefix}{name}.", offset))
+    return out
+
+
 def layout():
     """{struct: (size, {field: offset})}, for the layout test."""
-    out = {}
-    for cls in (FrameHeader, Localisation, DetBox, Detections, Stats):
-        out[cls.__name__] = (
-            ctypes.sizeof(cls),
-            {f[0]: getattr(cls, f[0]).offset for f in cls._fields_},
-        )
-    return out
+    return {
+        cls.__name__: (ctypes.sizeof(cls), _offsets(cls))
+        for cls in (FrameHeader, Localisation, DetBox, Detections, Counters, Stats)
+    }
 
 
 def service_names(namespace="placed", camera="cam0"):

@@ -25,8 +25,8 @@ pub use ports::{
     Subscriber, Transport, limits,
 };
 pub use wire::{
-    DetBox, Detections, FrameError, FrameHeader, Localisation, MAX_BOXES, NO_ID, PixelFormat,
-    Stats, WIRE_VERSION, flags, loc_state, status,
+    Counters, DetBox, Detections, FrameError, FrameHeader, Localisation, MAX_BOXES, NO_ID,
+    PixelFormat, Stats, WIRE_VERSION, flags, loc_state, status,
 };
 
 /// CLOCK_MONOTONIC now, in nanoseconds: the clock of every timestamp on the wire (the same in

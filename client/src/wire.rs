@@ -374,21 +374,15 @@ impl Detections {
     }
 }
 
-/// The daemon's counters, published periodically.
+/// The daemon's event counters since it started: what it took in, published, dropped and
+/// refused, the localisation events and the model lookups. Each only ever grows while the
+/// daemon runs, so the counters of an interval are the difference of two messages
+/// ([`Counters::checked_sub`]). Carried in [`Stats::counters`]; the daemon keeps its own
+/// running copy in this form.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("placed::Stats")]
-pub struct Stats {
-    /// [`WIRE_VERSION`].
-    pub version: u32,
-    /// Models in the LRU now.
-    pub lru_models: u32,
-    /// Counter, +1 per stats message.
-    pub sequence: u64,
-    /// When published, CLOCK_MONOTONIC ns.
-    pub timestamp_ns: u64,
-    /// Since the daemon started, ns.
-    pub uptime_ns: u64,
+#[type_name("placed::Counters")]
+pub struct Counters {
     /// Frames taken from shared memory (scored, rejected or dropped).
     pub frames_in: u64,
     /// Results published.
@@ -419,6 +413,55 @@ pub struct Stats {
     pub model_errors: u64,
     /// Frames scored with the fallback model.
     pub fallback_frames: u64,
+}
+
+impl Counters {
+    /// `self - earlier`, counter by counter: what happened between two readings of the same
+    /// daemon. `None` when any counter went backwards (the daemon restarted in between).
+    pub fn checked_sub(&self, earlier: &Counters) -> Option<Counters> {
+        Some(Counters {
+            frames_in: self.frames_in.checked_sub(earlier.frames_in)?,
+            frames_out: self.frames_out.checked_sub(earlier.frames_out)?,
+            frames_dropped: self.frames_dropped.checked_sub(earlier.frames_dropped)?,
+            frames_rejected: self.frames_rejected.checked_sub(earlier.frames_rejected)?,
+            loc_events: self.loc_events.checked_sub(earlier.loc_events)?,
+            loc_out_of_order: self
+                .loc_out_of_order
+                .checked_sub(earlier.loc_out_of_order)?,
+            loc_unknown: self.loc_unknown.checked_sub(earlier.loc_unknown)?,
+            loc_lost: self.loc_lost.checked_sub(earlier.loc_lost)?,
+            loc_rejected: self.loc_rejected.checked_sub(earlier.loc_rejected)?,
+            model_hits: self.model_hits.checked_sub(earlier.model_hits)?,
+            model_misses: self.model_misses.checked_sub(earlier.model_misses)?,
+            model_swaps: self.model_swaps.checked_sub(earlier.model_swaps)?,
+            model_prefetches: self
+                .model_prefetches
+                .checked_sub(earlier.model_prefetches)?,
+            model_errors: self.model_errors.checked_sub(earlier.model_errors)?,
+            fallback_frames: self.fallback_frames.checked_sub(earlier.fallback_frames)?,
+        })
+    }
+}
+
+/// The daemon's state, published periodically (also its heartbeat): the [`Counters`], the
+/// latency percentiles and the LRU's size.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("placed::Stats")]
+pub struct Stats {
+    /// [`WIRE_VERSION`].
+    pub version: u32,
+    /// Models in the LRU now.
+    pub lru_models: u32,
+    /// Counter, +1 per stats message.
+    pub sequence: u64,
+    /// When published, CLOCK_MONOTONIC ns.
+    pub timestamp_ns: u64,
+    /// Since the daemon started, ns.
+    pub uptime_ns: u64,
+    /// The event counters since the daemon started (the same bytes as the fields
+    /// `frames_in` .. `fallback_frames` laid out one after the other).
+    pub counters: Counters,
     /// Daemon time per frame (received to published), p50, ns.
     pub daemon_p50_ns: u64,
     /// ... p99.
@@ -483,6 +526,55 @@ mod tests {
             h.validate(1 << 20, u32::MAX, u32::MAX),
             Err(FrameError::Truncated { .. })
         ));
+    }
+
+    /// Counters whose field `i` (in declaration order) is `k * i + c`, and those values.
+    fn numbered(k: u64, c: u64) -> (Counters, Vec<u64>) {
+        let v: Vec<u64> = (0..15).map(|i| k * i + c).collect();
+        let counters = Counters {
+            frames_in: v[0],
+            frames_out: v[1],
+            frames_dropped: v[2],
+            frames_rejected: v[3],
+            loc_events: v[4],
+            loc_out_of_order: v[5],
+            loc_unknown: v[6],
+            loc_lost: v[7],
+            loc_rejected: v[8],
+            model_hits: v[9],
+            model_misses: v[10],
+            model_swaps: v[11],
+            model_prefetches: v[12],
+            model_errors: v[13],
+            fallback_frames: v[14],
+        };
+        (counters, v)
+    }
+
+    #[test]
+    fn counters_subtract_field_by_field_and_refuse_a_restart() {
+        let (before, _) = numbered(1, 0);
+        let (after, _) = numbered(3, 1);
+        // Field i: (3i + 1) - i = 2i + 1, every field its own value.
+        assert_eq!(after.checked_sub(&before), Some(numbered(2, 1).0));
+        assert_eq!(before.checked_sub(&before), Some(Counters::default()));
+        // Any counter going backwards is a restart.
+        let restarted = Counters {
+            fallback_frames: 0,
+            ..after
+        };
+        assert_eq!(restarted.checked_sub(&before), None);
+        assert_eq!(before.checked_sub(&after), None);
+    }
+
+    #[test]
+    fn counters_sit_inside_stats_where_the_flat_fields_were() {
+        // The byte layout of `Stats` with the counters inline: 32 bytes of header, the 15
+        // counters, then the percentiles.
+        assert_eq!(std::mem::size_of::<Counters>(), 15 * 8);
+        assert_eq!(std::mem::offset_of!(Stats, counters), 32);
+        assert_eq!(std::mem::offset_of!(Stats, daemon_p50_ns), 32 + 15 * 8);
+        assert_eq!(std::mem::size_of::<Stats>(), 32 + 22 * 8);
     }
 
     #[test]

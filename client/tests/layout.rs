@@ -1,7 +1,7 @@
 //! The C header and the Python module describe the Rust payloads byte for byte: every struct's
 //! size and every field's offset agree (C compiled with the system's cc; Python via ctypes).
 
-use placed_client::{DetBox, Detections, FrameHeader, Localisation, Stats};
+use placed_client::{Counters, DetBox, Detections, FrameHeader, Localisation, Stats};
 use std::collections::BTreeMap;
 use std::mem::{offset_of, size_of};
 use std::path::Path;
@@ -9,10 +9,11 @@ use std::process::Command;
 
 type Layout = BTreeMap<String, (usize, BTreeMap<String, usize>)>;
 
+/// Size and field offsets of `$t`; a field of a nested struct is named `outer.inner`.
 macro_rules! layout_of {
-    ($map:ident, $name:literal, $t:ty, [$($f:ident),* $(,)?]) => {{
+    ($map:ident, $name:literal, $t:ty, [$($($f:ident).+),* $(,)?]) => {{
         let mut fields = BTreeMap::new();
-        $( fields.insert(stringify!($f).to_string(), offset_of!($t, $f)); )*
+        $( fields.insert([$(stringify!($f)),+].join("."), offset_of!($t, $($f).+)); )*
         $map.insert($name.to_string(), (size_of::<$t>(), fields));
     }};
 }
@@ -81,14 +82,9 @@ fn rust_layout() -> Layout {
     );
     layout_of!(
         m,
-        "Stats",
-        Stats,
+        "Counters",
+        Counters,
         [
-            version,
-            lru_models,
-            sequence,
-            timestamp_ns,
-            uptime_ns,
             frames_in,
             frames_out,
             frames_dropped,
@@ -103,7 +99,35 @@ fn rust_layout() -> Layout {
             model_swaps,
             model_prefetches,
             model_errors,
-            fallback_frames,
+            fallback_frames
+        ]
+    );
+    layout_of!(
+        m,
+        "Stats",
+        Stats,
+        [
+            version,
+            lru_models,
+            sequence,
+            timestamp_ns,
+            uptime_ns,
+            counters,
+            counters.frames_in,
+            counters.frames_out,
+            counters.frames_dropped,
+            counters.frames_rejected,
+            counters.loc_events,
+            counters.loc_out_of_order,
+            counters.loc_unknown,
+            counters.loc_lost,
+            counters.loc_rejected,
+            counters.model_hits,
+            counters.model_misses,
+            counters.model_swaps,
+            counters.model_prefetches,
+            counters.model_errors,
+            counters.fallback_frames,
             daemon_p50_ns,
             daemon_p99_ns,
             daemon_max_ns,

@@ -15,8 +15,8 @@ use crate::localise::PoseIndex;
 use crate::lru::ModelLru;
 use hdrhistogram::Histogram;
 use placed_client::{
-    Detections, FrameHeader, Localisation, MAX_BOXES, NO_ID, PixelFormat, Stats, WIRE_VERSION,
-    flags, loc_state, status,
+    Counters, Detections, FrameHeader, Localisation, MAX_BOXES, NO_ID, PixelFormat, Stats,
+    WIRE_VERSION, flags, loc_state, status,
 };
 use placed_detector::CpuLevel;
 use placed_detector::detect::{Detector, DetectorConfig, Model};
@@ -59,41 +59,6 @@ const NO_EVENT_YET: Target = Target {
     flags: flags::FALLBACK | flags::NO_EVENT,
     loc_seq: NO_ID,
 };
-
-/// The daemon's counters (published as [`Stats`]).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Counters {
-    /// Frames taken from shared memory.
-    pub frames_in: u64,
-    /// Results written.
-    pub frames_out: u64,
-    /// Frames never scored (skipped as stale, or lost before the daemon: sequence gaps).
-    pub frames_dropped: u64,
-    /// Malformed frames.
-    pub frames_rejected: u64,
-    /// Localisation events received.
-    pub loc_events: u64,
-    /// ... older than one already received (ignored).
-    pub loc_out_of_order: u64,
-    /// ... naming a place the bank does not know.
-    pub loc_unknown: u64,
-    /// ... saying "lost".
-    pub loc_lost: u64,
-    /// ... malformed.
-    pub loc_rejected: u64,
-    /// LRU hits.
-    pub model_hits: u64,
-    /// LRU misses (loaded on the hot path).
-    pub model_misses: u64,
-    /// Model changes.
-    pub model_swaps: u64,
-    /// Models loaded ahead.
-    pub model_prefetches: u64,
-    /// Models that failed their checks.
-    pub model_errors: u64,
-    /// Frames scored with the fallback.
-    pub fallback_frames: u64,
-}
 
 /// The hot path's state.
 /// The bank's bytes: mapped (default) or copied into memory (`[bank] load = "copy"`).
@@ -626,21 +591,7 @@ impl Engine {
         s.sequence = sequence;
         s.timestamp_ns = placed_client::monotonic_ns();
         s.uptime_ns = self.started.elapsed().as_nanos() as u64;
-        s.frames_in = c.frames_in;
-        s.frames_out = c.frames_out;
-        s.frames_dropped = c.frames_dropped;
-        s.frames_rejected = c.frames_rejected;
-        s.loc_events = c.loc_events;
-        s.loc_out_of_order = c.loc_out_of_order;
-        s.loc_unknown = c.loc_unknown;
-        s.loc_lost = c.loc_lost;
-        s.loc_rejected = c.loc_rejected;
-        s.model_hits = c.model_hits;
-        s.model_misses = c.model_misses;
-        s.model_swaps = c.model_swaps;
-        s.model_prefetches = c.model_prefetches;
-        s.model_errors = c.model_errors;
-        s.fallback_frames = c.fallback_frames;
+        s.counters = *c;
         let q = |h: &Histogram<u64>, p: f64| {
             if h.is_empty() {
                 0

@@ -20,5 +20,7 @@ pub mod runtime;
 pub mod service;
 
 pub use config::Config;
-pub use engine::{Counters, Engine, EngineError};
+pub use engine::{Engine, EngineError};
+/// The engine's counters: the wire type the stats service publishes them in.
+pub use placed_client::Counters;
 pub use service::{Daemon, DaemonError};

@@ -55,6 +55,28 @@ pub enum Error {
 /// Result with [`Error`].
 pub type Result<T> = std::result::Result<T, Error>;
 
+impl From<placed_eval::EvalError> for Error {
+    /// A CSV error of the shared reader, as this crate reports it (`FILE:LINE: what`).
+    fn from(e: placed_eval::EvalError) -> Error {
+        match e {
+            placed_eval::EvalError::Parse {
+                path,
+                line,
+                message,
+            } => Error::Parse {
+                path,
+                line,
+                msg: message,
+            },
+            placed_eval::EvalError::Io { path, err } => Error::Io { path, source: err },
+            other => Error::Invalid {
+                path: PathBuf::new(),
+                msg: other.to_string(),
+            },
+        }
+    }
+}
+
 pub(crate) fn io(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
     move |source| Error::Io {
         path: path.to_path_buf(),

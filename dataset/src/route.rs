@@ -2,45 +2,16 @@
 //! the plain layout.
 
 use crate::error::{Error, Result, io};
+use placed_eval::GtBox;
+use placed_eval::csv::Table;
+use placed_model_bank::bank::Pose;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-/// A robot pose on the ground plane: metres and radians (yaw counter-clockwise from +x).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct Pose {
-    /// x in metres.
-    pub x: f64,
-    /// y in metres.
-    pub y: f64,
-    /// Heading in radians.
-    pub yaw: f64,
-}
-
-impl Pose {
-    /// Euclidean distance between the positions (yaw ignored).
-    pub fn dist(&self, o: &Pose) -> f64 {
-        (self.x - o.x).hypot(self.y - o.y)
-    }
-}
-
-/// A ground-truth person box in pixels (top-left corner, size).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct GtBox {
-    /// Left edge.
-    pub x: f64,
-    /// Top edge.
-    pub y: f64,
-    /// Width.
-    pub w: f64,
-    /// Height.
-    pub h: f64,
-    /// Matched or not, it counts neither way (toolbox `ignore`).
-    pub ignore: bool,
-    /// The person's identity across frames, when known (optional `track` column of gt.csv).
-    pub track: Option<u32>,
-}
+/// The columns `route.csv` must have (in any order).
+pub const ROUTE_COLUMNS: [&str; 6] = ["frame", "lap", "t", "x", "y", "yaw"];
 
 /// One frame of a route.
 #[derive(Clone, Debug, PartialEq)]
@@ -134,7 +105,8 @@ impl std::str::FromStr for LapSpec {
 pub struct Route {
     /// The frames, sorted by frame number.
     pub frames: Vec<RouteFrame>,
-    /// Ground-truth boxes by frame number (frames without boxes may be absent).
+    /// Ground-truth boxes by frame number (frames without boxes may be absent); each box's
+    /// `frame` is its key.
     pub gt: BTreeMap<u32, Vec<GtBox>>,
 }
 
@@ -195,78 +167,6 @@ fn invalid(path: &Path, msg: impl Into<String>) -> Error {
     }
 }
 
-/// Reads a CSV with a header; returns column indices of `want` and the data lines (1-based
-/// line number, fields). Blank lines are skipped.
-type Rows = Vec<(usize, Vec<String>)>;
-fn read_csv(path: &Path, want: &[&str]) -> Result<(Vec<usize>, Vec<String>, Rows)> {
-    let text = fs::read_to_string(path).map_err(io(path))?;
-    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l));
-    let (hline, header) = loop {
-        match lines.next() {
-            None => return Err(parse_err(path, 1, "empty file: expected a header line")),
-            Some((_, l)) if l.trim().is_empty() => continue,
-            Some((n, l)) => break (n, l),
-        }
-    };
-    let cols: Vec<String> = header
-        .split(',')
-        .map(|c| c.trim().trim_start_matches('\u{feff}').to_ascii_lowercase())
-        .collect();
-    let mut idx = Vec::new();
-    for w in want {
-        match cols.iter().position(|c| c == w) {
-            Some(i) => idx.push(i),
-            None => {
-                return Err(parse_err(
-                    path,
-                    hline,
-                    format!(
-                        "header lacks column {w:?} (expected at least {})",
-                        want.join(",")
-                    ),
-                ));
-            }
-        }
-    }
-    let mut rows = Vec::new();
-    for (n, l) in lines {
-        let l = l.trim_end_matches('\r');
-        if l.trim().is_empty() {
-            continue;
-        }
-        let f: Vec<String> = l.split(',').map(|s| s.trim().to_string()).collect();
-        if f.len() != cols.len() {
-            return Err(parse_err(
-                path,
-                n,
-                format!("{} fields, the header has {}", f.len(), cols.len()),
-            ));
-        }
-        rows.push((n, f));
-    }
-    Ok((idx, cols, rows))
-}
-
-fn field_f64(path: &Path, line: usize, name: &str, s: &str) -> Result<f64> {
-    let v: f64 = s
-        .parse()
-        .map_err(|_| parse_err(path, line, format!("{name} {s:?} is not a number")))?;
-    if !v.is_finite() {
-        return Err(parse_err(path, line, format!("{name} {s:?} is not finite")));
-    }
-    Ok(v)
-}
-
-fn field_u32(path: &Path, line: usize, name: &str, s: &str) -> Result<u32> {
-    s.parse().map_err(|_| {
-        parse_err(
-            path,
-            line,
-            format!("{name} {s:?} is not a non-negative integer"),
-        )
-    })
-}
-
 /// Lists `frames/`: frame number → image path. Rejects duplicate numbers and image files whose
 /// name is not a number; ignores other files.
 fn list_frames(dir: &Path) -> Result<BTreeMap<u32, PathBuf>> {
@@ -316,36 +216,36 @@ impl Route {
         let rpath = dir.join("route.csv");
         let mut frames = Vec::with_capacity(images.len());
         if rpath.exists() {
-            let (ix, _, rows) = read_csv(&rpath, &["frame", "lap", "t", "x", "y", "yaw"])?;
+            let text = fs::read_to_string(&rpath).map_err(io(&rpath))?;
+            let (table, [c_frame, c_lap, c_t, c_x, c_y, c_yaw]) =
+                Table::parse(&text, &rpath, ROUTE_COLUMNS)?;
             let mut seen: BTreeMap<u32, usize> = BTreeMap::new();
-            for (n, f) in rows {
-                let frame = field_u32(&rpath, n, "frame", &f[ix[0]])?;
+            for row in table.rows() {
+                let row = row?;
+                let n = row.line();
+                let frame = row.u32(c_frame)?;
                 if let Some(prev) = seen.insert(frame, n) {
-                    return Err(parse_err(
-                        &rpath,
-                        n,
-                        format!("duplicate frame {frame} (first on line {prev})"),
-                    ));
+                    return Err(row
+                        .error(format!("duplicate frame {frame} (first on line {prev})"))
+                        .into());
                 }
-                let lap = field_u32(&rpath, n, "lap", &f[ix[1]])?;
+                let lap = row.u32(c_lap)?;
                 if lap == 0 {
-                    return Err(parse_err(&rpath, n, "lap must be >= 1"));
+                    return Err(row.error("lap must be >= 1").into());
                 }
-                let t = field_f64(&rpath, n, "t", &f[ix[2]])?;
-                let (xs, ys, ws) = (&f[ix[3]], &f[ix[4]], &f[ix[5]]);
-                let pose = match (xs.is_empty(), ys.is_empty(), ws.is_empty()) {
-                    (true, true, true) => None,
-                    (false, false, false) => Some(Pose {
-                        x: field_f64(&rpath, n, "x", xs)?,
-                        y: field_f64(&rpath, n, "y", ys)?,
-                        yaw: field_f64(&rpath, n, "yaw", ws)?,
+                let t = row.f64(c_t)?;
+                let empty = [c_x, c_y, c_yaw].map(|c| row.get(c).is_empty());
+                let pose = match empty {
+                    [true, true, true] => None,
+                    [false, false, false] => Some(Pose {
+                        x: row.f64(c_x)?,
+                        y: row.f64(c_y)?,
+                        yaw: row.f64(c_yaw)?,
                     }),
                     _ => {
-                        return Err(parse_err(
-                            &rpath,
-                            n,
-                            "pose must be all of x,y,yaw or none of them",
-                        ));
+                        return Err(row
+                            .error("pose must be all of x,y,yaw or none of them")
+                            .into());
                     }
                 };
                 let lap = match laps {
@@ -406,41 +306,14 @@ impl Route {
         let mut gt: BTreeMap<u32, Vec<GtBox>> = BTreeMap::new();
         let gpath = dir.join("gt.csv");
         if gpath.exists() {
-            let (ix, cols, rows) = read_csv(&gpath, &["frame", "x", "y", "w", "h", "ignore"])?;
-            let track_col = cols.iter().position(|c| c == "track");
-            for (n, f) in rows {
-                let frame = field_u32(&gpath, n, "frame", &f[ix[0]])?;
-                if !images.contains_key(&frame) {
-                    return Err(parse_err(&gpath, n, format!("frame {frame} has no image")));
-                }
-                let x = field_f64(&gpath, n, "x", &f[ix[1]])?;
-                let y = field_f64(&gpath, n, "y", &f[ix[2]])?;
-                let w = field_f64(&gpath, n, "w", &f[ix[3]])?;
-                let h = field_f64(&gpath, n, "h", &f[ix[4]])?;
-                if w <= 0.0 || h <= 0.0 {
-                    return Err(parse_err(
-                        &gpath,
-                        n,
-                        format!("box size {w}x{h} is not positive"),
-                    ));
-                }
-                let ignore = match f[ix[5]].as_str() {
-                    "0" => false,
-                    "1" => true,
-                    s => return Err(parse_err(&gpath, n, format!("ignore {s:?} is not 0 or 1"))),
-                };
-                let track = match track_col.map(|i| f[i].as_str()) {
-                    None | Some("") => None,
-                    Some(s) => Some(field_u32(&gpath, n, "track", s)?),
-                };
-                gt.entry(frame).or_default().push(GtBox {
-                    x,
-                    y,
-                    w,
-                    h,
-                    ignore,
-                    track,
-                });
+            for (n, b) in placed_eval::read_gt_with_lines(&gpath)? {
+                let frame = u32::try_from(b.frame)
+                    .ok()
+                    .filter(|f| images.contains_key(f))
+                    .ok_or_else(|| {
+                        parse_err(&gpath, n, format!("frame {} has no image", b.frame))
+                    })?;
+                gt.entry(frame).or_default().push(b);
             }
         }
         Ok(Route { frames, gt })
@@ -478,7 +351,8 @@ impl Route {
     }
 
     /// Checks the invariants `open` guarantees: unique frame numbers, laps >= 1, finite
-    /// values, boxes only on known frames.
+    /// values, boxes only on known frames (filed under their own frame) and valid
+    /// ([`GtBox::is_valid`]).
     fn check(&self) -> Result<()> {
         let here = Path::new("<route>");
         let mut seen = std::collections::BTreeSet::new();
@@ -499,6 +373,20 @@ impl Route {
             if !bs.is_empty() && !seen.contains(fr) {
                 return Err(invalid(here, format!("boxes on unknown frame {fr}")));
             }
+            for b in bs {
+                if b.frame != u64::from(*fr) {
+                    return Err(invalid(
+                        here,
+                        format!("a box of frame {} is filed under frame {fr}", b.frame),
+                    ));
+                }
+                if !b.is_valid() {
+                    return Err(invalid(
+                        here,
+                        format!("frame {fr}: box {b:?} is not finite with a positive size"),
+                    ));
+                }
+            }
         }
         Ok(())
     }
@@ -516,25 +404,10 @@ impl Route {
                 None => r.push_str(",,,\n"),
             }
         }
-        let tracks = self.gt.values().flatten().any(|b| b.track.is_some());
-        let mut g = String::from(if tracks {
-            "frame,x,y,w,h,ignore,track\n"
-        } else {
-            "frame,x,y,w,h,ignore\n"
-        });
-        for (fr, bs) in &self.gt {
-            for b in bs {
-                let _ = write!(g, "{fr},{},{},{},{},{}", b.x, b.y, b.w, b.h, b.ignore as u8);
-                match (tracks, b.track) {
-                    (false, _) => g.push('\n'),
-                    (true, Some(t)) => {
-                        let _ = writeln!(g, ",{t}");
-                    }
-                    (true, None) => g.push_str(",\n"),
-                }
-            }
-        }
-        for (name, text) in [("route.csv", r), ("gt.csv", g)] {
+        let boxes: Vec<GtBox> = self.gt.values().flatten().copied().collect();
+        let mut g = Vec::new();
+        placed_eval::write_gt(&mut g, &boxes).expect("writing to memory");
+        for (name, text) in [("route.csv", r.into_bytes()), ("gt.csv", g)] {
             let p = dir.join(name);
             fs::write(&p, text).map_err(io(&p))?;
         }

@@ -47,7 +47,8 @@
 //! Frames are rendered in parallel (rayon, one task per frame) and written as PNG.
 
 use crate::error::{Error, Result, io};
-use crate::route::{GtBox, Pose, Route, RouteFrame, replace_dir, tmp_sibling};
+use crate::route::{Route, RouteFrame, replace_dir, tmp_sibling};
+use crate::{GtBox, Pose};
 use image::RgbImage;
 use rayon::prelude::*;
 use std::f64::consts::PI;
@@ -115,11 +116,11 @@ pub struct SynthConfig {
     /// pixel and box as without it.
     pub unlabelled: f64,
     /// The kinds of place the loop is cut into, each segment drawing one of them uniformly
-    /// (duplicates refused). All five (the default, in [`PlaceKind::ALL`]'s order) keep the
+    /// (duplicates refused). All five (the default, in [`SceneKind::ALL`]'s order) keep the
     /// random stream of earlier versions; a subset gives a route, or a training world, made of
     /// those kinds only: a generic model trained among shopfronts and facades has never seen
     /// a park or a colonnade (a domain gap, as between INRIA's streets and a robot's route).
-    pub place_kinds: Vec<PlaceKind>,
+    pub place_kinds: Vec<SceneKind>,
 }
 
 /// One segment of the loop's side, built as one kind of place ([`Synth::segments`]).
@@ -132,12 +133,14 @@ pub struct Segment {
     /// Where it ends.
     pub s1: f64,
     /// What it is.
-    pub kind: PlaceKind,
+    pub kind: SceneKind,
 }
 
-/// A kind of place: what a segment of 12-30 m on one side of the loop is built as.
+/// A kind of scene: what a segment of 12-30 m on one side of the loop is built as, which makes
+/// the segment one *place* of the route. (Not a place definition of the trainer, which says
+/// how map frames are grouped into places by time, GIST or mutual information.)
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum PlaceKind {
+pub enum SceneKind {
     /// A facade with windows and doors, lamp poles in front.
     Facade,
     /// Shopfronts with doorways, bollards at the kerb.
@@ -150,44 +153,44 @@ pub enum PlaceKind {
     Fence,
 }
 
-impl PlaceKind {
+impl SceneKind {
     /// Every kind, in the order the generator has always drawn them.
-    pub const ALL: [PlaceKind; 5] = [
-        PlaceKind::Facade,
-        PlaceKind::Shopfront,
-        PlaceKind::Colonnade,
-        PlaceKind::Park,
-        PlaceKind::Fence,
+    pub const ALL: [SceneKind; 5] = [
+        SceneKind::Facade,
+        SceneKind::Shopfront,
+        SceneKind::Colonnade,
+        SceneKind::Park,
+        SceneKind::Fence,
     ];
 
     /// The kind's name on the command line.
     pub fn name(self) -> &'static str {
         match self {
-            PlaceKind::Facade => "facade",
-            PlaceKind::Shopfront => "shopfront",
-            PlaceKind::Colonnade => "colonnade",
-            PlaceKind::Park => "park",
-            PlaceKind::Fence => "fence",
+            SceneKind::Facade => "facade",
+            SceneKind::Shopfront => "shopfront",
+            SceneKind::Colonnade => "colonnade",
+            SceneKind::Park => "park",
+            SceneKind::Fence => "fence",
         }
     }
 
     /// Parses a comma-separated list of kind names (`all` = every kind), refusing unknown
     /// names, duplicates and an empty list.
-    pub fn parse_list(s: &str) -> Result<Vec<PlaceKind>> {
+    pub fn parse_list(s: &str) -> Result<Vec<SceneKind>> {
         let known = || {
-            PlaceKind::ALL
+            SceneKind::ALL
                 .iter()
                 .map(|k| k.name())
                 .collect::<Vec<_>>()
                 .join(", ")
         };
         if s.trim() == "all" {
-            return Ok(PlaceKind::ALL.to_vec());
+            return Ok(SceneKind::ALL.to_vec());
         }
         let mut v = Vec::new();
         for part in s.split(',') {
             let part = part.trim();
-            let k = PlaceKind::ALL
+            let k = SceneKind::ALL
                 .into_iter()
                 .find(|k| k.name() == part)
                 .ok_or_else(|| {
@@ -204,8 +207,8 @@ impl PlaceKind {
         Ok(v)
     }
 
-    /// The names of `kinds`, comma-separated (what [`PlaceKind::parse_list`] reads back).
-    pub fn list_name(kinds: &[PlaceKind]) -> String {
+    /// The names of `kinds`, comma-separated (what [`SceneKind::parse_list`] reads back).
+    pub fn list_name(kinds: &[SceneKind]) -> String {
         kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join(",")
     }
 }
@@ -231,7 +234,7 @@ impl Default for SynthConfig {
             decoy_statues: 0.5,
             decoy_props: 0.0,
             unlabelled: 0.0,
-            place_kinds: PlaceKind::ALL.to_vec(),
+            place_kinds: SceneKind::ALL.to_vec(),
         }
     }
 }
@@ -744,7 +747,7 @@ impl Synth {
                 };
                 let cell = (rng.range(2.2, 4.0), rng.range(2.9, 3.6));
                 match kind {
-                    PlaceKind::Facade => {
+                    SceneKind::Facade => {
                         // Facade with windows and doors, lamp poles in front.
                         let o = clampo(rng.range(5.0, 7.0));
                         let h = rng.range(7.0, 16.0);
@@ -768,7 +771,7 @@ impl Synth {
                             s += step;
                         }
                     }
-                    PlaceKind::Shopfront => {
+                    SceneKind::Shopfront => {
                         // Shopfronts with doorways, bollards at the kerb.
                         let o = clampo(rng.range(4.5, 6.0));
                         let h = rng.range(4.0, 9.0);
@@ -791,7 +794,7 @@ impl Synth {
                             s += step;
                         }
                     }
-                    PlaceKind::Colonnade => {
+                    SceneKind::Colonnade => {
                         // Colonnade: columns in front of a recessed facade.
                         let o = clampo(rng.range(4.5, 5.5));
                         let h = rng.range(6.0, 12.0);
@@ -814,7 +817,7 @@ impl Synth {
                             s += step;
                         }
                     }
-                    PlaceKind::Park => {
+                    SceneKind::Park => {
                         // Park: hedge, trees, bollards.
                         let o = clampo(rng.range(5.0, 6.5));
                         let green = jitter(&mut rng, [60.0, 110.0, 50.0], 20.0);
@@ -843,7 +846,7 @@ impl Synth {
                             s += 3.0;
                         }
                     }
-                    PlaceKind::Fence => {
+                    SceneKind::Fence => {
                         // Fence of bars with lamp poles; a facade behind.
                         let o = clampo(rng.range(4.5, 5.5));
                         let dark = jitter(&mut rng, [40.0, 42.0, 45.0], 15.0);
@@ -1405,7 +1408,7 @@ impl Synth {
             // wall at its centre: where a detector's box on a decoy is to be found.
             let c = (xc as i64).clamp(0, w - 1) as usize;
             if xc >= 0.0 && xc < w as f64 && top < h as f64 && top + ph > 0.0 && wall_z[c] >= z {
-                decoy_boxes.push(figure_box(xc, top, ph, di as u32 + 1));
+                decoy_boxes.push(figure_box(fr.frame, xc, top, ph, di as u32 + 1));
             }
         }
         for (pi, p) in self.people[(fr.lap - 1) as usize].iter().enumerate() {
@@ -1484,7 +1487,7 @@ impl Synth {
             {
                 continue; // drawn, but the annotator skipped it in this frame
             }
-            boxes.push(figure_box(xc, top, ph, id));
+            boxes.push(figure_box(fr.frame, xc, top, ph, id));
         }
         (boxes, decoy_boxes)
     }
@@ -1508,17 +1511,14 @@ impl Synth {
                 .collect::<Result<Vec<_>>>()?
                 .into_iter()
                 .unzip();
-            let mut d = String::from("frame,x,y,w,h,ignore,track,kind\n");
-            for (f, bs) in self.frames.iter().zip(&decoys) {
-                for b in bs {
-                    let t = b.track.unwrap_or(0);
-                    let kind = self.decoy_kind(t as usize - 1);
-                    d.push_str(&format!(
-                        "{},{},{},{},{},0,{t},{kind}\n",
-                        f.frame, b.x, b.y, b.w, b.h
-                    ));
-                }
-            }
+            // The ground truth's format with a `kind` column; `track` is the decoy's number.
+            let decoys: Vec<GtBox> = decoys.into_iter().flatten().collect();
+            let mut d = Vec::new();
+            placed_eval::write_gt_with(&mut d, &decoys, true, &["kind"], |i| {
+                let t = decoys[i].track.unwrap_or(0);
+                vec![self.decoy_kind(t as usize - 1).to_string()]
+            })
+            .expect("writing to memory");
             let dp = tmp.join("decoys.csv");
             std::fs::write(&dp, d).map_err(io(&dp))?;
             let route = Route {
@@ -1641,11 +1641,13 @@ fn seg_dist(p: V2, a: V2, b: V2) -> f64 {
 }
 
 /// The box of a figure of height `ph` px whose top is `top` and axis `xc` (the toolbox's
-/// convention: 0.41 of the height wide, centred), rounded to hundredths of a pixel.
-fn figure_box(xc: f64, top: f64, ph: f64, track: u32) -> GtBox {
+/// convention: 0.41 of the height wide, centred) in frame `frame`, rounded to hundredths of a
+/// pixel.
+fn figure_box(frame: u32, xc: f64, top: f64, ph: f64, track: u32) -> GtBox {
     let r2 = |v: f64| (v * 100.0).round() / 100.0;
     let bw = 0.41 * ph;
     GtBox {
+        frame: frame.into(),
         x: r2(xc - bw / 2.0),
         y: r2(top),
         w: r2(bw),

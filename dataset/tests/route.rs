@@ -125,6 +125,7 @@ fn write_of_an_in_memory_route_round_trips_exact_floats() {
     r.gt.insert(
         9,
         vec![GtBox {
+            frame: 9,
             x: 0.1,
             y: 0.2,
             w: 41.0 / 3.0,
@@ -348,5 +349,136 @@ fn lap_spec_parsing() {
     ] {
         let e = LapSpec::parse(bad).unwrap_err().to_string();
         assert!(e.contains(want), "{bad:?}: {e}");
+    }
+}
+
+#[test]
+fn columns_in_any_order_with_extra_ones() {
+    let route = "Yaw, t ,note,y,x,LAP,frame\r\n0,0,a,0,0,1,1\r\n0.1,0.5,,0,0.5,1,2\r\n0.2,10,,0.3,0.1,2,3\r\n,9.5,,,,2,4\r\n";
+    let gt = "\u{feff}track,ignore,kind,h,w,y,x,image_id\n7,0,x,8,3.5,2,1,1\n8,1,,4,2,0,0,1\n7,0,,5,2,2,2,3\n";
+    let a = Route::open(make(&FRAMES, Some(ROUTE), Some(GT)).path(), None).unwrap();
+    let d = make(&FRAMES, Some(route), Some(gt));
+    let b = Route::open(d.path(), None).unwrap();
+    assert_eq!(a.gt, b.gt);
+    for (x, y) in a.frames.iter().zip(&b.frames) {
+        assert_eq!((x.frame, x.lap, x.t, x.pose), (y.frame, y.lap, y.t, y.pose));
+    }
+    // Written back in the one layout.
+    let out = TempDir::new().unwrap();
+    b.write(out.path()).unwrap();
+    let text = fs::read_to_string(out.path().join("gt.csv")).unwrap();
+    assert_eq!(text, GT);
+    let text = fs::read_to_string(out.path().join("route.csv")).unwrap();
+    assert_eq!(text, ROUTE);
+    // A header alone is no boxes.
+    let d = make(&FRAMES, Some(ROUTE), Some("frame,x,y,w,h,ignore\n"));
+    assert_eq!(Route::open(d.path(), None).unwrap().n_boxes(), 0);
+}
+
+/// The route reader refuses a ground-truth file exactly when `placectl eval`'s reader does
+/// (their boxes on frames the route has): one reader, one set of rules.
+#[test]
+fn gt_rules_are_the_evaluators() {
+    for gt in [
+        GT,
+        "frame,x,y,w,h,ignore\n1,0,0,0,1,0\n",
+        "frame,x,y,w,h,ignore\n1,0,0,1,0,0\n",
+        "frame,x,y,w,h,ignore\n1,0,0,1,1,1.0\n",
+        "frame,x,y,w,h,ignore\n1,0,0,1,1,0.5\n",
+        "frame,x,y,w,h,ignore\n1,0,0,1e-3,1,0\n",
+        "frame,x,y,w,h,ignore\n1,-5,-5,1,1,0\n",
+        "frame,x,y,w,h,ignore\n+1,0,0,1,1,0\n",
+        "frame,x,y,w,h,ignore,track\n1,0,0,1,1,0,\n",
+        "frame,x,y,w,h,ignore,track\n1,0,0,1,1,0,-1\n",
+        "image_id,x,y,w,h,ignore\n1,0,0,1,1,0\n",
+        "frame,image_id,x,y,w,h,ignore\n1,1,0,0,1,1,0\n",
+        "frame,x,y,w,h,ignore,,\n1,0,0,1,1,0,,\n",
+        "frame,x,y,w,h,ignore\n1,0,0,1,1,0\n1,0,0,1,1\n",
+        "",
+        "frame,x,y,w,h,ignore\n",
+    ] {
+        let d = make(&FRAMES, Some(ROUTE), Some(gt));
+        let route = Route::open(d.path(), None);
+        let eval = placed_eval::read_gt(d.path().join("gt.csv"));
+        assert_eq!(route.is_ok(), eval.is_ok(), "{gt:?}: {route:?} vs {eval:?}");
+        if let (Ok(r), Ok(e)) = (route, eval) {
+            let boxes: Vec<placed_dataset::GtBox> = r.gt.values().flatten().copied().collect();
+            assert_eq!(boxes, e, "{gt:?}");
+        }
+    }
+}
+
+#[test]
+fn malformed_headers_and_frames() {
+    let cases: [(Option<&str>, Option<&str>, &[&str]); 6] = [
+        (
+            Some("frame,lap,t,x,y,yaw,LAP\n1,1,0,0,0,0,1\n"),
+            None,
+            &[
+                "route.csv:1:",
+                "column \"lap\" twice",
+                "column 2",
+                "column 7",
+            ],
+        ),
+        (
+            Some("frame,lap,t,x,y,yaw\n99999999999,1,0,0,0,0\n"),
+            None,
+            &["route.csv:2:", "frame \"99999999999\" is out of range"],
+        ),
+        (
+            None,
+            Some("frame,x,y,w,h,ignore,w\n"),
+            &["gt.csv:1:", "column \"w\" twice"],
+        ),
+        (
+            None,
+            Some("frame,x,y,w,h,ignore\n\n4294967297,0,0,1,1,0\n"),
+            &["gt.csv:3:", "frame 4294967297 has no image"],
+        ),
+        (
+            None,
+            Some("frame,x,y,w,h,ignore\n1,0,0,1,1,0\n1,0,0,1,inf,0\n"),
+            &["gt.csv:3:", "h \"inf\" is not finite"],
+        ),
+        (None, Some("\n\n"), &["gt.csv:1:", "empty file"]),
+    ];
+    for (route, gt, want) in cases {
+        let d = make(&FRAMES, Some(route.unwrap_or(ROUTE)), gt);
+        expect_err(&d, None, want);
+    }
+}
+
+#[test]
+fn write_refuses_boxes_it_could_not_read_back() {
+    let src = make(&["000001.png"], None, None);
+    let frame = RouteFrame {
+        frame: 1,
+        lap: 1,
+        t: 0.0,
+        pose: None,
+        path: src.path().join("frames/000001.png"),
+    };
+    let b = GtBox {
+        frame: 1,
+        x: 0.0,
+        y: 0.0,
+        w: 1.0,
+        h: 2.0,
+        ignore: false,
+        track: None,
+    };
+    for (bad, want) in [
+        (GtBox { w: 0.0, ..b }, "positive size"),
+        (GtBox { x: f64::NAN, ..b }, "positive size"),
+        (GtBox { frame: 2, ..b }, "filed under frame 1"),
+    ] {
+        let r = Route {
+            frames: vec![frame.clone()],
+            gt: [(1, vec![b, bad])].into_iter().collect(),
+        };
+        let out = TempDir::new().unwrap();
+        let e = r.write(&out.path().join("x")).unwrap_err().to_string();
+        assert!(e.contains(want), "{e}");
     }
 }

@@ -484,11 +484,11 @@ fn unlabelled_people_are_drawn_without_a_box_and_checked() {
 
 #[test]
 fn place_kinds_restrict_the_segments_and_are_checked() {
-    use placed_dataset::synth::PlaceKind;
+    use placed_dataset::synth::SceneKind;
     // The default draws every kind; listing all five in order is the default exactly.
     let all = Synth::new(&small(21)).unwrap();
     let explicit = Synth::new(&SynthConfig {
-        place_kinds: PlaceKind::ALL.to_vec(),
+        place_kinds: SceneKind::ALL.to_vec(),
         ..small(21)
     })
     .unwrap();
@@ -499,7 +499,7 @@ fn place_kinds_restrict_the_segments_and_are_checked() {
         ..small(21)
     })
     .unwrap();
-    let mut seen: Vec<PlaceKind> = long.segments().iter().map(|s| s.kind).collect();
+    let mut seen: Vec<SceneKind> = long.segments().iter().map(|s| s.kind).collect();
     seen.sort_by_key(|k| k.name());
     seen.dedup();
     assert_eq!(seen.len(), 5, "a 300 m loop shows every kind: {seen:?}");
@@ -515,7 +515,7 @@ fn place_kinds_restrict_the_segments_and_are_checked() {
     // A subset: only those kinds, and other pixels.
     let parks = Synth::new(&SynthConfig {
         frames_per_lap: 600,
-        place_kinds: vec![PlaceKind::Park, PlaceKind::Fence],
+        place_kinds: vec![SceneKind::Park, SceneKind::Fence],
         ..small(21)
     })
     .unwrap();
@@ -523,29 +523,29 @@ fn place_kinds_restrict_the_segments_and_are_checked() {
         parks
             .segments()
             .iter()
-            .all(|s| matches!(s.kind, PlaceKind::Park | PlaceKind::Fence))
+            .all(|s| matches!(s.kind, SceneKind::Park | SceneKind::Fence))
     );
-    assert!(parks.segments().iter().any(|s| s.kind == PlaceKind::Park));
-    assert!(parks.segments().iter().any(|s| s.kind == PlaceKind::Fence));
+    assert!(parks.segments().iter().any(|s| s.kind == SceneKind::Park));
+    assert!(parks.segments().iter().any(|s| s.kind == SceneKind::Fence));
     assert_ne!(parks.render(3).0, long.render(3).0);
     // Names round-trip; bad lists are refused with the known names.
     assert_eq!(
-        PlaceKind::parse_list(" park, fence").unwrap(),
-        vec![PlaceKind::Park, PlaceKind::Fence]
+        SceneKind::parse_list(" park, fence").unwrap(),
+        vec![SceneKind::Park, SceneKind::Fence]
     );
     assert_eq!(
-        PlaceKind::parse_list("all").unwrap(),
-        PlaceKind::ALL.to_vec()
+        SceneKind::parse_list("all").unwrap(),
+        SceneKind::ALL.to_vec()
     );
     assert_eq!(
-        PlaceKind::parse_list(&PlaceKind::list_name(&PlaceKind::ALL)).unwrap(),
-        PlaceKind::ALL.to_vec()
+        SceneKind::parse_list(&SceneKind::list_name(&SceneKind::ALL)).unwrap(),
+        SceneKind::ALL.to_vec()
     );
-    let e = PlaceKind::parse_list("park,lake").unwrap_err().to_string();
+    let e = SceneKind::parse_list("park,lake").unwrap_err().to_string();
     assert!(e.contains("\"lake\"") && e.contains("colonnade"), "{e}");
-    assert!(PlaceKind::parse_list("park,park").is_err());
-    assert!(PlaceKind::parse_list("").is_err());
-    for kinds in [vec![], vec![PlaceKind::Park, PlaceKind::Park]] {
+    assert!(SceneKind::parse_list("park,park").is_err());
+    assert!(SceneKind::parse_list("").is_err());
+    for kinds in [vec![], vec![SceneKind::Park, SceneKind::Park]] {
         assert!(
             Synth::new(&SynthConfig {
                 place_kinds: kinds,

@@ -171,6 +171,40 @@ pub fn dense_candidates<'a>(
     Ok(())
 }
 
+/// Scores an already computed pyramid (computed with `p`) with `model` exactly as
+/// [`Detector::detect_with`] scores a frame without cascade or screen: [`dense_candidates`]
+/// of every level, then NMS, the boxes into `out` (cleared first) by decreasing score. Several
+/// models of one geometry and lambdas can so share one frame's pyramid. `scores` and `keep`
+/// are the caller's scratch buffers: once they (and `out`) have grown to a frame's size,
+/// nothing is allocated.
+pub fn score_pyramid(
+    pyramid: &Pyramid,
+    p: &PyramidParams,
+    model: &Model,
+    cfg: &DetectorConfig,
+    scores: &mut Vec<f32>,
+    keep: &mut Vec<bool>,
+    out: &mut Vec<Detection>,
+) -> Result<(), DetectError> {
+    out.clear();
+    let levels = pyramid.levels().iter().map(|l| LevelInput {
+        view: l.data.view(),
+        scale: l.scale,
+        scale_hw: l.scale_hw,
+    });
+    dense_candidates(
+        levels,
+        &model.packed,
+        &model.geometry,
+        p.pad,
+        cfg,
+        scores,
+        out,
+    )?;
+    nms_maxg(out, cfg.nms_overlap, keep);
+    Ok(())
+}
+
 /// Where the windows of one level go in the image: its index, box size and per-axis scale.
 struct LevelMap {
     li: u32,

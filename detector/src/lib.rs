@@ -21,6 +21,7 @@
 //! weights arrive: it takes a [`score::PackedModel`] built from plain `f32`s.
 #![deny(missing_docs)]
 
+pub mod boosted;
 pub mod cascade;
 pub mod chns;
 pub mod cpu;

@@ -9,9 +9,9 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::csv::GtBox;
-use crate::matching::{Flag, overlap};
-use crate::metrics::{EvalResult, ap_11pt_recalls, desc};
+use crate::boxes::{DetResult, Flag, GtBox, ScoredBox, desc};
+use crate::matching::overlap;
+use crate::metrics::{EvalResult, ap_11pt_recalls};
 
 /// Best IoU with a person at or above which an unmatched detection is a duplicate (its person
 /// was taken by a higher-scoring detection): the evaluator's own default threshold.
@@ -119,7 +119,7 @@ pub fn background_on_objects(r: &EvalResult, objects: &[Object]) -> BTreeMap<Str
 struct Ranked<'a> {
     people: BTreeMap<u64, Vec<&'a GtBox>>,
     n_people: usize,
-    dets: Vec<&'a crate::matching::DetResult>,
+    dets: Vec<&'a DetResult>,
     /// How many of the highest-scoring detections are looked at: as many as there are people.
     top: usize,
 }
@@ -144,7 +144,7 @@ impl<'a> Ranked<'a> {
 
     /// The unmatched detections among the top ones, each with its best IoU with a person of
     /// its frame.
-    fn top_false(&self) -> Vec<(&'a crate::csv::Detection, f64)> {
+    fn top_false(&self) -> Vec<(&'a ScoredBox, f64)> {
         self.dets[..self.top]
             .iter()
             .filter(|d| d.flag == Flag::Unmatched)

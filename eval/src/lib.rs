@@ -2,11 +2,16 @@
 //! toolbox scores it (`detector/bbGt.m`: `evalRes`, `compRoc`, `compOas`; `detector/acfTest.m`).
 //!
 //! # What this crate owns
-//! - **Reading** the two CSV files of an evaluation ([`read_gt`], [`read_dets`]):
-//!   `gt.csv` = `frame,x,y,w,h,ignore[,extra columns…]` and `dets.csv` = `frame,x,y,w,h,score`, each with a
-//!   header line whose first name is `frame` or `image_id`. Whitespace around fields, blank lines, CRLF
-//!   line ends and a UTF-8 BOM are accepted; anything else that is not a well-formed row is an error that
-//!   names the file and the line ([`EvalError::Parse`]).
+//! - **The data model** of an evaluation ([`GtBox`], [`ScoredBox`], their flagged forms
+//!   [`GtResult`], [`DetResult`], and the curve points [`PrPoint`], [`RocPoint`]).
+//! - **The CSV files**: the one reader and writer of `gt.csv` ([`read_gt`], [`write_gt`]) and of
+//!   `dets.csv` ([`read_dets`], [`write_dets`]), used by `placectl eval` and by the route reader of
+//!   `placed-dataset` alike, and the dialect of every CSV file of the project ([`csv::Table`]):
+//!   columns found by header name in any order (`image_id` is another name for `frame`), extra
+//!   columns allowed, whitespace around fields, blank lines, CRLF line ends and a UTF-8 BOM
+//!   accepted. Ground-truth boxes have a positive size, detections a size that is not negative;
+//!   anything else that is not a well-formed row is an error that names the file, the line and
+//!   the field ([`EvalError::Parse`]). See [`csv`] for the rules.
 //! - **Matching** per frame with the toolbox's modified Pascal criterion ([`match_frame`],
 //!   [`overlap`]): detections by descending score, greedy, non-ignored ground truth by IoU, "ignore"
 //!   ground truth by intersection over detection area (an ignore box may absorb several detections, which
@@ -26,7 +31,9 @@
 //!
 //! # What it does not do
 //! It runs no detector and knows nothing of models, banks or places: it reads boxes that something else
-//! wrote. The paper's experiments (which runs to compare, with which models) live with the tools that
+//! wrote (from `placed-detector` it takes only the type of the detector's boxes, to convert them into
+//! [`ScoredBox`]es). Routes (frames, laps, poses: `placed-dataset`) are not its business beyond the
+//! ground-truth file they carry. The paper's experiments (which runs to compare, with which models) live with the tools that
 //! make those runs; they call this crate once per run and [`plot`] to put runs on one figure.
 //!
 //! # Counting frames
@@ -39,29 +46,51 @@
 //! # Fonts
 //! Plot text is drawn with DejaVu Sans embedded in the binary (the `dejavu` crate), through plotters'
 //! `ab_glyph` feature: no system font, fontconfig or FreeType is needed, for PNG or SVG.
-#![deny(missing_docs)]
+//!
+//! # Features
+//! - `plot` (default): [`plot`] and [`report`], with their dependencies (plotters, the embedded
+//!   font, PNG encoding, JSON).
+//! - `cli` (default, implies `plot`): [`cli`], the `placectl eval` command (clap, anyhow).
+//!
+//! Without them (`default-features = false`) the crate is the data model, the CSV files, the
+//! matching, the metrics and the diagnosis: what a reader of ground truth needs.
+//!
+//! # Modules
+//! Each module builds only on the ones before it: `boxes` (the data model) → [`csv`] →
+//! `matching` → `metrics` → `diagnose` → [`plot`] → [`report`] → [`cli`]. `error` and `frames`
+//! stand apart. The items of the private modules are re-exported here.
+#![warn(missing_docs)]
 
-pub mod cli;
-mod csv;
-mod diagnose;
+mod boxes;
 mod error;
 mod frames;
+
+pub mod csv;
 mod matching;
 mod metrics;
+
+mod diagnose;
+
+#[cfg(feature = "cli")]
+pub mod cli;
+#[cfg(feature = "plot")]
 pub mod plot;
+#[cfg(feature = "plot")]
 pub mod report;
 
+pub use crate::boxes::{DetResult, Flag, GtBox, GtResult, PrPoint, RocPoint, ScoredBox};
 pub use crate::csv::{
-    Detection, GtBox, parse_dets, parse_gt, read_dets, read_gt, write_det_flags_csv,
-    write_gt_flags_csv, write_pr_csv, write_roc_csv,
+    DET_COLUMNS, GT_COLUMNS, parse_dets, parse_gt, parse_gt_with_lines, read_dets, read_gt,
+    read_gt_with_lines, write_det_flags_csv, write_dets, write_gt, write_gt_flags_csv,
+    write_gt_with, write_pr_csv, write_roc_csv,
 };
 pub use crate::diagnose::{
     Diagnosis, FalsePositives, Misses, OBJECT_IOU, Object, background_on_objects, diagnose,
 };
 pub use crate::error::EvalError;
 pub use crate::frames::{FrameRange, FrameSelection};
-pub use crate::matching::{DetResult, Flag, GtResult, match_frame, overlap};
+pub use crate::matching::{match_frame, overlap};
 pub use crate::metrics::{
-    Counts, DEFAULT_IOU, EvalOptions, EvalResult, EvalSummary, PeopleOverlap, PrPoint, RocPoint,
-    ap_11pt_recalls, evaluate, lamr_fppi_refs, people_overlap,
+    Counts, DEFAULT_IOU, EvalOptions, EvalResult, EvalSummary, PeopleOverlap, ap_11pt_recalls,
+    evaluate, lamr_fppi_refs, people_overlap,
 };

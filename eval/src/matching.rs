@@ -1,79 +1,6 @@
 //! Per-frame matching: `bbGt('evalRes')` with `mul = 0`, and its overlap measure `compOas`.
 
-use serde::{Deserialize, Serialize};
-
-use crate::csv::{Detection, GtBox};
-
-/// The match flag the toolbox writes for each box (`-1 / 0 / 1`).
-///
-/// For ground truth: [`Flag::Ignored`] = an ignore box, [`Flag::Unmatched`] = missed (false negative),
-/// [`Flag::Matched`] = found. For detections: [`Flag::Ignored`] = matched to an ignore box and dropped
-/// from the evaluation, [`Flag::Unmatched`] = false positive, [`Flag::Matched`] = true positive.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(into = "i8", try_from = "i8")]
-pub enum Flag {
-    /// `-1`: ignore ground truth, or a detection absorbed by one.
-    Ignored,
-    /// `0`: a missed ground-truth box, or a false-positive detection.
-    Unmatched,
-    /// `1`: a matched pair (true positive).
-    Matched,
-}
-
-impl Flag {
-    /// The toolbox's integer: -1, 0 or 1.
-    pub fn as_i8(self) -> i8 {
-        match self {
-            Flag::Ignored => -1,
-            Flag::Unmatched => 0,
-            Flag::Matched => 1,
-        }
-    }
-}
-
-impl From<Flag> for i8 {
-    fn from(f: Flag) -> i8 {
-        f.as_i8()
-    }
-}
-
-impl TryFrom<i8> for Flag {
-    type Error = String;
-    fn try_from(v: i8) -> Result<Self, String> {
-        match v {
-            -1 => Ok(Flag::Ignored),
-            0 => Ok(Flag::Unmatched),
-            1 => Ok(Flag::Matched),
-            _ => Err(format!("match flag must be -1, 0 or 1, got {v}")),
-        }
-    }
-}
-
-/// A ground-truth box with its match flag.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct GtResult {
-    /// The box as read.
-    #[serde(flatten)]
-    pub gt: GtBox,
-    /// Index of the box in the slice given to [`match_frame`] or [`crate::evaluate`] (file order).
-    pub row: usize,
-    /// The match flag.
-    #[serde(rename = "match")]
-    pub flag: Flag,
-}
-
-/// A detection with its match flag.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct DetResult {
-    /// The detection as read.
-    #[serde(flatten)]
-    pub det: Detection,
-    /// Index of the detection in the slice given to [`match_frame`] or [`crate::evaluate`].
-    pub row: usize,
-    /// The match flag.
-    #[serde(rename = "match")]
-    pub flag: Flag,
-}
+use crate::boxes::{DetResult, Flag, GtBox, GtResult, ScoredBox, desc};
 
 /// The toolbox's (modified) overlap of a detection `dt` and a ground-truth box `gt`, both `[x, y, w, h]`
 /// (`bbGt>compOas`): intersection over union, or, when `gt` is an ignore box, intersection over the
@@ -108,10 +35,10 @@ pub fn overlap(dt: [f64; 4], gt: [f64; 4], ignore: bool) -> f64 {
 /// Returns the ground truth and the detections in that sorted order (the order the reference writes
 /// them), each with `row` = its index in the given slice. The frame numbers of the boxes are not looked
 /// at.
-pub fn match_frame(gt: &[GtBox], dets: &[Detection], thr: f64) -> (Vec<GtResult>, Vec<DetResult>) {
+pub fn match_frame(gt: &[GtBox], dets: &[ScoredBox], thr: f64) -> (Vec<GtResult>, Vec<DetResult>) {
     let mut dord: Vec<usize> = (0..dets.len()).collect();
     // Stable sort, descending: equal scores keep their file order, as Matlab's sort(...,'descend').
-    dord.sort_by(|&a, &b| crate::metrics::desc(dets[a].score, dets[b].score));
+    dord.sort_by(|&a, &b| desc(dets[a].score, dets[b].score));
     let mut gord: Vec<usize> = (0..gt.len()).collect();
     gord.sort_by_key(|&g| gt[g].ignore);
 
@@ -183,10 +110,11 @@ mod tests {
             w: 10.0,
             h: 10.0,
             ignore,
+            track: None,
         }
     }
-    fn dt(x: f64, score: f64) -> Detection {
-        Detection {
+    fn dt(x: f64, score: f64) -> ScoredBox {
+        ScoredBox {
             frame: 1,
             x,
             y: 0.0,

@@ -1,23 +1,16 @@
 //! Curves and metrics over all frames: `bbGt('compRoc')`, `acfTest.m`'s log-average miss rate, AP, F1.
 
-use std::cmp::Ordering;
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::csv::{Detection, GtBox};
+use crate::boxes::{DetResult, Flag, GtBox, GtResult, PrPoint, RocPoint, ScoredBox, desc};
 use crate::error::EvalError;
 use crate::frames::FrameSelection;
-use crate::matching::{DetResult, Flag, GtResult, match_frame};
+use crate::matching::match_frame;
 
 /// The toolbox's default overlap threshold (`thr = .5`).
 pub const DEFAULT_IOU: f64 = 0.5;
-
-/// Descending order for scores (no NaN reaches here: the readers reject them); equal is equal, so a
-/// stable sort keeps ties in their order, as Matlab's `sort(..., 'descend')` does.
-pub(crate) fn desc(a: f64, b: f64) -> Ordering {
-    b.partial_cmp(&a).unwrap_or(Ordering::Equal)
-}
 
 /// The nine FPPI reference points of the log-average miss rate, `10.^(-2:.25:0)`.
 pub fn lamr_fppi_refs() -> [f64; 9] {
@@ -68,31 +61,6 @@ pub struct Counts {
     pub dt_fp: usize,
     /// Detections absorbed by ignore boxes, left out of the curves.
     pub dt_ignored: usize,
-}
-
-/// One point of the precision-recall curve: the operating point when every detection scoring at least
-/// `score` is kept.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct PrPoint {
-    /// True positives / non-ignored ground truth.
-    pub recall: f64,
-    /// True positives / (true + false positives).
-    pub precision: f64,
-    /// Score of the detection that ends this point.
-    pub score: f64,
-}
-
-/// One point of the ROC: miss rate against false positives per image.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct RocPoint {
-    /// False positives / number of frames.
-    pub fppi: f64,
-    /// `1 - recall`.
-    pub miss_rate: f64,
-    /// True positives / non-ignored ground truth.
-    pub recall: f64,
-    /// Score of the detection that ends this point.
-    pub score: f64,
 }
 
 /// The result of one evaluation: metrics, curves and the per-box flags.
@@ -236,7 +204,7 @@ pub fn people_overlap(a: &EvalResult, b: &EvalResult) -> Result<PeopleOverlap, S
 /// the order of detections with equal scores on the curves.
 pub fn evaluate(
     gt: &[GtBox],
-    dets: &[Detection],
+    dets: &[ScoredBox],
     opts: &EvalOptions,
 ) -> Result<EvalResult, EvalError> {
     let thr = opts.iou;
@@ -268,7 +236,7 @@ pub fn evaluate(
     let mut dres = Vec::new();
     for (grows, drows) in by_frame.values() {
         let g: Vec<GtBox> = grows.iter().map(|&i| gt[i]).collect();
-        let d: Vec<Detection> = drows.iter().map(|&i| dets[i]).collect();
+        let d: Vec<ScoredBox> = drows.iter().map(|&i| dets[i]).collect();
         let (gr, dr) = match_frame(&g, &d, thr);
         gres.extend(gr.into_iter().map(|mut r| {
             r.row = grows[r.row];

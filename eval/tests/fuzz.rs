@@ -5,7 +5,7 @@
 //!
 //! Longer runs: `PROPTEST_CASES=100000 cargo test --release -p placed-eval --test fuzz`.
 
-use placed_eval::{Detection, EvalOptions, GtBox, evaluate};
+use placed_eval::{EvalOptions, GtBox, ScoredBox, evaluate};
 use proptest::prelude::*;
 use std::path::Path;
 
@@ -26,7 +26,7 @@ fn check_gt(gt: &[GtBox]) -> Result<(), TestCaseError> {
     Ok(())
 }
 
-fn check_dets(d: &[Detection]) -> Result<(), TestCaseError> {
+fn check_dets(d: &[ScoredBox]) -> Result<(), TestCaseError> {
     for x in d {
         prop_assert!(x.x.is_finite() && x.y.is_finite() && x.w.is_finite() && x.h.is_finite());
         prop_assert!(x.w >= 0.0 && x.h >= 0.0 && x.score.is_finite());
@@ -59,8 +59,8 @@ proptest! {
         dets in prop::collection::vec((0u64..6, -50.0..700.0f64, -50.0..500.0f64, 0.0..200.0f64, 0.0..300.0f64, -5.0..5.0f64), 0..60),
         iou in 0.01..1.0f64,
     ) {
-        let gt: Vec<GtBox> = gt.into_iter().map(|(frame, x, y, w, h, ignore)| GtBox { frame, x, y, w, h, ignore }).collect();
-        let dets: Vec<Detection> = dets.into_iter().map(|(frame, x, y, w, h, score)| Detection { frame, x, y, w, h, score }).collect();
+        let gt: Vec<GtBox> = gt.into_iter().map(|(frame, x, y, w, h, ignore)| GtBox { frame, x, y, w, h, ignore, track: None }).collect();
+        let dets: Vec<ScoredBox> = dets.into_iter().map(|(frame, x, y, w, h, score)| ScoredBox { frame, x, y, w, h, score }).collect();
         let r = evaluate(&gt, &dets, &EvalOptions { iou, ..EvalOptions::default() }).unwrap();
         let s = r.summary();
         // With no scored person there is no curve: the metrics are NaN, never out of range.

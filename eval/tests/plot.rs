@@ -1,7 +1,7 @@
 //! Figures: several named curves, solid and dotted, written as PNG and SVG and read back.
 
 use placed_eval::plot::{Figure, FigureKind, LineKind, PlotCurve};
-use placed_eval::{Detection, EvalOptions, GtBox, evaluate};
+use placed_eval::{EvalOptions, GtBox, ScoredBox, evaluate};
 
 fn result(shift: f64) -> placed_eval::EvalResult {
     let mut g = Vec::new();
@@ -16,8 +16,9 @@ fn result(shift: f64) -> placed_eval::EvalResult {
                 w: 40.0,
                 h: 90.0,
                 ignore: k == 2 && f % 5 == 0,
+                track: None,
             });
-            d.push(Detection {
+            d.push(ScoredBox {
                 frame: f,
                 x: x + shift * ((f + k) % 3) as f64,
                 y: 0.0,
@@ -26,7 +27,7 @@ fn result(shift: f64) -> placed_eval::EvalResult {
                 score: (f * 7 + k * 13) as f64 % 17.0,
             });
         }
-        d.push(Detection {
+        d.push(ScoredBox {
             frame: f,
             x: 700.0,
             y: 0.0,

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use clap::Parser;
 use placed_eval::cli::{EvalArgs, run_cli};
 use placed_eval::{
-    Detection, EvalError, EvalOptions, Flag, FrameRange, FrameSelection, GtBox, evaluate,
+    EvalError, EvalOptions, Flag, FrameRange, FrameSelection, GtBox, ScoredBox, evaluate,
     read_dets, read_gt,
 };
 
@@ -18,11 +18,12 @@ fn gt(frame: u64, x: f64, ignore: bool) -> GtBox {
         w: 10.0,
         h: 20.0,
         ignore,
+        track: None,
     }
 }
 
-fn dt(frame: u64, x: f64, score: f64) -> Detection {
-    Detection {
+fn dt(frame: u64, x: f64, score: f64) -> ScoredBox {
+    ScoredBox {
         frame,
         x,
         y: 0.0,
@@ -76,6 +77,7 @@ fn ignore_boxes_absorb_detections() {
         w: 100.0,
         h: 100.0,
         ignore: true,
+        track: None,
     };
     let g = [big, gt(1, 200.0, false)];
     let d = [
@@ -490,4 +492,69 @@ fn background_false_positives_are_attributed_to_labelled_objects() {
     // No objects: every background false positive is other.
     let none = background_on_objects(&r2, &[]);
     assert_eq!(none.get("other"), Some(&diagnose(&r2).top_false.background));
+}
+
+/// `placectl eval` finds the columns of both files by name: the same boxes in another column
+/// order, with columns it does not read, give the same evaluation and the same files.
+#[test]
+fn cli_reads_columns_in_any_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |tag: &str, gt: &str, dets: &str| {
+        let g = write(dir.path(), &format!("gt-{tag}.csv"), gt);
+        let d = write(dir.path(), &format!("run-{tag}.csv"), dets);
+        let out = dir.path().join(format!("report-{tag}"));
+        let args = EvalArgs {
+            gt: g,
+            dets: d,
+            frames: None,
+            plot: Some(out.clone()),
+            iou: 0.5,
+            name: Some("run".into()),
+            compare: Vec::new(),
+        };
+        let v = run_cli(&args).unwrap();
+        let flags = std::fs::read_to_string(out.join("evalres_dt.csv")).unwrap();
+        (v, flags)
+    };
+    let (a, fa) = run(
+        "ordered",
+        "frame,x,y,w,h,ignore,track\n1,0,0,10,20,0,4\n1,40,0,10,20,1,\n3,0,0,10,20,0,5\n",
+        "frame,x,y,w,h,score\n1,0,0,10,20,2.5\n1,41,1,10,20,2\n2,50,0,10,20,1\n3,1,1,10,20,0.5\n",
+    );
+    let (b, fb) = run(
+        "shuffled",
+        "Track, ignore ,kind,h,w,y,x,Frame\r\n4,0,statue,20,10,0,0,1\r\n,1,,20,10,0,40,1\r\n5,0,,20,10,0,0,3\r\n",
+        "\u{feff}score,image_id,note,h,w,y,x\n2.5,1,a,20,10,0,0\n2,1,b,20,10,1,41\n1,2,,20,10,0,50\n0.5,3,,20,10,1,1\n",
+    );
+    assert_eq!(a["counts"]["dt_tp"], 2);
+    assert_eq!(a["counts"]["dt_ignored"], 1);
+    for k in ["counts", "lamr", "ap", "max_f1", "n_frames", "diagnosis"] {
+        assert_eq!(a[k], b[k], "{k}");
+    }
+    assert_eq!(fa, fb);
+    // A refusal in a reordered file still names the file, the line and the field.
+    let g = write(
+        dir.path(),
+        "gt-bad.csv",
+        "h,w,y,x,frame,ignore\n20,10,0,0,1,0\n0,10,0,0,2,0\n",
+    );
+    let d = write(
+        dir.path(),
+        "run-ok.csv",
+        "score,frame,x,y,w,h\n1,1,0,0,10,20\n",
+    );
+    let args = EvalArgs {
+        gt: g,
+        dets: d,
+        frames: None,
+        plot: None,
+        iou: 0.5,
+        name: None,
+        compare: Vec::new(),
+    };
+    let e = format!("{:#}", run_cli(&args).unwrap_err());
+    assert!(
+        e.contains("gt-bad.csv: line 3: h \"0\" is not positive"),
+        "{e}"
+    );
 }

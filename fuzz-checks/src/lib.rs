@@ -142,8 +142,9 @@ pub fn config(data: &[u8]) {
 }
 
 /// Detection and ground-truth CSVs, and the evaluator on what they parse to: refused with an
-/// error, or finite boxes of non-negative size; metrics in [0, 1] (or NaN); every missed person
-/// diagnosed once; the AP ceiling in [0, 1].
+/// error, or finite boxes (ground truth of positive size, detections of non-negative size);
+/// metrics in [0, 1] (or NaN); every missed person diagnosed once; the AP ceiling in [0, 1].
+/// What the reader accepts, its writer writes back and the reader reads again unchanged.
 ///
 /// The input holds a ground-truth file, then (after a form feed) a detection file; without a
 /// form feed the same text is both.
@@ -157,8 +158,14 @@ pub fn csv(data: &[u8]) {
     if let Ok(gt) = &gt {
         assert!(
             gt.iter()
-                .all(|b| b.w >= 0.0 && b.h >= 0.0 && b.x.is_finite() && b.y.is_finite())
+                .all(|b| b.w > 0.0 && b.h > 0.0 && b.x.is_finite() && b.y.is_finite())
         );
+        assert!(gt.iter().all(placed_eval::GtBox::is_valid));
+        let mut text = Vec::new();
+        placed_eval::write_gt(&mut text, gt).expect("writing to memory");
+        let text = String::from_utf8(text).expect("the writer writes UTF-8");
+        let back = placed_eval::parse_gt(&text, Path::new("gt.csv")).expect("reading it back");
+        assert_eq!(&back, gt, "gt.csv does not round-trip:\n{text}");
     }
     if let Ok(dets) = &dets {
         assert!(

@@ -204,7 +204,9 @@ pub enum MiningEnd {
     HitCap,
 }
 
-/// A robot pose: metres and radians.
+/// A robot pose on the ground plane: metres and radians (yaw counter-clockwise from +x). The
+/// one pose type of the project: a route's frames carry it (`placed-dataset` re-exports it) and
+/// the bank's index stores it.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Pose {
     /// x, metres.
@@ -213,6 +215,13 @@ pub struct Pose {
     pub y: f64,
     /// Heading, radians.
     pub yaw: f64,
+}
+
+impl Pose {
+    /// Euclidean distance between the positions (yaw ignored).
+    pub fn dist(&self, o: &Pose) -> f64 {
+        (self.x - o.x).hypot(self.y - o.y)
+    }
 }
 
 /// One place model's entry in the index.

@@ -5,8 +5,6 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 mod cmd;
-mod frames;
-mod synth;
 
 /// placed: place-dependent pedestrian detection for robots on fixed routes.
 #[derive(Parser, Debug)]

@@ -82,7 +82,9 @@ fn stats_until(
         }
         match &newest {
             Some(s) if s.timestamp_ns > after_ns && done(s) => Ok(()),
-            other => Err(other.map(|s| (s.timestamp_ns, s.frames_in, s.frames_out))),
+            other => {
+                Err(other.map(|s| (s.timestamp_ns, s.counters.frames_in, s.counters.frames_out)))
+            }
         }
     });
     newest.unwrap()
@@ -150,7 +152,7 @@ fn camera_driver_and_client_killed_then_restarted() {
         &stats,
         "the killed driver's last frames delivered",
         killed_at,
-        |s| s.frames_out == count(&got) as u64,
+        |s| s.counters.frames_out == count(&got) as u64,
     );
     // Restarted, on lap 2 (frames 21..=40): every frame of the new run is scored and reaches
     // the client.

@@ -22,7 +22,7 @@
 //! `avoid_iou`; ignore boxes are never negatives.
 //!
 //! Each negative image's detection pyramid is computed once and scored every round
-//! ([`MiningFrame`]; [`train_hnm_frames`] lets a bank builder share frames between places), or,
+//! ([`MiningFrame`]; [`Negatives::Frames`] lets a bank builder share frames between places), or,
 //! when the images' pyramids would not fit in [`CACHE_BYTES`], recomputed each round; the result
 //! is the same either way. The detector's NMS is evaluated lazily, only as far as mining needs
 //! boxes.
@@ -665,83 +665,150 @@ fn trace_on() -> bool {
     *ON.get_or_init(|| std::env::var_os("PLACED_HNM_TRACE").is_some())
 }
 
-#[allow(clippy::too_many_arguments)]
-/// Trains a linear model by hard negative mining. `pos` holds the positives' features
-/// (`n_pos x d`, canonical window order), `negs` the negative images. `warm` starts the solver
-/// from another model's weights (e.g. the generic model, or a neighbouring place's). `log` is
-/// called after every round.
-///
-/// Each negative image's pyramid is computed once (in parallel) and mined every round; to share
-/// pyramids between several models, prepare [`MiningFrame`]s and call [`train_hnm_frames`],
-/// which gives the same result.
-pub fn train_hnm(
-    pos: &[f32],
-    d: usize,
-    negs: &[NegImage],
-    g: &ModelGeometry,
-    lambdas: [f32; 3],
-    p: &HnmParams,
-    warm: Option<(&[f32], f32)>,
-    log: &(dyn Fn(&RoundLog) + Sync),
-) -> Result<HnmResult, HnmError> {
-    train_hnm_seeded(pos, d, &[], negs, g, lambdas, p, warm, log)
+/// The negatives of [`train_hnm`]: images whose pyramids mining computes, or frames whose
+/// pyramids are already computed (shared between several models).
+#[derive(Clone, Copy, Debug)]
+pub enum Negatives<'a> {
+    /// Negative images. Each image's pyramid is computed once (in parallel) and mined every
+    /// round when all of them fit in [`CACHE_BYTES`], else recomputed each round.
+    Images(&'a [NegImage]),
+    /// Prepared pyramids ([`MiningFrame`], with the model's geometry, lambdas and
+    /// [`HnmParams::min_height`]; checked).
+    Frames(&'a [&'a MiningFrame]),
 }
 
-#[allow(clippy::too_many_arguments)]
-/// [`train_hnm`] with extra seed negatives: `seed_negs` (`n x d` features, e.g. random windows
-/// of people-free images, the paper's initial negative set) join the pool in the seed round
-/// beside the random windows of `negs`; mining then runs on `negs` only.
-pub fn train_hnm_seeded(
-    pos: &[f32],
-    d: usize,
-    seed_negs: &[f32],
-    negs: &[NegImage],
-    g: &ModelGeometry,
-    lambdas: [f32; 3],
+impl Negatives<'_> {
+    fn len(&self) -> usize {
+        match self {
+            Negatives::Images(v) => v.len(),
+            Negatives::Frames(v) => v.len(),
+        }
+    }
+}
+
+/// What [`train_hnm`] trains on: positives, negatives, the model's geometry and pyramid, and
+/// optionally extra seed negatives and a warm start.
+#[derive(Clone, Copy, Debug)]
+pub struct HnmInputs<'a> {
+    /// The positives' features, `n_pos x d` in canonical window order, where `d` is the
+    /// geometry's cells times 10 channels.
+    pub positives: &'a [f32],
+    /// Extra seed negatives (`n x d` features, e.g. random windows of people-free images, the
+    /// paper's initial negative set, see [`random_negatives`]): they join the pool in the seed
+    /// round beside the random windows of the negatives; mining then runs on the negatives
+    /// only. Empty for none.
+    pub seed_negatives: &'a [f32],
+    /// The negative images (or their pyramids) that are mined.
+    pub negatives: Negatives<'a>,
+    /// The model's window geometry.
+    pub geometry: &'a ModelGeometry,
+    /// The pyramid's lambdas.
+    pub lambdas: [f32; 3],
+    /// Start the solver from another model's weights and bias (e.g. the generic model, or a
+    /// neighbouring place's).
+    pub warm: Option<(&'a [f32], f32)>,
+}
+
+impl<'a> HnmInputs<'a> {
+    /// Positives and negatives for a model of geometry `geometry` and pyramid `lambdas`, with
+    /// no seed negatives and a cold start.
+    pub fn new(
+        positives: &'a [f32],
+        negatives: Negatives<'a>,
+        geometry: &'a ModelGeometry,
+        lambdas: [f32; 3],
+    ) -> HnmInputs<'a> {
+        HnmInputs {
+            positives,
+            seed_negatives: &[],
+            negatives,
+            geometry,
+            lambdas,
+            warm: None,
+        }
+    }
+
+    /// With extra seed negatives ([`HnmInputs::seed_negatives`]).
+    pub fn seed_negatives(self, seed_negatives: &'a [f32]) -> HnmInputs<'a> {
+        HnmInputs {
+            seed_negatives,
+            ..self
+        }
+    }
+
+    /// Warm-started from `warm` (weights, bias) when given ([`HnmInputs::warm`]).
+    pub fn warm(self, warm: Option<(&'a [f32], f32)>) -> HnmInputs<'a> {
+        HnmInputs { warm, ..self }
+    }
+
+    /// Features per window: the geometry's cells times 10 channels.
+    pub fn dims(&self) -> usize {
+        self.geometry.cells_w() * self.geometry.cells_h() * 10
+    }
+}
+
+/// Trains a linear model by hard negative mining on `inputs` with `p`. `log` is called after
+/// every round.
+///
+/// Negative images ([`Negatives::Images`]) and their prepared pyramids
+/// ([`Negatives::Frames`]) give the same result: sharing pyramids between several models does
+/// not change any of them.
+pub fn train_hnm(
+    inputs: &HnmInputs<'_>,
     p: &HnmParams,
-    warm: Option<(&[f32], f32)>,
     log: &(dyn Fn(&RoundLog) + Sync),
 ) -> Result<HnmResult, HnmError> {
-    check_input(pos, d, negs.len(), g)?;
-    check_seed(seed_negs, d)?;
-    // Keep every pyramid between rounds if they fit in CACHE_BYTES (estimated from the first).
-    let first = MiningFrame::new(&negs[0], g, lambdas, p.min_height)
-        .map_err(|source| HnmError::Detect { index: 0, source })?;
-    if first.bytes().saturating_mul(negs.len()) > CACHE_BYTES {
-        drop(first);
-        return mine(
-            pos,
-            d,
-            seed_negs,
-            Frames::Streamed(negs),
-            g,
-            lambdas,
-            p,
-            warm,
-            log,
-        );
+    let d = inputs.dims();
+    check_input(inputs.positives, d, inputs.negatives.len(), inputs.geometry)?;
+    check_seed(inputs.seed_negatives, d)?;
+    let (g, lambdas) = (inputs.geometry, inputs.lambdas);
+    match inputs.negatives {
+        Negatives::Frames(frames) => {
+            if let Some(f) = frames
+                .iter()
+                .find(|f| f.lambdas != lambdas || f.min_height != p.min_height || &f.geometry != g)
+            {
+                return Err(HnmError::Input(format!(
+                    "a mining frame was prepared for another model or pyramid (lambdas {:?}, min height {})",
+                    f.lambdas, f.min_height
+                )));
+            }
+            mine(inputs, Frames::Cached(frames), p, log)
+        }
+        Negatives::Images(negs) => {
+            // Keep every pyramid between rounds if they fit in CACHE_BYTES (estimated from
+            // the first).
+            let first = MiningFrame::new(&negs[0], g, lambdas, p.min_height)
+                .map_err(|source| HnmError::Detect { index: 0, source })?;
+            if first.bytes().saturating_mul(negs.len()) > CACHE_BYTES {
+                drop(first);
+                return mine(inputs, Frames::Streamed(negs), p, log);
+            }
+            let mut frames = vec![first];
+            frames.extend(
+                negs[1..]
+                    .par_iter()
+                    .enumerate()
+                    .map(|(k, img)| {
+                        MiningFrame::new(img, g, lambdas, p.min_height).map_err(|source| {
+                            HnmError::Detect {
+                                index: k + 1,
+                                source,
+                            }
+                        })
+                    })
+                    .collect::<Result<Vec<_>, _>>()?,
+            );
+            let refs: Vec<&MiningFrame> = frames.iter().collect();
+            mine(inputs, Frames::Cached(&refs), p, log)
+        }
     }
-    let mut frames = vec![first];
-    frames.extend(
-        negs[1..]
-            .par_iter()
-            .enumerate()
-            .map(|(k, img)| {
-                MiningFrame::new(img, g, lambdas, p.min_height).map_err(|source| HnmError::Detect {
-                    index: k + 1,
-                    source,
-                })
-            })
-            .collect::<Result<Vec<_>, _>>()?,
-    );
-    let refs: Vec<&MiningFrame> = frames.iter().collect();
-    train_hnm_frames_seeded(pos, d, seed_negs, &refs, g, lambdas, p, warm, log)
 }
 
 /// Random windows of people-free images (`p.seed_windows` per image, avoiding each image's
 /// `avoid` boxes), from the detector's own pyramid, as the seed round draws them: the paper's
 /// initial negative set of a place model (10 random patches of every negative image), to pass
-/// to [`train_hnm_seeded`] / [`train_hnm_frames_seeded`]. Deterministic in `p.seed`.
+/// to [`train_hnm`] as [`HnmInputs::seed_negatives`]. Deterministic in `p.seed`.
 pub fn random_negatives(
     negs: &[NegImage],
     g: &ModelGeometry,
@@ -793,72 +860,20 @@ fn check_input(pos: &[f32], d: usize, n_negs: usize, g: &ModelGeometry) -> Resul
     Ok(())
 }
 
-#[allow(clippy::too_many_arguments)]
-/// [`train_hnm`] over negative frames whose pyramids are already computed (with this
-/// geometry, `lambdas` and `p.min_height`; checked). The result does not depend on how the
-/// frames were shared.
-pub fn train_hnm_frames(
-    pos: &[f32],
-    d: usize,
-    frames: &[&MiningFrame],
-    g: &ModelGeometry,
-    lambdas: [f32; 3],
-    p: &HnmParams,
-    warm: Option<(&[f32], f32)>,
-    log: &(dyn Fn(&RoundLog) + Sync),
-) -> Result<HnmResult, HnmError> {
-    train_hnm_frames_seeded(pos, d, &[], frames, g, lambdas, p, warm, log)
-}
-
-#[allow(clippy::too_many_arguments)]
-/// [`train_hnm_frames`] with extra seed negatives (see [`train_hnm_seeded`]).
-pub fn train_hnm_frames_seeded(
-    pos: &[f32],
-    d: usize,
-    seed_negs: &[f32],
-    frames: &[&MiningFrame],
-    g: &ModelGeometry,
-    lambdas: [f32; 3],
-    p: &HnmParams,
-    warm: Option<(&[f32], f32)>,
-    log: &(dyn Fn(&RoundLog) + Sync),
-) -> Result<HnmResult, HnmError> {
-    check_input(pos, d, frames.len(), g)?;
-    check_seed(seed_negs, d)?;
-    if let Some(f) = frames
-        .iter()
-        .find(|f| f.lambdas != lambdas || f.min_height != p.min_height || &f.geometry != g)
-    {
-        return Err(HnmError::Input(format!(
-            "a mining frame was prepared for another model or pyramid (lambdas {:?}, min height {})",
-            f.lambdas, f.min_height
-        )));
-    }
-    mine(
-        pos,
-        d,
-        seed_negs,
-        Frames::Cached(frames),
-        g,
-        lambdas,
-        p,
-        warm,
-        log,
-    )
-}
-
-#[allow(clippy::too_many_arguments)]
 fn mine(
-    pos: &[f32],
-    d: usize,
-    seed_negs: &[f32],
+    inputs: &HnmInputs<'_>,
     frames: Frames<'_>,
-    g: &ModelGeometry,
-    lambdas: [f32; 3],
     p: &HnmParams,
-    warm: Option<(&[f32], f32)>,
     log: &(dyn Fn(&RoundLog) + Sync),
 ) -> Result<HnmResult, HnmError> {
+    let (pos, seed_negs, g, lambdas, warm) = (
+        inputs.positives,
+        inputs.seed_negatives,
+        inputs.geometry,
+        inputs.lambdas,
+        inputs.warm,
+    );
+    let d = inputs.dims();
     let pp = detection_pyramid(g, lambdas, p.min_height);
     let n_pos = pos.len() / d;
     let mut pool = Pool {
@@ -1212,32 +1227,25 @@ mod tests {
                 .is_empty()
         );
         let pos: Vec<f32> = (0..4).flat_map(|k| vec![0.5 + k as f32; d]).collect();
-        let plain = train_hnm(&pos, d, &negs[..1], &g, lambdas, &p, None, &|_| {}).unwrap();
-        let seeded =
-            train_hnm_seeded(&pos, d, &seeds, &negs[..1], &g, lambdas, &p, None, &|_| {}).unwrap();
+        let run = |seeds: &[f32]| {
+            let inputs = HnmInputs::new(&pos, Negatives::Images(&negs[..1]), &g, lambdas)
+                .seed_negatives(seeds);
+            train_hnm(&inputs, &p, &|_| {})
+        };
+        let plain = run(&[]).unwrap();
+        let seeded = run(&seeds).unwrap();
         assert_eq!(
             seeded.rounds[0].negatives,
             plain.rounds[0].negatives + 8,
             "the 8 seed negatives join the seed round's pool"
         );
         assert_ne!(seeded.w, plain.w);
-        let none =
-            train_hnm_seeded(&pos, d, &[], &negs[..1], &g, lambdas, &p, None, &|_| {}).unwrap();
-        assert_eq!(none.w, plain.w, "no seed negatives: exactly train_hnm");
-        assert!(
-            train_hnm_seeded(
-                &pos,
-                d,
-                &seeds[..d - 1],
-                &negs[..1],
-                &g,
-                lambdas,
-                &p,
-                None,
-                &|_| {}
-            )
-            .is_err()
+        let none = run(&[]).unwrap();
+        assert_eq!(
+            none.w, plain.w,
+            "no seed negatives: exactly the unseeded model"
         );
+        assert!(run(&seeds[..d - 1]).is_err());
     }
 
     #[test]

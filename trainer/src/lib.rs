@@ -15,15 +15,25 @@
 //!   and warm-starts from any weights.
 //! - [`hnm`]: hard negative mining (seed windows, mining rounds, a capped pool, warm starts).
 //! - [`cascade`]: calibrating a model's early-rejection thresholds on its positives.
+//! - [`places`]: place definitions (time, GIST, mutual information) and the N nearest frames.
+//! - [`trainset`]: training sets: positives cropped with the INRIA framing (jittered copies,
+//!   mirror images), negative images with their people avoided, lambdas estimated from images.
+//! - [`build`]: bank building: one place model per map frame of a lap, resumable and
+//!   shardable, the lap's mining pyramids shared between the places that contain them, and
+//!   the merge of shards into a bank.
 //!
-//! Later: place definitions and the place models, bank building.
+//! This crate owns fitting models and building banks from them.
 //!
 //! # What it does not own
 //! Features (ACF channels, the pyramid, window layout: `placed-detector`), evaluation (AP, miss
-//! rate: `placed-eval`), model files (`placed-model-bank`). The solver takes a plain row-major
-//! `f32` matrix and returns plain `f32` weights; it does not know what a feature means.
+//! rate: `placed-eval`), file formats (model files and banks: `placed-model-bank`; route
+//! recordings: `placed-dataset`), the command line and its progress display (`placectl`). The
+//! solver takes a plain row-major `f32` matrix and returns plain `f32` weights; it does not know
+//! what a feature means.
 #![deny(missing_docs)]
 
+pub mod adaboost;
+pub mod build;
 pub mod cascade;
 pub mod gist;
 pub mod hnm;
@@ -33,6 +43,8 @@ pub mod primal;
 pub mod rng;
 pub mod svm;
 pub mod synth;
+pub mod trainset;
+pub mod tree;
 
 pub use kernels::Kernels;
 pub use svm::{

@@ -40,6 +40,63 @@ pub enum PlaceSize {
     Lap,
 }
 
+impl PlaceKind {
+    /// Every place definition, in the order the experiments list them.
+    pub const ALL: [PlaceKind; 3] = [PlaceKind::Time, PlaceKind::Gist, PlaceKind::Mi];
+
+    /// The definition's name on the command line and in reports: `time`, `gist` or `mi`.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlaceKind::Time => "time",
+            PlaceKind::Gist => "gist",
+            PlaceKind::Mi => "mi",
+        }
+    }
+}
+
+impl std::fmt::Display for PlaceKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for PlaceKind {
+    type Err = String;
+
+    /// Parses [`PlaceKind::name`]'s names.
+    fn from_str(s: &str) -> Result<PlaceKind, String> {
+        PlaceKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| format!("unknown place definition {s:?} (time, gist, mi)"))
+    }
+}
+
+impl std::fmt::Display for PlaceSize {
+    /// `lap`, or the number of frames.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PlaceSize::N(n) => write!(f, "{n}"),
+            PlaceSize::Lap => f.write_str("lap"),
+        }
+    }
+}
+
+impl std::str::FromStr for PlaceSize {
+    type Err = String;
+
+    /// Parses `lap` or a number of frames.
+    fn from_str(s: &str) -> Result<PlaceSize, String> {
+        match s {
+            "lap" => Ok(PlaceSize::Lap),
+            s => s
+                .parse()
+                .map(PlaceSize::N)
+                .map_err(|_| format!("{s:?} is not a number or `lap`")),
+        }
+    }
+}
+
 /// A small grey image quantised into histogram bins, for [`mutual_information`].
 #[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct MiImage {
@@ -356,4 +413,33 @@ pub fn nearest_by_gist(query: &[f32], map_gists: &[Vec<f32>]) -> usize {
         }
     }
     best.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kinds_and_sizes_parse_and_print() {
+        for k in PlaceKind::ALL {
+            assert_eq!(k.to_string().parse::<PlaceKind>(), Ok(k));
+        }
+        assert_eq!("gist".parse::<PlaceKind>(), Ok(PlaceKind::Gist));
+        let e = "colour".parse::<PlaceKind>().unwrap_err();
+        assert!(
+            e.contains("\"colour\"") && e.contains("time, gist, mi"),
+            "{e}"
+        );
+        for n in [PlaceSize::N(1), PlaceSize::N(100), PlaceSize::Lap] {
+            assert_eq!(n.to_string().parse::<PlaceSize>(), Ok(n));
+        }
+        assert_eq!(PlaceSize::N(10).to_string(), "10");
+        assert_eq!(PlaceSize::Lap.to_string(), "lap");
+        assert!(
+            "ten"
+                .parse::<PlaceSize>()
+                .unwrap_err()
+                .contains("not a number")
+        );
+    }
 }

@@ -6,7 +6,7 @@ use placed_detector::detect::crop_features;
 use placed_detector::features::FeatureMap;
 use placed_detector::image::RgbImage;
 use placed_detector::params::{ModelGeometry, PyramidParams};
-use placed_trainer::hnm::{HnmParams, NegImage, train_hnm};
+use placed_trainer::hnm::{HnmInputs, HnmParams, NegImage, Negatives, train_hnm};
 
 /// A dark image with bright upright bars (person-like blobs) whose centres are at `bars`.
 fn scene(w: usize, h: usize, bars: &[(usize, usize)], bar_h: usize, seed: u64) -> RgbImage {
@@ -86,8 +86,12 @@ fn separable_place_converges() {
             avoid: vec![],
         })
         .collect();
-    let d = g.cells_w() * g.cells_h() * 10;
-    let res = train_hnm(&pos, d, &negs, &g, lambdas, &params(), None, &|_| {}).unwrap();
+    let res = train_hnm(
+        &HnmInputs::new(&pos, Negatives::Images(&negs), &g, lambdas),
+        &params(),
+        &|_| {},
+    )
+    .unwrap();
     assert!(res.converged, "rounds: {:?}", res.rounds);
     assert!(res.rounds.len() <= params().max_rounds + 1);
     assert_eq!(res.rounds[0].round, 0);
@@ -100,7 +104,12 @@ fn separable_place_converges() {
         remine_false_positives: true,
         ..params()
     };
-    let again = train_hnm(&pos, d, &negs, &g, lambdas, &paper, None, &|_| {}).unwrap();
+    let again = train_hnm(
+        &HnmInputs::new(&pos, Negatives::Images(&negs), &g, lambdas),
+        &paper,
+        &|_| {},
+    )
+    .unwrap();
     assert_eq!((again.w, again.bias), (res.w, res.bias));
     assert!(again.converged);
 }
@@ -124,12 +133,16 @@ fn remining_false_positives_keeps_mining_an_inseparable_place() {
             avoid: vec![],
         })
         .collect();
-    let d = g.cells_w() * g.cells_h() * 10;
     let p = HnmParams {
         max_rounds: 12,
         ..params()
     };
-    let once = train_hnm(&pos, d, &negs, &g, lambdas, &p, None, &|_| {}).unwrap();
+    let once = train_hnm(
+        &HnmInputs::new(&pos, Negatives::Images(&negs), &g, lambdas),
+        &p,
+        &|_| {},
+    )
+    .unwrap();
     assert!(once.converged, "{:?}", once.rounds);
     assert!(
         once.train_errors[1] > 0,
@@ -147,7 +160,12 @@ fn remining_false_positives_keeps_mining_an_inseparable_place() {
         remine_false_positives: true,
         ..p.clone()
     };
-    let again = train_hnm(&pos, d, &negs, &g, lambdas, &paper, None, &|_| {}).unwrap();
+    let again = train_hnm(
+        &HnmInputs::new(&pos, Negatives::Images(&negs), &g, lambdas),
+        &paper,
+        &|_| {},
+    )
+    .unwrap();
     let k = once.rounds.len();
     assert!(again.rounds.len() > k, "{:?}", again.rounds);
     assert!(
@@ -176,11 +194,12 @@ fn a_place_full_of_the_pattern_hits_the_round_cap() {
             }
         })
         .collect();
-    let d = g.cells_w() * g.cells_h() * 10;
     let logged = std::sync::Mutex::new(0usize);
-    let res = train_hnm(&pos, d, &negs, &g, lambdas, &params(), None, &|_| {
-        *logged.lock().unwrap() += 1
-    })
+    let res = train_hnm(
+        &HnmInputs::new(&pos, Negatives::Images(&negs), &g, lambdas),
+        &params(),
+        &|_| *logged.lock().unwrap() += 1,
+    )
     .unwrap();
     assert!(
         !res.converged,
@@ -204,29 +223,26 @@ fn bad_input_is_an_error() {
         image: scene(100, 100, &[], 50, 1),
         avoid: vec![],
     }];
-    assert!(train_hnm(&[], d, &negs, &g, [0.0; 3], &params(), None, &|_| {}).is_err());
     assert!(
         train_hnm(
-            &vec![0.0; d],
-            d,
-            &[],
-            &g,
-            [0.0; 3],
+            &HnmInputs::new(&[], Negatives::Images(&negs), &g, [0.0; 3]),
             &params(),
-            None,
             &|_| {}
         )
         .is_err()
     );
     assert!(
         train_hnm(
-            &vec![0.0; d + 1],
-            d + 1,
-            &negs,
-            &g,
-            [0.0; 3],
+            &HnmInputs::new(&vec![0.0; d], Negatives::Images(&[]), &g, [0.0; 3]),
             &params(),
-            None,
+            &|_| {}
+        )
+        .is_err()
+    );
+    assert!(
+        train_hnm(
+            &HnmInputs::new(&vec![0.0; d + 1], Negatives::Images(&negs), &g, [0.0; 3]),
+            &params(),
             &|_| {}
         )
         .is_err()
@@ -242,16 +258,10 @@ fn mining_is_deterministic_for_a_seed() {
             avoid: vec![],
         })
         .collect();
-    let d = g.cells_w() * g.cells_h() * 10;
     let run = |seed| {
         train_hnm(
-            &pos,
-            d,
-            &negs,
-            &g,
-            lambdas,
+            &HnmInputs::new(&pos, Negatives::Images(&negs), &g, lambdas),
             &HnmParams { seed, ..params() },
-            None,
             &|_| {},
         )
         .unwrap()

@@ -34,7 +34,7 @@ enum BankWhat {
 /// Runs the command.
 pub fn run(a: &BankArgs) -> Result<()> {
     match &a.what {
-        BankWhat::Build(b) => crate::cmd::build::build_with(&b.base, &b.training)?,
+        BankWhat::Build(b) => crate::cmd::build::build_with(&b.base, &(&b.training).into())?,
         BankWhat::Merge(m) => crate::cmd::build::merge(m)?,
         BankWhat::Info { bank } => {
             let b = Bank::read(bank).with_context(|| format!("opening {}", bank.display()))?;

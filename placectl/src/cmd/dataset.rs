@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
-use placed_dataset::synth::{PlaceKind, Synth, SynthConfig};
+use placed_dataset::synth::{SceneKind, Synth, SynthConfig};
 use placed_dataset::{LapSpec, Route};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -90,7 +90,7 @@ pub fn run(a: &DatasetArgs) -> Result<()> {
                 decoy_statues: s.decoy_statues,
                 decoy_props: s.decoy_props,
                 unlabelled: s.unlabelled,
-                place_kinds: PlaceKind::parse_list(&s.places).context("--places")?,
+                place_kinds: SceneKind::parse_list(&s.places).context("--places")?,
                 ..SynthConfig::default()
             };
             let t0 = Instant::now();

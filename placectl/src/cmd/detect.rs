@@ -1,13 +1,11 @@
 //! `placectl detect`: run a model over image files, write `frame,x,y,w,h,score`.
 
-use crate::frames::{FrameRanges, list_frames};
 use anyhow::{Context, Result};
 use clap::Args;
-use placed_detector::CpuLevel;
-use placed_detector::detect::{Detector, DetectorConfig, Model};
+use placed_dataset::frames::{FrameRanges, list_frames};
+use placed_detector::detect::{Detector, DetectorConfig};
 use placed_detector::image::RgbImage;
 use placed_detector::nms::Detection;
-use placed_model_bank::ModelFile;
 use rayon::prelude::*;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -56,65 +54,11 @@ pub struct DetectArgs {
     pub threads: Option<usize>,
 }
 
-/// Parses `--cpu`, refusing levels this CPU lacks.
-pub fn cpu_level(s: Option<&str>) -> Result<CpuLevel> {
-    match s {
-        None => Ok(CpuLevel::detect()),
-        Some(s) => {
-            let l = CpuLevel::parse(s)
-                .with_context(|| format!("unknown --cpu {s:?} (scalar, avx2, neon)"))?;
-            anyhow::ensure!(l.is_supported(), "this CPU cannot run {l}");
-            Ok(l)
-        }
-    }
-}
-
-/// Loads a model file into the engine's form.
-pub fn load_model(path: &Path) -> Result<Model> {
-    let m = ModelFile::read(path).with_context(|| format!("reading model {}", path.display()))?;
-    Ok(m.to_model()?)
-}
-
-/// The model of map frame `place` (or the fallback, `place = "fallback"`) in a bank, as the
-/// daemon loads it.
-pub fn load_bank_model(bank: &Path, place: &str) -> Result<Model> {
-    let b = placed_model_bank::Bank::read(bank)
-        .with_context(|| format!("reading bank {}", bank.display()))?;
-    let meta = b.meta();
-    let packed = if place == "fallback" {
-        b.fallback_packed()?
-    } else {
-        let f: u32 = place
-            .parse()
-            .with_context(|| format!("--place {place:?}: a map frame number or `fallback`"))?;
-        let i = b
-            .entries()
-            .iter()
-            .position(|e| e.frame == f)
-            .with_context(|| format!("the bank has no place model for map frame {f}"))?;
-        b.packed(i)?
-    };
-    Ok(Model {
-        geometry: meta.model_geometry(),
-        lambdas: meta.lambdas,
-        packed,
-        cascade: None,
-    })
-}
+pub use placed_harness::models::{cpu_level, load_bank_model, load_model};
 
 /// Writes detections as CSV.
 pub fn write_dets(path: &Path, rows: &[(u64, Vec<Detection>)]) -> Result<()> {
-    let mut s = String::from("frame,x,y,w,h,score\n");
-    for (f, dets) in rows {
-        for d in dets {
-            s.push_str(&format!(
-                "{f},{:.2},{:.2},{:.2},{:.2},{:.5}\n",
-                d.x, d.y, d.w, d.h, d.score
-            ));
-        }
-    }
-    placed_model_bank::atomic::write_atomic(path, s.as_bytes())
-        .with_context(|| format!("writing {}", path.display()))
+    placed_experiment::files::write_dets(path, rows)
 }
 
 /// Runs the command.

@@ -26,10 +26,10 @@ pub struct PlacesArgs {
     frames: Vec<u32>,
     /// Place size: a number of frames, or `lap`.
     #[arg(long, default_value = "10")]
-    n: String,
+    n: PlaceSize,
     /// Place definitions to print: any of time, gist, mi.
     #[arg(long, value_delimiter = ',', default_value = "time,gist,mi")]
-    place: Vec<String>,
+    place: Vec<PlaceKind>,
 }
 
 /// Runs the command.
@@ -38,24 +38,7 @@ pub fn run(a: &PlacesArgs) -> Result<()> {
         .with_context(|| format!("opening {}", a.data.display()))?;
     let lap = route.frames_of_lap(a.lap);
     anyhow::ensure!(!lap.is_empty(), "lap {} has no frames", a.lap);
-    let n = match a.n.as_str() {
-        "lap" => PlaceSize::Lap,
-        s => PlaceSize::N(
-            s.parse()
-                .with_context(|| format!("--n {s:?} is not a number or `lap`"))?,
-        ),
-    };
-    let kinds: Vec<(String, PlaceKind)> = a
-        .place
-        .iter()
-        .map(|k| match k.as_str() {
-            "time" => Ok((k.clone(), PlaceKind::Time)),
-            "gist" => Ok((k.clone(), PlaceKind::Gist)),
-            "mi" => Ok((k.clone(), PlaceKind::Mi)),
-            other => anyhow::bail!("unknown place definition {other:?} (time, gist, mi)"),
-        })
-        .collect::<Result<_>>()?;
-    let needs_images = kinds.iter().any(|(_, k)| *k != PlaceKind::Time);
+    let needs_images = a.place.iter().any(|k| *k != PlaceKind::Time);
     let times: Vec<f64> = lap.iter().map(|f| f.t).collect();
     let paths: Vec<PathBuf> = lap.iter().map(|f| f.path.clone()).collect();
     let params = if needs_images {
@@ -77,10 +60,10 @@ pub fn run(a: &PlacesArgs) -> Result<()> {
             .position(|x| x.frame == f)
             .with_context(|| format!("frame {f} is not in lap {}", a.lap))?;
         let mut per = serde_json::Map::new();
-        for (name, kind) in &kinds {
-            let near = try_nearest_frames(*kind, &map, i, n)?;
+        for &kind in &a.place {
+            let near = try_nearest_frames(kind, &map, i, a.n)?;
             per.insert(
-                name.clone(),
+                kind.to_string(),
                 serde_json::json!(near.iter().map(|&j| lap[j].frame).collect::<Vec<_>>()),
             );
         }

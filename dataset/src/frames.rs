@@ -1,6 +1,7 @@
-//! Finding image files and numbering them as frames.
+//! Folders of images as numbered frames: what `placectl detect` and `bench detect` read when
+//! they are given a directory (or one image) instead of a route.
 
-use anyhow::{Context, Result, bail};
+use crate::error::{Error, Result};
 use std::path::{Path, PathBuf};
 
 /// An image file and its frame number.
@@ -26,7 +27,7 @@ impl FrameRanges {
 
 impl std::str::FromStr for FrameRanges {
     type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
         let mut v = Vec::new();
         for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             let (a, b) = match part.split_once('-') {
@@ -74,22 +75,32 @@ fn number_in(stem: &str) -> Option<u64> {
     digits.chars().rev().collect::<String>().parse().ok()
 }
 
+fn invalid(path: &Path, msg: String) -> Error {
+    Error::Invalid {
+        path: path.to_path_buf(),
+        msg,
+    }
+}
+
 /// Lists the images of a directory (PNG and JPEG, sorted by name) or a single file, numbered.
 pub fn list_frames(input: &Path, ranges: Option<&FrameRanges>) -> Result<Vec<FrameFile>> {
     let mut paths: Vec<PathBuf> = if input.is_dir() {
         std::fs::read_dir(input)
-            .with_context(|| format!("cannot list {}", input.display()))?
+            .map_err(|source| Error::Io {
+                path: input.to_path_buf(),
+                source,
+            })?
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| p.is_file() && is_image(p))
             .collect()
     } else if input.is_file() {
         vec![input.to_path_buf()]
     } else {
-        bail!("{}: no such file or directory", input.display());
+        return Err(invalid(input, "no such file or directory".into()));
     };
     paths.sort();
     if paths.is_empty() {
-        bail!("{}: no PNG or JPEG images found", input.display());
+        return Err(invalid(input, "no PNG or JPEG images found".into()));
     }
     let nums: Vec<Option<u64>> = paths
         .iter()
@@ -111,7 +122,10 @@ pub fn list_frames(input: &Path, ranges: Option<&FrameRanges>) -> Result<Vec<Fra
     if let Some(r) = ranges {
         frames.retain(|f| r.contains(f.frame));
         if frames.is_empty() {
-            bail!("no frame of {} is in the range {:?}", input.display(), r.0);
+            return Err(invalid(
+                input,
+                format!("no frame is in the range {:?}", r.0),
+            ));
         }
     }
     frames.sort_by_key(|f| f.frame);

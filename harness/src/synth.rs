@@ -1,6 +1,5 @@
 //! Deterministic synthetic frames for benchmarks and tests: textured ground and sky, vertical
 //! structures and a few person-like figures, with no file from outside the repository.
-//! (The route generator of the bank issue builds on this.)
 
 use placed_detector::image::RgbImage;
 
