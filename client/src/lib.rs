@@ -10,6 +10,7 @@
 //! `python/placed_client.py`; a test checks that the layouts agree byte for byte.
 //!
 //! Does not own: detection, models, or the daemon's policies (dropping, model choice).
+#![warn(missing_docs)]
 
 pub mod frame_writer;
 pub mod liveness;

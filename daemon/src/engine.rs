@@ -79,6 +79,9 @@ impl AsRef<[u8]> for BankBytes {
     }
 }
 
+/// The hot path: one frame in, its boxes out. Holds the bank, the fallback model, the LRU of
+/// packed place models, the detector's buffers and the counters; allocates nothing per frame
+/// after warm-up.
 pub struct Engine {
     bank: Bank<BankBytes>,
     fallback: Model,

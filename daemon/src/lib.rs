@@ -10,6 +10,7 @@
 //!
 //! Does not own: the wire types (`placed-client`), detection (`placed-detector`), the bank file
 //! (`placed-model-bank`).
+#![warn(missing_docs)]
 
 pub mod config;
 pub mod engine;

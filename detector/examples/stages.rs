@@ -1,10 +1,11 @@
 //! Times each stage of the channel computation and the pyramid on a 640x480 frame (one thread).
 //! `cargo run --release -p placed-detector --example stages [WxH]`
-use placed_detector::chns::{self, ChnsWorkspace, Resampler};
+use placed_detector::chns::{self, ChnsWorkspace};
 use placed_detector::features::FeatureMap;
 use placed_detector::image::RgbImage;
 use placed_detector::params::{ChnsParams, ModelGeometry, PyramidParams};
 use placed_detector::pyramid::Pyramid;
+use placed_detector::stages::{self, Resampler};
 use std::time::Instant;
 
 /// Times `f` 15 times after a warm-up: median and minimum wall time.
@@ -54,27 +55,27 @@ fn main() {
         return;
     }
     let mut luv = FeatureMap::new();
-    t("rgb_to_luv", || chns::rgb_to_luv(&v, w, h, &mut luv));
+    t("rgb_to_luv", || stages::rgb_to_luv(&v, w, h, &mut luv));
     let mut sm = FeatureMap::zeros(w, h, 3);
     let mut scratch = Vec::new();
     t("conv_tri r=1 x3", || {
         for c in 0..3 {
-            chns::conv_tri(luv.channel(c), w, h, 1.0, sm.channel_mut(c), &mut scratch)
+            stages::conv_tri(luv.channel(c), w, h, 1.0, sm.channel_mut(c), &mut scratch)
         }
     });
     let (mut m, mut o, mut ms) = (vec![0f32; w * h], vec![0f32; w * h], vec![0f32; w * h]);
     t("gradient_mag", || {
-        chns::gradient_mag(sm.as_slice(), w, h, 3, &mut m, &mut o, &mut scratch)
+        stages::gradient_mag(sm.as_slice(), w, h, 3, &mut m, &mut o, &mut scratch)
     });
     t("conv_tri r=5", || {
-        chns::conv_tri(&m, w, h, 5.0, &mut ms, &mut scratch)
+        stages::conv_tri(&m, w, h, 5.0, &mut ms, &mut scratch)
     });
     t("grad_mag_norm", || {
-        chns::grad_mag_norm(&mut m.clone(), &ms, 0.005)
+        stages::grad_mag_norm(&mut m.clone(), &ms, 0.005)
     });
     let mut hist = FeatureMap::new();
     t("grad_hist", || {
-        chns::grad_hist(&m, &o, w, h, 4, 6, &mut hist, &mut scratch)
+        stages::grad_hist(&m, &o, w, h, 4, 6, &mut hist, &mut scratch)
     });
     let rs = Resampler::new(w, h, w / 4, h / 4);
     let mut small = FeatureMap::zeros(w / 4, h / 4, 4);
@@ -98,7 +99,7 @@ fn main() {
         let mut sm = vec![0f32; wb * hb];
         t("approx: smooth r=1 x10", || {
             for _ in 0..10 {
-                chns::conv_tri_at(lv, &dst, wb, hb, 1.0, &mut sm, &mut scratch)
+                stages::conv_tri_at(lv, &dst, wb, hb, 1.0, &mut sm, &mut scratch)
             }
         });
     }
@@ -106,10 +107,10 @@ fn main() {
     let mut out = FeatureMap::new();
     let pc = ChnsParams::default();
     t("channels from LUV, planes", || {
-        chns::compute_channels_planes(&luv, &pc, &mut ws, &mut out).unwrap()
+        stages::compute_channels_planes(&luv, &pc, &mut ws, &mut out).unwrap()
     });
     t("channels from LUV, streamed", || {
-        chns::compute_channels(&luv, &pc, &mut ws, &mut out).unwrap()
+        stages::compute_channels(&luv, &pc, &mut ws, &mut out).unwrap()
     });
     t("chns_compute", || {
         chns::chns_compute(&v, &ChnsParams::default(), &mut ws, &mut out).unwrap()

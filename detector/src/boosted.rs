@@ -27,10 +27,14 @@
 //! tree step (gathers, a lane mask for the cascade); the scalar path is its reference and the
 //! two agree bit for bit (`PLACED_CPU=scalar` selects the scalar path).
 //!
+//! A whole frame (pyramid, every level scored, boxes mapped, NMS) into reusable buffers is
+//! [`detect::BoostedDetector`].
+//!
 //! # What it does not own
 //! Channels and the pyramid ([`crate::pyramid`]), NMS ([`crate::nms`]), training (the trainer's
 //! `tree` and `adaboost` modules). Models arrive as plain arrays ([`TreeArrays`]) or from the
-//! toolbox's model exported to JSON ([`acf_json`]).
+//! toolbox's model exported to JSON ([`acf_json`], which also reads the pyramid and NMS
+//! options the toolbox detects with).
 
 use crate::cpu::CpuLevel;
 use crate::features::FeatureView;
@@ -496,6 +500,21 @@ impl BoostedLayout {
     /// Plane length the layout was resolved for.
     pub fn plane(&self) -> usize {
         self.plane
+    }
+    /// Bytes held by the layout's tables.
+    pub fn capacity_bytes(&self) -> usize {
+        match &self.tables {
+            Tables::Depth2 { off, thr, leaf } => {
+                4 * (off.capacity() + thr.capacity() + leaf.capacity())
+            }
+            Tables::General {
+                off,
+                thr,
+                child,
+                hs,
+                ..
+            } => 4 * (off.capacity() + thr.capacity() + child.capacity() + hs.capacity()),
+        }
     }
     /// Whether `view` has this layout's stride, plane length and channel count.
     pub fn fits(&self, view: &FeatureView<'_>) -> bool {

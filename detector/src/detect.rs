@@ -449,12 +449,13 @@ pub fn crop_features(
     img: &RgbView,
     g: &ModelGeometry,
     p: &PyramidParams,
-    ws: &mut crate::chns::ChnsWorkspace,
+    ws: &mut crate::channels::ChnsWorkspace,
     tmp: &mut crate::features::FeatureMap,
     out: &mut [f32],
 ) -> Result<(), DetectError> {
     let (cw, ch) = (g.cells_w(), g.cells_h());
-    crate::chns::chns_compute(img, &p.chns, ws, tmp).map_err(|e| DetectError::Pyramid(e.into()))?;
+    crate::channels::chns_compute(img, &p.chns, ws, tmp)
+        .map_err(|e| DetectError::Pyramid(e.into()))?;
     let (w, h, nc) = (tmp.width(), tmp.height(), tmp.channels());
     if w < cw || h < ch {
         return Err(DetectError::Model(format!(
@@ -473,7 +474,7 @@ pub fn crop_features(
     let mut plane = vec![0f32; w * h];
     let mut scratch = Vec::new();
     for c in 0..nc {
-        crate::chns::conv_tri(tmp.channel(c), w, h, p.smooth, &mut plane, &mut scratch);
+        crate::channels::conv_tri(tmp.channel(c), w, h, p.smooth, &mut plane, &mut scratch);
         for dy in 0..ch {
             let s = (y0 + dy) * w + x0;
             let o = (c * ch + dy) * cw;

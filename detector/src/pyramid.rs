@@ -11,7 +11,7 @@
 //! A [`Pyramid`] keeps every buffer between frames: once it has seen a resolution it computes
 //! further frames of that resolution without allocating.
 
-use crate::chns::{
+use crate::channels::{
     ChnsError, ChnsWorkspace, LuvSource, Resampler, compute_channels, compute_channels_from,
     conv_tri_strided, rgb_to_luv,
 };

@@ -2,11 +2,12 @@
 //! (see its README for the layout and tolerances). Skips, saying so, when `../shared` is absent
 //! (fails under CI).
 
-use placed_detector::chns::{self, ChnsWorkspace, Resampler};
+use placed_detector::chns::{self, ChnsWorkspace};
 use placed_detector::features::FeatureMap;
 use placed_detector::image::RgbImage;
 use placed_detector::params::{ChnsParams, ModelGeometry, PyramidParams};
 use placed_detector::pyramid::{self, Pyramid, get_scales};
+use placed_detector::stages::{self, Resampler};
 use std::path::{Path, PathBuf};
 
 /// `../shared/golden/acf-toolbox`: `None`, reported as a skip, when it is missing outside CI;
@@ -164,7 +165,7 @@ fn every_stage_matches_the_toolbox_on_all_four_images() {
         let g = |f: &str| Golden::load(&dir.join("chns").join(name).join(format!("{f}.f32")));
         let (w, h) = (img.width - img.width % 4, img.height - img.height % 4);
         let mut luv = FeatureMap::new();
-        chns::rgb_to_luv(&img.view(), w, h, &mut luv);
+        stages::rgb_to_luv(&img.view(), w, h, &mut luv);
         let gl = g("full_rgb2luv");
         compare(&format!("{name} L"), &luv, 0, &gl, 0, 1, 1e-5, false);
         compare(&format!("{name} UV"), &luv, 1, &gl, 1, 2, 1e-3, false);
@@ -174,7 +175,7 @@ fn every_stage_matches_the_toolbox_on_all_four_images() {
         let mut scratch = Vec::new();
         let gl_planes = to_planes(&gl);
         for c in 0..3 {
-            chns::conv_tri(
+            stages::conv_tri(
                 gl_planes.channel(c),
                 w,
                 h,
@@ -196,7 +197,7 @@ fn every_stage_matches_the_toolbox_on_all_four_images() {
             }
         }
         let (mut m, mut o) = (vec![0f32; w * h], vec![0f32; w * h]);
-        chns::gradient_mag(gin.as_slice(), w, h, 3, &mut m, &mut o, &mut scratch);
+        stages::gradient_mag(gin.as_slice(), w, h, 3, &mut m, &mut o, &mut scratch);
         let gm_un = g("full_gradmag_unnormalized");
         compare(
             &format!("{name} M unnormalised"),
@@ -224,8 +225,8 @@ fn every_stage_matches_the_toolbox_on_all_four_images() {
         // Normalisation alone, on the toolbox's unnormalised magnitude (it divides with SSE rcp).
         let mut mref = to_planes(&gm_un).as_slice().to_vec();
         let mut s = vec![0f32; w * h];
-        chns::conv_tri(&mref.clone(), w, h, 5.0, &mut s, &mut scratch);
-        chns::grad_mag_norm(&mut mref, &s, 0.005);
+        stages::conv_tri(&mref.clone(), w, h, 5.0, &mut s, &mut scratch);
+        stages::grad_mag_norm(&mut mref, &s, 0.005);
         compare(
             &format!("{name} M normalised"),
             &plane_map(&mref, w, h),
@@ -240,8 +241,8 @@ fn every_stage_matches_the_toolbox_on_all_four_images() {
             // Ours vs the double-precision file: 1.1e-4 relative at worst, at one pixel where an
             // independent float64 computation from `full_gradmag_unnormalized_exact` (numpy:
             // triangle r=5, symmetric edges) gives our value, not the file's.
-            chns::conv_tri(&m.clone(), w, h, 5.0, &mut s, &mut scratch);
-            chns::grad_mag_norm(&mut m, &s, 0.005);
+            stages::conv_tri(&m.clone(), w, h, 5.0, &mut s, &mut scratch);
+            stages::grad_mag_norm(&mut m, &s, 0.005);
             compare(
                 &format!("{name} M exact"),
                 &plane_map(&m, w, h),
@@ -329,7 +330,7 @@ fn histograms_and_resampling_match_tightly_on_reference_inputs() {
             }
         }
         let mut hist = FeatureMap::new();
-        chns::grad_hist(&m, &o, w, h, 4, 6, &mut hist, &mut Vec::new());
+        stages::grad_hist(&m, &o, w, h, 4, 6, &mut hist, &mut Vec::new());
         compare(
             &format!("{name} hist (ref input)"),
             &hist,

@@ -427,9 +427,10 @@ const CLOSE: f64 = 0.05;
 ///
 /// - The 29 scales, per-axis scales and padded level sizes equal `pyramid_meta.json` bit for
 ///   bit (the same `getScales` arithmetic in `f64`).
-/// - Channels are not bit-equal: the toolbox's gradient code uses SSE `rcp`/`rsqrt`
-///   approximations where ours is exact (`chns` module doc), so M and the histograms differ
-///   by ~3e-4 on average, up to ~1.6e-2 (an orientation-bin flip); LUV by ~2e-5.
+/// - Channels are not bit-equal: the toolbox's colour and gradient code uses SSE
+///   `rcp`/`rsqrt` approximations where ours is exact (`chns` module doc; its orientations
+///   come from the approximate magnitude), so M and the histograms differ by ~3e-4 on
+///   average and up to ~1.6e-2, LUV by ~2e-5 on average.
 /// - On frame 398's scales 6, 9 and 11, that moves about 0.1% of the trees' comparisons
 ///   (93% of them on histogram features): about 5 of 2048 trees per window reach another
 ///   leaf, changing the score by ~0.7 on average. So most windows' scores differ by more than
@@ -438,9 +439,9 @@ const CLOSE: f64 = 0.05;
 ///   comes near -1 midway in one computation and crosses it in the other (e.g. frame 398
 ///   scale 11 cell (36, 55): minimum running sum -0.72 in the reference, -1.53 here, final
 ///   sums 24.8 and 24.0). About 2% of the reference's windows are missing and as many are
-///   extra, all neighbours of kept windows.
+///   extra; none of them changes the final boxes.
 /// - After NMS the boxes are the same on all three frames (the same windows win; only the
-///   order of two near-tied low scores can swap), with scores within ~1.6.
+///   order of two near-tied low scores can swap), their scores within ~2.7.
 #[test]
 fn whole_frames_from_pixels_match_acf_detect() {
     let Some(dir) = golden_dir() else { return };
@@ -634,19 +635,8 @@ fn whole_frames_allocate_nothing_after_warm_up() {
     let before = allocations();
     let mut total = 0;
     for img in imgs.iter().chain(imgs.iter().rev()) {
-        let mut pyr = det.pyramid().clone();
-        let b0 = allocations();
-        pyr.compute(&img.view(), &p).unwrap();
-        eprintln!("pyr {}", allocations() - b0);
-        let b = allocations();
-        let mut raw = Vec::with_capacity(20000);
-        let b2 = allocations();
-        det.candidates_with(&img.view(), &acf.model, &p, &cfg, &mut raw)
-            .unwrap();
-        eprintln!("cand {}", allocations() - b2);
         det.detect_with(&img.view(), &acf.model, &p, &cfg, &mut out)
             .unwrap();
-        eprintln!("{}", allocations() - b);
         total += out.len();
     }
     let n = allocations() - before;

@@ -4,9 +4,9 @@
 //! only there is nothing to compare: each case says so, and fails under CI (`CI` set).
 
 use placed_detector::CpuLevel;
-use placed_detector::chns::{self, Resampler};
 use placed_detector::features::FeatureMap;
 use placed_detector::image::RgbView;
+use placed_detector::stages::{self, Resampler};
 use proptest::prelude::*;
 
 fn img(w: usize, h: usize, seed: u64) -> Vec<u8> {
@@ -31,21 +31,21 @@ proptest! {
         let mut compared = 0;
         for level in CpuLevel::supported() {
             let mut luv = FeatureMap::new();
-            chns::rgb_to_luv_at(level, &v, w, h, &mut luv);
+            stages::rgb_to_luv_at(level, &v, w, h, &mut luv);
             let mut sm = FeatureMap::zeros(w, h, 3);
             let mut scratch = Vec::new();
             for c in 0..3 {
-                chns::conv_tri_at(level, luv.channel(c), w, h, r, sm.channel_mut(c), &mut scratch);
+                stages::conv_tri_at(level, luv.channel(c), w, h, r, sm.channel_mut(c), &mut scratch);
             }
             let (mut m, mut o) = (vec![0f32; w * h], vec![0f32; w * h]);
-            chns::gradient_mag_at(level, sm.as_slice(), w, h, 3, &mut m, &mut o, &mut scratch);
+            stages::gradient_mag_at(level, sm.as_slice(), w, h, 3, &mut m, &mut o, &mut scratch);
             let mut hist = FeatureMap::new();
-            chns::grad_hist_at(level, &m, &o, w, h, 2, 6, &mut hist, &mut scratch);
+            stages::grad_hist_at(level, &m, &o, w, h, 2, 6, &mut hist, &mut scratch);
             // bin 4 (the AVX2 kernel's case), with 6 and with 5 orientations.
             let mut hist4 = FeatureMap::new();
-            chns::grad_hist_at(level, &m, &o, w, h, 4, 6, &mut hist4, &mut scratch);
+            stages::grad_hist_at(level, &m, &o, w, h, 4, 6, &mut hist4, &mut scratch);
             let mut hist45 = FeatureMap::new();
-            chns::grad_hist_at(level, &m, &o, w, h, 4, 5, &mut hist45, &mut scratch);
+            stages::grad_hist_at(level, &m, &o, w, h, 4, 5, &mut hist45, &mut scratch);
             let (wb, hb) = ((w / 3).max(1), (h / 2).max(1));
             let rs = Resampler::new(w, h, wb, hb);
             let mut small = vec![0f32; wb * hb];

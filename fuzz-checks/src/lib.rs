@@ -8,6 +8,7 @@
 //! A check returns normally when the product behaved (refused the input with an error, or
 //! accepted it and what it produced holds the stated properties) and panics otherwise: a
 //! panic inside the product, or a failed assertion here.
+#![warn(missing_docs)]
 
 pub mod fixtures;
 

@@ -19,8 +19,9 @@
 //!
 //! Does not own: argument parsing, progress display and printing (`placectl`, which gets
 //! progress through callbacks and prints the reports); the daemon (`placed-daemon`), the wire
-//! types (`placed-client`), detection (`placed-detector`), bank building (`placectl bank
-//! build`, reached through [`bench::bank::BankBuilder`]), plotting (`placed-eval`).
+//! types (`placed-client`), detection (`placed-detector`), bank building
+//! (`placed-trainer`'s builder, which the caller hands in as a [`bench::bank::BankBuilder`], so
+//! the benchmark's own tests can time a stand-in), plotting (`placed-eval`).
 #![warn(missing_docs)]
 
 pub mod bench;

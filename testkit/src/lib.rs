@@ -21,6 +21,7 @@
 //! let Some(dir) = placed_testkit::shared("golden/acf-toolbox") else { return };
 //! # let _ = dir;
 //! ```
+#![warn(missing_docs)]
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::ffi::OsStr;

@@ -2,6 +2,7 @@
 //! `placectl` binaries, running processes with a deadline, reading detection CSVs.
 //!
 //! Owns nothing of the product; it only drives it from outside, as a user would.
+#![warn(missing_docs)]
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -511,4 +511,81 @@ mod tests {
         );
         assert_eq!(from_acf_json(&no_info).unwrap().channels(), 10);
     }
+
+    /// `pPyramid` and `pNms` as `acfTrain` stores them for the INRIA detector.
+    const FULL_OPTS: &str = r#""pPyramid": {"pChns": {"shrink": 4,
+        "pColor": {"enabled": 1, "smooth": 1, "colorSpace": "luv"},
+        "pGradMag": {"enabled": 1, "colorChn": 0, "normRad": 5, "normConst": 0.005, "full": 0},
+        "pGradHist": {"enabled": 1, "binSize": [], "nOrients": 6, "softBin": 0, "useHog": 0,
+          "clipHog": 0.2},
+        "pCustom": [], "complete": 1},
+      "nPerOct": 8, "nOctUp": 0, "nApprox": 7, "lambdas": [0, 0.11579, 0.11579],
+      "pad": [16, 12], "minDs": [100, 41], "smooth": 1, "concat": 1, "complete": 1},
+      "pNms": {"type": "maxg", "overlap": 0.65, "ovrDnm": "min"}"#;
+
+    fn full_doc() -> String {
+        doc(FIDS, CHILD, "0.5").replace(
+            r#""pPyramid": {"pad": [16, 12], "pChns": {"shrink": 4}}"#,
+            FULL_OPTS,
+        )
+    }
+
+    #[test]
+    fn reads_the_pyramid_and_nms_options() {
+        let d = acf_detector_from_json(&full_doc()).unwrap();
+        let mut want = PyramidParams::for_model(&ModelGeometry::inria());
+        want.lambdas = Some([0.0, 0.11579, 0.11579]);
+        assert_eq!(d.pyramid, want);
+        assert_eq!(d.nms_overlap, 0.65);
+        assert_eq!(d.model.pad(), [16, 12]);
+        for (min_height, up) in [(50.0, 1), (100.0, 0), (200.0, 0), (20.0, 3), (0.0, 7)] {
+            assert_eq!(
+                d.pyramid_for_min_height(min_height).n_oct_up,
+                up,
+                "{min_height}"
+            );
+        }
+        // Fields left out take chnsPyramid's defaults; a missing pNms is maxg 0.65.
+        let d = acf_detector_from_json(&doc(FIDS, CHILD, "0.5")).unwrap();
+        assert_eq!(
+            (d.pyramid.n_per_oct, d.pyramid.n_oct_up, d.pyramid.n_approx),
+            (8, 0, 7)
+        );
+        assert_eq!((d.pyramid.lambdas, d.pyramid.min_ds), (None, [16, 16]));
+        assert_eq!(
+            (d.pyramid.chns.clone(), d.nms_overlap),
+            (ChnsParams::default(), 0.65)
+        );
+    }
+
+    #[test]
+    fn refuses_options_the_engine_does_not_implement() {
+        for (from, to) in [
+            (r#""softBin": 0"#, r#""softBin": 1"#),
+            (r#""useHog": 0"#, r#""useHog": 1"#),
+            (r#""binSize": []"#, r#""binSize": 2"#),
+            (r#""colorChn": 0"#, r#""colorChn": 1"#),
+            (r#""full": 0"#, r#""full": 1"#),
+            (r#""colorSpace": "luv""#, r#""colorSpace": "rgb""#),
+            (r#""pColor": {"enabled": 1"#, r#""pColor": {"enabled": 0"#),
+            (r#""pCustom": []"#, r#""pCustom": [{"name": "x"}]"#),
+            (r#""type": "maxg""#, r#""type": "max""#),
+            (r#""ovrDnm": "min""#, r#""ovrDnm": "union""#),
+            (r#""pChns": {"shrink": 4"#, r#""pChns": {"shrink": 2"#),
+        ] {
+            let text = full_doc().replace(from, to);
+            assert_ne!(text, full_doc(), "{from}");
+            let e = acf_detector_from_json(&text).unwrap_err();
+            assert!(matches!(e, BoostedError::Model(_)), "{to}: {e}");
+        }
+        // Malformed options are format errors.
+        let text = full_doc().replace(r#""minDs": [100, 41]"#, r#""minDs": [100]"#);
+        assert!(matches!(
+            acf_detector_from_json(&text),
+            Err(BoostedError::Format(_))
+        ));
+        // The trees alone still load (e.g. the Caltech model, whose softBin is 1).
+        let text = full_doc().replace(r#""softBin": 0"#, r#""softBin": 1"#);
+        assert!(from_acf_json(&text).is_ok());
+    }
 }

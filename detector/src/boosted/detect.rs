@@ -110,7 +110,12 @@ impl BoostedDetector {
         self.pyramid.capacity_bytes()
             + self.windows.capacity() * std::mem::size_of::<BoostedWindow>()
             + self.keep.capacity()
-            + self.layouts.len() * 40 * 1024
+            + self
+                .layouts
+                .iter()
+                .flatten()
+                .map(|(_, l)| l.capacity_bytes())
+                .sum::<usize>()
     }
 
     /// Detects objects in `img` with `model` on the pyramid `p`, writing boxes (after NMS, by
@@ -200,7 +205,8 @@ impl BoostedDetector {
     }
 
     /// Reserves every buffer for frames of `width x height` with `model` on `p`, so that the
-    /// first real frame does not allocate either (runs one detection on a grey frame).
+    /// first real frame does not allocate either: runs two detections on a grey frame (the
+    /// pyramid alternates two buffers for the half-size image, each sized on first use).
     pub fn warm_up(
         &mut self,
         width: usize,
@@ -215,7 +221,9 @@ impl BoostedDetector {
             .map_err(|e| BoostedError::Input(e.to_string()))?;
         out.reserve(cfg.max_candidates.saturating_sub(out.len()));
         self.keep.reserve(cfg.max_candidates);
-        self.detect_with(&view, model, p, cfg, out)?;
+        for _ in 0..2 {
+            self.detect_with(&view, model, p, cfg, out)?;
+        }
         Ok(())
     }
 }

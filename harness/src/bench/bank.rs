@@ -1,8 +1,9 @@
 //! Bank building speed: models per second for place sizes N, warm-started from the generic
 //! model and cold, the once-per-build set-up timed alone and taken out of the per-model time.
 //!
-//! The builds themselves are the caller's ([`BankBuilder`]: `placectl bank build` and the
-//! demo's generic model); this module times them and reads the models' summaries.
+//! The builds themselves are the caller's ([`BankBuilder`]: `placectl` passes
+//! `placed_trainer::build` and the demo's generic model); this module times them and reads the
+//! models' summaries.
 
 use crate::sys::cpu_seconds;
 use anyhow::Result;

@@ -1,6 +1,6 @@
 //! Hand-written AVX2 kernels for the channel stages the compiler cannot vectorise on its own
 //! (an interleaved RGB load, table lookups). Each computes exactly what its portable twin in
-//! `chns.rs` computes, operation for operation (no FMA contraction, the same association), so
+//! `channels.rs` computes, operation for operation (no FMA contraction, the same association), so
 //! the two agree to the bit; `tests/simd_twins.rs` checks that on odd sizes.
 //!
 //! Every function here is `unsafe` for one reason only: it must run on a CPU with AVX2 and FMA

@@ -388,7 +388,7 @@ fn run<const R1: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::chns::{compute_channels_planes, rgb_to_luv_at};
+    use crate::channels::{compute_channels_planes, rgb_to_luv_at};
     use crate::image::RgbView;
     use proptest::prelude::*;
 
