@@ -146,114 +146,178 @@ impl BoostedModel {
         pad: [usize; 2],
         trees: TreeArrays,
     ) -> Result<BoostedModel, BoostedError> {
-        geometry.validate().map_err(BoostedError::Model)?;
-        let bad = |s: String| Err(BoostedError::Model(s));
-        if channels == 0 {
-            return bad("a model needs at least one channel".into());
-        }
-        if casc_thr.is_nan() {
-            return bad("cascade threshold is NaN".into());
-        }
-        if !pad[0].is_multiple_of(geometry.shrink) || !pad[1].is_multiple_of(geometry.shrink) {
-            return bad(format!(
-                "pad {pad:?} is not a multiple of shrink {}",
-                geometry.shrink
-            ));
-        }
-        let nodes = trees.nodes;
+        check_frame(&geometry, channels, pad)?;
         let len = trees.fids.len();
-        if nodes == 0 {
-            return bad("trees need at least one node (nodes = 0)".into());
-        }
-        if !len.is_multiple_of(nodes)
-            || trees.thrs.len() != len
-            || trees.child.len() != len
-            || trees.hs.len() != len
-        {
-            return bad(format!(
-                "tree arrays disagree: fids {}, thrs {}, child {}, hs {} for {nodes} nodes per tree",
+        if trees.thrs.len() != len || trees.child.len() != len || trees.hs.len() != len {
+            return Err(BoostedError::Model(format!(
+                "tree arrays disagree: fids {}, thrs {}, child {}, hs {} for {} nodes per tree",
                 len,
                 trees.thrs.len(),
                 trees.child.len(),
-                trees.hs.len()
-            ));
+                trees.hs.len(),
+                trees.nodes
+            )));
         }
-        if u32::try_from(nodes).is_err() {
-            return bad(format!("{nodes} nodes per tree"));
-        }
-        let n_features = geometry.cells_h() * geometry.cells_w() * channels;
-        let n_trees = len / nodes;
-        let mut max_depth = 0;
-        let mut full_depth2 = true;
-        let mut stack: Vec<(usize, usize)> = Vec::with_capacity(2 * MAX_TREE_DEPTH + 2);
-        for t in 0..n_trees {
-            let tb = t * nodes;
-            stack.clear();
-            stack.push((0, 0));
-            while let Some((k, d)) = stack.pop() {
-                let i = tb + k;
-                let c = trees.child[i] as usize;
-                let leaf_shape = (3..7).contains(&k);
-                if c == 0 {
-                    if !trees.hs[i].is_finite() {
-                        return bad(format!("tree {t} node {k}: leaf value {}", trees.hs[i]));
-                    }
-                    max_depth = max_depth.max(d);
-                    full_depth2 &= leaf_shape;
-                    continue;
-                }
-                if d >= MAX_TREE_DEPTH {
-                    return bad(format!(
-                        "tree {t} is deeper than {MAX_TREE_DEPTH} (or has a cycle) at node {k}"
-                    ));
-                }
-                if c >= nodes {
-                    return bad(format!(
-                        "tree {t} node {k}: child {c} out of range (1-based, {nodes} nodes, the \
-                         second child is child + 1)"
-                    ));
-                }
-                let f = trees.fids[i] as usize;
-                if f >= n_features {
-                    return bad(format!(
-                        "tree {t} node {k}: feature id {f} out of range ({n_features} features)"
-                    ));
-                }
-                if trees.thrs[i].is_nan() {
-                    return bad(format!("tree {t} node {k}: threshold is NaN"));
-                }
-                // Full depth 2: node k (0-based) has children 2k + 1 and 2k + 2, so the 1-based
-                // row of its first child is 2k + 2.
-                full_depth2 &= k < 3 && c == 2 * k + 2;
-                stack.push((c, d + 1));
-                stack.push((c - 1, d + 1));
-            }
-        }
-        if n_trees == 0 {
-            full_depth2 = false;
-        }
-        if trees.tree_depth > 0 {
-            // The toolbox then walks heap indices (k -> 2k + 1, 2k + 2) and ignores `child`:
-            // only trees of exactly that shape give the same result both ways.
-            let d = trees.tree_depth as usize;
-            if d > MAX_TREE_DEPTH || !full_of_depth(&trees, n_trees, d) {
-                return bad(format!(
-                    "treeDepth {d} but the trees are not all full binary trees of that depth"
-                ));
-            }
-        }
-        static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+        let shape = check_trees(
+            &TreeSource {
+                nodes: trees.nodes,
+                len,
+                tree_depth: trees.tree_depth,
+                casc_thr,
+                fid: |i| trees.fids[i],
+                thr: |i| trees.thrs[i],
+                child: |i| trees.child[i],
+                hs: |i| trees.hs[i],
+            },
+            &geometry,
+            channels,
+        )?;
         Ok(BoostedModel {
-            id: NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
+            id: next_id(),
             geometry,
             channels,
             casc_thr,
             pad,
             trees,
-            n_trees,
-            max_depth,
-            full_depth2,
+            n_trees: shape.n_trees,
+            max_depth: shape.max_depth,
+            full_depth2: shape.full_depth2,
         })
+    }
+
+    /// The trees and cascade threshold as one block of bytes (little-endian): `nodes`,
+    /// `n_trees`, `tree_depth` (`u32`), `casc_thr` (`f32`), then the `nodes * n_trees` values
+    /// of `fids` (`u32`), `thrs` (`f32`), `child` (`u32`) and `hs` (`f32`), in that order.
+    /// Geometry, channels and pad are not in it: a bank stores them once for all its models.
+    /// [`BoostedModel::assign_trees_block`] reads it back.
+    pub fn trees_block(&self) -> Vec<u8> {
+        let t = &self.trees;
+        let mut out = Vec::with_capacity(trees_block_len(t.fids.len()));
+        for v in [t.nodes as u32, self.n_trees as u32, t.tree_depth] {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        out.extend_from_slice(&self.casc_thr.to_le_bytes());
+        t.fids
+            .iter()
+            .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
+        t.thrs
+            .iter()
+            .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
+        t.child
+            .iter()
+            .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
+        t.hs.iter()
+            .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
+        out
+    }
+
+    /// Node rows stored in all (`nodes * n_trees`): what [`BoostedModel::reserve_nodes`] takes.
+    pub fn n_nodes(&self) -> usize {
+        self.trees.fids.len()
+    }
+
+    /// Reserves room for models of up to `total` node rows, so that
+    /// [`BoostedModel::assign_trees_block`] of any such model does not allocate.
+    pub fn reserve_nodes(&mut self, total: usize) {
+        let t = &mut self.trees;
+        for v in [&mut t.fids, &mut t.child] {
+            v.reserve(total.saturating_sub(v.len()));
+        }
+        for v in [&mut t.thrs, &mut t.hs] {
+            v.reserve(total.saturating_sub(v.len()));
+        }
+    }
+
+    /// A model from a block written by [`BoostedModel::trees_block`] (trailing zero bytes
+    /// allowed, as a bank pads blocks), for a window of `geometry` over `channels` channels
+    /// trained with `pad`. Everything [`BoostedModel::new`] checks is checked.
+    pub fn from_trees_block(
+        geometry: ModelGeometry,
+        channels: usize,
+        pad: [usize; 2],
+        block: &[u8],
+    ) -> Result<BoostedModel, BoostedError> {
+        let mut m = BoostedModel {
+            id: 0,
+            geometry,
+            channels,
+            casc_thr: 0.0,
+            pad,
+            trees: TreeArrays::default(),
+            n_trees: 0,
+            max_depth: 0,
+            full_depth2: false,
+        };
+        check_frame(&m.geometry, channels, pad)?;
+        m.assign_trees_block(block)?;
+        Ok(m)
+    }
+
+    /// Replaces this model's trees and cascade threshold with those of `block` (written by
+    /// [`BoostedModel::trees_block`] for a model of this geometry, channels and pad; trailing
+    /// zero bytes allowed). The block is validated in place before anything is copied, so on
+    /// an error the model is unchanged, and nothing is allocated when the model's arrays have
+    /// room ([`BoostedModel::reserve_nodes`]). The model gets a new identity, so detectors
+    /// re-resolve their layouts for it.
+    pub fn assign_trees_block(&mut self, block: &[u8]) -> Result<(), BoostedError> {
+        let fmt = |s: String| BoostedError::Format(s);
+        let word = |i: usize| -> u32 {
+            u32::from_le_bytes(block[4 * i..4 * i + 4].try_into().expect("4 bytes"))
+        };
+        if block.len() < 16 {
+            return Err(fmt(format!(
+                "trees block of {} bytes is shorter than its 16-byte header",
+                block.len()
+            )));
+        }
+        let (nodes, n_trees) = (word(0) as usize, word(1) as usize);
+        let len = nodes
+            .checked_mul(n_trees)
+            .filter(|&l| l <= MAX_NODE_ROWS)
+            .ok_or_else(|| fmt(format!("{n_trees} trees of {nodes} nodes is too many")))?;
+        let need = trees_block_len(len);
+        if block.len() < need {
+            return Err(fmt(format!(
+                "trees block truncated: {n_trees} trees of {nodes} nodes need {need} bytes, it has {}",
+                block.len()
+            )));
+        }
+        if block[need..].iter().any(|&b| b != 0) {
+            return Err(fmt("trees block has non-zero bytes after its trees".into()));
+        }
+        let (tree_depth, casc_thr) = (word(2), f32::from_bits(word(3)));
+        let at = |array: usize, i: usize| word(4 + array * len + i);
+        let shape = check_trees(
+            &TreeSource {
+                nodes,
+                len,
+                tree_depth,
+                casc_thr,
+                fid: |i| at(0, i),
+                thr: |i| f32::from_bits(at(1, i)),
+                child: |i| at(2, i),
+                hs: |i| f32::from_bits(at(3, i)),
+            },
+            &self.geometry,
+            self.channels,
+        )?;
+        let t = &mut self.trees;
+        t.nodes = nodes;
+        t.tree_depth = tree_depth;
+        t.fids.clear();
+        t.fids.extend((0..len).map(|i| at(0, i)));
+        t.thrs.clear();
+        t.thrs.extend((0..len).map(|i| f32::from_bits(at(1, i))));
+        t.child.clear();
+        t.child.extend((0..len).map(|i| at(2, i)));
+        t.hs.clear();
+        t.hs.extend((0..len).map(|i| f32::from_bits(at(3, i))));
+        self.casc_thr = casc_thr;
+        self.n_trees = shape.n_trees;
+        self.max_depth = shape.max_depth;
+        self.full_depth2 = shape.full_depth2;
+        self.id = next_id();
+        Ok(())
     }
 
     /// Window and object geometry (`modelDsPad`, `modelDs`, shrink, stride).
@@ -327,6 +391,34 @@ impl BoostedModel {
     /// Errors when an offset does not fit 32 bits. (A layout too small for a window is not an
     /// error: a map of that layout has no window positions.)
     pub fn layout(&self, stride: usize, plane: usize) -> Result<BoostedLayout, BoostedError> {
+        let mut l = BoostedLayout {
+            stride: 0,
+            plane: 0,
+            channels: 0,
+            span: 0,
+            cells_w: 0,
+            cells_h: 0,
+            casc_thr: 0.0,
+            n_trees: 0,
+            tables: Tables::Depth2 {
+                off: Vec::new(),
+                thr: Vec::new(),
+                leaf: Vec::new(),
+            },
+        };
+        self.layout_into(stride, plane, &mut l)?;
+        Ok(l)
+    }
+
+    /// [`BoostedModel::layout`] into an existing layout, reusing its tables: no allocation
+    /// when `dst` was resolved before for a model of the same tree shape (full depth 2 or
+    /// not) and at least as many node rows. On an error `dst` is unchanged.
+    pub fn layout_into(
+        &self,
+        stride: usize,
+        plane: usize,
+        dst: &mut BoostedLayout,
+    ) -> Result<(), BoostedError> {
         let g = &self.geometry;
         let (bw, bh, nc) = (g.cells_w(), g.cells_h(), self.channels);
         let span = (nc - 1)
@@ -344,51 +436,76 @@ impl BoostedModel {
             (c * plane + y * stride + x) as u32
         };
         let t = &self.trees;
-        let tables = if self.full_depth2 {
-            let n = self.n_trees;
-            let (mut offs, mut thrs, mut leaves) = (
-                Vec::with_capacity(3 * n),
-                Vec::with_capacity(3 * n),
-                Vec::with_capacity(4 * n),
-            );
-            for tb in (0..n).map(|i| i * t.nodes) {
+        if self.full_depth2 {
+            if !matches!(dst.tables, Tables::Depth2 { .. }) {
+                dst.tables = Tables::Depth2 {
+                    off: Vec::new(),
+                    thr: Vec::new(),
+                    leaf: Vec::new(),
+                };
+            }
+            let Tables::Depth2 {
+                off: offs,
+                thr: thrs,
+                leaf: leaves,
+            } = &mut dst.tables
+            else {
+                unreachable!("set just above")
+            };
+            offs.clear();
+            thrs.clear();
+            leaves.clear();
+            for tb in (0..self.n_trees).map(|i| i * t.nodes) {
                 for k in 0..3 {
                     offs.push(off(t.fids[tb + k]));
                     thrs.push(t.thrs[tb + k]);
                 }
                 leaves.extend_from_slice(&t.hs[tb + 3..tb + 7]);
             }
-            Tables::Depth2 {
-                off: offs,
-                thr: thrs,
-                leaf: leaves,
-            }
         } else {
-            let offs = t
-                .fids
-                .iter()
-                .zip(&t.child)
-                .map(|(&f, &c)| if c == 0 { 0 } else { off(f) })
-                .collect();
-            Tables::General {
-                nodes: t.nodes,
-                off: offs,
-                thr: t.thrs.clone(),
-                child: t.child.clone(),
-                hs: t.hs.clone(),
+            if !matches!(dst.tables, Tables::General { .. }) {
+                dst.tables = Tables::General {
+                    nodes: 0,
+                    off: Vec::new(),
+                    thr: Vec::new(),
+                    child: Vec::new(),
+                    hs: Vec::new(),
+                };
             }
-        };
-        Ok(BoostedLayout {
-            stride,
-            plane,
-            channels: nc,
-            span,
-            cells_w: bw,
-            cells_h: bh,
-            casc_thr: self.casc_thr,
-            n_trees: self.n_trees,
-            tables,
-        })
+            let Tables::General {
+                nodes,
+                off: offs,
+                thr,
+                child,
+                hs,
+            } = &mut dst.tables
+            else {
+                unreachable!("set just above")
+            };
+            *nodes = t.nodes;
+            offs.clear();
+            offs.extend(
+                t.fids
+                    .iter()
+                    .zip(&t.child)
+                    .map(|(&f, &c)| if c == 0 { 0 } else { off(f) }),
+            );
+            thr.clear();
+            thr.extend_from_slice(&t.thrs);
+            child.clear();
+            child.extend_from_slice(&t.child);
+            hs.clear();
+            hs.extend_from_slice(&t.hs);
+        }
+        dst.stride = stride;
+        dst.plane = plane;
+        dst.channels = nc;
+        dst.span = span;
+        dst.cells_w = bw;
+        dst.cells_h = bh;
+        dst.casc_thr = self.casc_thr;
+        dst.n_trees = self.n_trees;
+        Ok(())
     }
 
     /// The window as `acfDetect1` reports it, `[x, y, w, h]` in pixels of the padded level:
@@ -443,17 +560,180 @@ impl BoostedModel {
     }
 }
 
+/// The most node rows a model may hold (2^24: the toolbox's largest models have ~30,000).
+const MAX_NODE_ROWS: usize = 1 << 24;
+
+/// Bytes of a trees block holding `len` node rows.
+fn trees_block_len(len: usize) -> usize {
+    16 + 16 * len
+}
+
+/// A fresh model identity.
+fn next_id() -> u64 {
+    static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+}
+
+/// The checks of the window and padding a model runs in.
+fn check_frame(
+    geometry: &ModelGeometry,
+    channels: usize,
+    pad: [usize; 2],
+) -> Result<(), BoostedError> {
+    geometry.validate().map_err(BoostedError::Model)?;
+    if channels == 0 {
+        return Err(BoostedError::Model(
+            "a model needs at least one channel".into(),
+        ));
+    }
+    if !pad[0].is_multiple_of(geometry.shrink) || !pad[1].is_multiple_of(geometry.shrink) {
+        return Err(BoostedError::Model(format!(
+            "pad {pad:?} is not a multiple of shrink {}",
+            geometry.shrink
+        )));
+    }
+    Ok(())
+}
+
+/// Trees read through accessors (from [`TreeArrays`] or straight from a block's bytes), so
+/// one validation serves both without copying.
+struct TreeSource<F, T, C, H> {
+    nodes: usize,
+    len: usize,
+    tree_depth: u32,
+    casc_thr: f32,
+    fid: F,
+    thr: T,
+    child: C,
+    hs: H,
+}
+
+/// What validation found out about the trees.
+struct TreeShape {
+    n_trees: usize,
+    max_depth: usize,
+    full_depth2: bool,
+}
+
+/// Validates trees for a window of `geometry` over `channels` channels (see
+/// [`BoostedModel::new`] for the rules). Allocates nothing: the walk's stack is bounded by
+/// the depth limit.
+fn check_trees<F, T, C, H>(
+    s: &TreeSource<F, T, C, H>,
+    geometry: &ModelGeometry,
+    channels: usize,
+) -> Result<TreeShape, BoostedError>
+where
+    F: Fn(usize) -> u32,
+    T: Fn(usize) -> f32,
+    C: Fn(usize) -> u32,
+    H: Fn(usize) -> f32,
+{
+    let bad = |s: String| Err(BoostedError::Model(s));
+    if s.casc_thr.is_nan() {
+        return bad("cascade threshold is NaN".into());
+    }
+    let nodes = s.nodes;
+    if nodes == 0 {
+        return bad("trees need at least one node (nodes = 0)".into());
+    }
+    if !s.len.is_multiple_of(nodes) {
+        return bad(format!(
+            "{} node rows are not a whole number of trees of {nodes} nodes",
+            s.len
+        ));
+    }
+    if u32::try_from(nodes).is_err() || s.len > MAX_NODE_ROWS {
+        return bad(format!("{} node rows of {nodes} nodes per tree", s.len));
+    }
+    let n_features = geometry.cells_h() * geometry.cells_w() * channels;
+    let n_trees = s.len / nodes;
+    let mut max_depth = 0;
+    let mut full_depth2 = true;
+    // Depth-first: at most one pending sibling per level plus the two children just pushed.
+    const STACK: usize = MAX_TREE_DEPTH + 2;
+    let mut stack = [(0usize, 0usize); STACK];
+    for t in 0..n_trees {
+        let tb = t * nodes;
+        let mut top = 1;
+        stack[0] = (0, 0);
+        while top > 0 {
+            top -= 1;
+            let (k, d) = stack[top];
+            let i = tb + k;
+            let c = (s.child)(i) as usize;
+            let leaf_shape = (3..7).contains(&k);
+            if c == 0 {
+                let h = (s.hs)(i);
+                if !h.is_finite() {
+                    return bad(format!("tree {t} node {k}: leaf value {h}"));
+                }
+                max_depth = max_depth.max(d);
+                full_depth2 &= leaf_shape;
+                continue;
+            }
+            if d >= MAX_TREE_DEPTH || top + 2 > STACK {
+                return bad(format!(
+                    "tree {t} is deeper than {MAX_TREE_DEPTH} (or has a cycle) at node {k}"
+                ));
+            }
+            if c >= nodes {
+                return bad(format!(
+                    "tree {t} node {k}: child {c} out of range (1-based, {nodes} nodes, the \
+                     second child is child + 1)"
+                ));
+            }
+            let f = (s.fid)(i) as usize;
+            if f >= n_features {
+                return bad(format!(
+                    "tree {t} node {k}: feature id {f} out of range ({n_features} features)"
+                ));
+            }
+            if (s.thr)(i).is_nan() {
+                return bad(format!("tree {t} node {k}: threshold is NaN"));
+            }
+            // Full depth 2: node k (0-based) has children 2k + 1 and 2k + 2, so the 1-based
+            // row of its first child is 2k + 2.
+            full_depth2 &= k < 3 && c == 2 * k + 2;
+            stack[top] = (c, d + 1);
+            stack[top + 1] = (c - 1, d + 1);
+            top += 2;
+        }
+    }
+    if n_trees == 0 {
+        full_depth2 = false;
+    }
+    if s.tree_depth > 0 {
+        // The toolbox then walks heap indices (k -> 2k + 1, 2k + 2) and ignores `child`:
+        // only trees of exactly that shape give the same result both ways.
+        let d = s.tree_depth as usize;
+        if d > MAX_TREE_DEPTH || !full_of_depth(s, n_trees, d) {
+            return bad(format!(
+                "treeDepth {d} but the trees are not all full binary trees of that depth"
+            ));
+        }
+    }
+    Ok(TreeShape {
+        n_trees,
+        max_depth,
+        full_depth2,
+    })
+}
+
 /// Whether every tree is full of depth `d` in heap order (node `k`'s children at `2k + 1`,
 /// `2k + 2`, leaves exactly at depth `d`).
-fn full_of_depth(trees: &TreeArrays, n_trees: usize, d: usize) -> bool {
+fn full_of_depth<F, T, C, H>(s: &TreeSource<F, T, C, H>, n_trees: usize, d: usize) -> bool
+where
+    C: Fn(usize) -> u32,
+{
     let internal = (1usize << d) - 1;
-    if trees.nodes < 2 * internal + 1 {
+    if s.nodes < 2 * internal + 1 {
         return false;
     }
     (0..n_trees).all(|t| {
-        let tb = t * trees.nodes;
-        (0..internal).all(|k| trees.child[tb + k] as usize == 2 * k + 2)
-            && (internal..2 * internal + 1).all(|k| trees.child[tb + k] == 0)
+        let tb = t * s.nodes;
+        (0..internal).all(|k| (s.child)(tb + k) as usize == 2 * k + 2)
+            && (internal..2 * internal + 1).all(|k| (s.child)(tb + k) == 0)
     })
 }
 
@@ -828,6 +1108,70 @@ mod tests {
         let mut out = Vec::new();
         score_level(level, model, &layout, &m.view(), &mut out).unwrap();
         out
+    }
+
+    #[test]
+    fn trees_block_round_trips_and_refuses_damage() {
+        let g = small_geometry();
+        let model = BoostedModel::new(g.clone(), 2, -0.5, [0, 0], depth2_trees(9, 12, 3)).unwrap();
+        let mut block = model.trees_block();
+        let back = BoostedModel::from_trees_block(g.clone(), 2, [0, 0], &block).unwrap();
+        assert_eq!(back.trees(), model.trees());
+        assert_eq!(back.casc_thr().to_bits(), model.casc_thr().to_bits());
+        assert!(back.is_full_depth2());
+        // Zero padding after the trees is accepted (a bank pads its blocks), anything else not.
+        block.extend_from_slice(&[0; 40]);
+        assert!(BoostedModel::from_trees_block(g.clone(), 2, [0, 0], &block).is_ok());
+        *block.last_mut().unwrap() = 1;
+        assert!(BoostedModel::from_trees_block(g.clone(), 2, [0, 0], &block).is_err());
+        let block = model.trees_block();
+        for cut in [0, 3, 15, 16, block.len() - 1] {
+            let e = BoostedModel::from_trees_block(g.clone(), 2, [0, 0], &block[..cut]);
+            assert!(
+                matches!(e, Err(BoostedError::Format(_))),
+                "cut at {cut}: {e:?}"
+            );
+        }
+        // A feature id out of range is refused, and the model it was assigned to is unchanged.
+        let mut bad = block.clone();
+        let n = model.n_nodes();
+        bad[16..20].copy_from_slice(&999u32.to_le_bytes());
+        let mut dst = back.clone();
+        let e = dst.assign_trees_block(&bad).unwrap_err();
+        assert!(e.to_string().contains("feature id 999"), "{e}");
+        assert_eq!(dst.trees(), model.trees());
+        // A child out of its tree, a NaN threshold, a huge tree count.
+        let mut bad = block.clone();
+        bad[16 + 8 * n..20 + 8 * n].copy_from_slice(&77u32.to_le_bytes());
+        assert!(dst.assign_trees_block(&bad).is_err());
+        let mut bad = block.clone();
+        bad[16 + 4 * n..20 + 4 * n].copy_from_slice(&f32::NAN.to_le_bytes());
+        assert!(dst.assign_trees_block(&bad).is_err());
+        let mut bad = block.clone();
+        bad[4..8].copy_from_slice(&u32::MAX.to_le_bytes());
+        assert!(dst.assign_trees_block(&bad).is_err());
+    }
+
+    #[test]
+    fn layout_into_reuses_and_matches_a_fresh_layout() {
+        let g = small_geometry();
+        let a = BoostedModel::new(g.clone(), 2, -1.0, [0, 0], depth2_trees(40, 12, 5)).unwrap();
+        let b = BoostedModel::new(g, 2, -1.0, [0, 0], depth2_trees(40, 12, 6)).unwrap();
+        let m = map(30, 20, 2, 9);
+        let mut l = a.layout(m.stride(), m.plane_len()).unwrap();
+        let before = l.capacity_bytes();
+        b.layout_into(m.stride(), m.plane_len(), &mut l).unwrap();
+        assert_eq!(
+            l.capacity_bytes(),
+            before,
+            "same shape: the tables are reused"
+        );
+        let (mut got, mut want) = (Vec::new(), Vec::new());
+        score_level(CpuLevel::Scalar, &b, &l, &m.view(), &mut got).unwrap();
+        let fresh = b.layout(m.stride(), m.plane_len()).unwrap();
+        score_level(CpuLevel::Scalar, &b, &fresh, &m.view(), &mut want).unwrap();
+        assert_eq!(got, want);
+        assert_eq!(got, reference(&b, &m));
     }
 
     #[test]

@@ -30,6 +30,7 @@ pub mod cascade;
 mod channels;
 pub mod cpu;
 pub mod detect;
+pub mod model;
 pub mod features;
 pub mod image;
 pub mod nms;

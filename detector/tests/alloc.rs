@@ -5,39 +5,11 @@ use placed_detector::detect::{Detector, DetectorConfig, Model};
 use placed_detector::image::RgbView;
 use placed_detector::params::ModelGeometry;
 use placed_detector::score::PackedModel;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
-struct Counting;
-
-thread_local! {
-    static COUNT: Cell<u64> = const { Cell::new(0) };
-}
-
-// SAFETY: forwards to the system allocator; only counts calls made on this thread.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        let _ = COUNT.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        let _ = COUNT.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(p, l, n) }
-    }
-}
 
 #[global_allocator]
-static A: Counting = Counting;
+static A: placed_testkit::alloc::Counting = placed_testkit::alloc::Counting;
 
-fn allocations() -> u64 {
-    COUNT.with(|c| c.get())
-}
+use placed_testkit::alloc::allocations;
 
 fn frame(w: usize, h: usize, seed: u32) -> Vec<u8> {
     let mut s = seed;

@@ -20,8 +20,6 @@ use placed_detector::features::FeatureMap;
 use placed_detector::image::RgbImage;
 use placed_detector::nms::{Detection, nms_maxg};
 use placed_detector::params::{ChnsParams, PyramidParams};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -644,33 +642,7 @@ fn whole_frames_allocate_nothing_after_warm_up() {
     assert_eq!(n, 0, "{n} allocations in 6 frames after warm-up");
 }
 
-struct Counting;
-
-thread_local! {
-    static COUNT: Cell<u64> = const { Cell::new(0) };
-}
-
-// SAFETY: forwards to the system allocator; only counts calls made on this thread.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        let _ = COUNT.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        let _ = COUNT.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(p, l, n) }
-    }
-}
-
 #[global_allocator]
-static A: Counting = Counting;
+static A: placed_testkit::alloc::Counting = placed_testkit::alloc::Counting;
 
-fn allocations() -> u64 {
-    COUNT.with(|c| c.get())
-}
+use placed_testkit::alloc::allocations;

@@ -6,23 +6,29 @@
 //! | bytes | content |
 //! |---|---|
 //! | 8 | magic `PLCDBANK` |
-//! | 4 | format version (`4`) |
+//! | 4 | format version (`5`) |
 //! | 4 | length `M` of the metadata section |
 //! | 4 | length `I` of the index section |
 //! | 4 | number of models `n` (the place models; the fallback is extra) |
-//! | 4 | weights per model `d` |
+//! | 4 | bytes per model block `b` (a multiple of 64) |
 //! | 4 | CRC-32 of the 28 bytes before it and of the metadata and index sections |
-//! | M | metadata, postcard: geometry, channels, lambdas, place definition, fallback's bias and summary |
+//! | M | metadata, postcard: geometry, channels, lambdas, place definition, fallback's bias and summary, model kind (linear, or boosted with its pad, pyramid and NMS options) |
 //! | I | index, postcard: per place model its map frame, lap, time, pose, appearance descriptor, bias, training summary, block CRC |
 //! | .. | zero padding to a multiple of 64 |
-//! | (n+1) blocks | weight blocks, 64-byte aligned: the fallback first, then the place models in index order |
+//! | (n+1) blocks | model blocks of `b` bytes, 64-byte aligned: the fallback first, then the place models in index order |
 //!
-//! A weight block is exactly the scorer's packed storage ([`PackedModel`], see
+//! Every model of a bank has the bank's kind. A linear model's block is exactly the scorer's packed storage ([`PackedModel`], see
 //! `placed_detector::score`): the `d` weights as little-endian `f32`s in the packed order
 //! `[cell column][channel][cell row]` (`packed[dx * (channels * cells_h) + c * cells_h + dy] =
 //! w[c][dy][dx]`), zero padded to a multiple of 64 bytes. Its CRC-32 covers the whole padded
 //! block. So loading a model ([`Bank::packed`], or [`Bank::packed_into`] into an existing
-//! [`PackedModel`] without allocating) is a checked copy, not a repack.
+//! [`PackedModel`] without allocating) is a checked copy, not a repack. A boosted model's block
+//! is its trees block (`BoostedModel::trees_block`: tree shape, cascade threshold, then the
+//! `fids`, `thrs`, `child` and `hs` arrays) zero padded to `b`, the largest model's size
+//! rounded up to 64 bytes; [`Bank::boosted_into`] validates it in place and copies it into an
+//! existing model without allocating when that model has room for `(b - 16) / 16` node rows
+//! ([`Bank::max_node_rows`]). [`Bank::any_model`] / [`Bank::any_model_into`] serve either kind as
+//! the engine's [`AnyModel`].
 //!
 //! Opening ([`Bank::new`]) checks the magic, the version, every length against the file's size
 //! and the header CRC, and decodes the index: O(size of the index). Weight blocks are checked
@@ -34,10 +40,15 @@
 //! Version history: 1 stored the weights in canonical `[channel][cell row][cell column]`
 //! order (never shipped; rejected as unsupported); 2 stores the packed layout; 3 adds each
 //! model's training errors to its [`TrainingSummary`]; 4 adds the false positives its mining
-//! ended with (older versions are rejected: rebuild, or let `placectl experiment` rewrite its
-//! cached banks from their work folders).
+//! ended with; 5 adds the model kind (boosted banks) and stores the block size instead of the
+//! weight count. Version 4 banks (linear) still open; older versions are rejected: rebuild, or
+//! let `placectl experiment` rewrite its cached banks from their work folders.
 
 use crate::atomic::write_atomic;
+use crate::stored::StoredPyramid;
+use placed_detector::boosted::{AcfDetector, BoostedModel};
+use placed_detector::detect::Model;
+use placed_detector::model::{AnyModel, ModelKind};
 use placed_detector::params::ModelGeometry;
 use placed_detector::score::PackedModel;
 use serde::{Deserialize, Serialize};
@@ -46,7 +57,9 @@ use std::path::Path;
 /// File magic.
 pub const MAGIC: &[u8; 8] = b"PLCDBANK";
 /// The format version this build reads and writes.
-pub const VERSION: u32 = 4;
+pub const VERSION: u32 = 5;
+/// The oldest version this build still opens (linear banks without a model kind).
+pub const OLDEST_READ: u32 = 4;
 const PREAMBLE: usize = 32;
 const ALIGN: usize = 64;
 const MAX_SECTION: usize = 1 << 30;
@@ -104,6 +117,14 @@ pub enum BankError {
         section: &'static str,
         /// What is wrong.
         why: String,
+    },
+    /// A model of the other kind than the bank holds was asked for.
+    #[error("this bank holds {found} models; a {wanted} model was asked for")]
+    Kind {
+        /// The bank's kind.
+        found: ModelKind,
+        /// The kind asked for.
+        wanted: ModelKind,
     },
     /// No such place model.
     #[error("the bank has {n} place models; {index} is out of range")]
@@ -264,6 +285,65 @@ pub struct BankMeta {
     pub fallback_summary: TrainingSummary,
     /// CRC-32 of the fallback's weight block (set by the writer).
     pub fallback_crc: u32,
+    /// The kind of every model in the bank.
+    pub kind: BankKind,
+}
+
+/// The kind of a bank's models, with what a boosted model detects with.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub enum BankKind {
+    /// Linear models (packed weights and a bias per block).
+    #[default]
+    Linear,
+    /// Boosted tree models (a trees block per model) sharing these options.
+    Boosted {
+        /// Pyramid padding the models were trained with `[top/bottom, left/right]`, pixels.
+        pad: [u32; 2],
+        /// The pyramid options they detect with.
+        pyramid: StoredPyramid,
+        /// NMS overlap (intersection over the smaller area).
+        nms_overlap: f32,
+    },
+}
+
+impl BankKind {
+    /// The engine's name for the kind.
+    pub fn model_kind(&self) -> ModelKind {
+        match self {
+            BankKind::Linear => ModelKind::Linear,
+            BankKind::Boosted { .. } => ModelKind::Boosted,
+        }
+    }
+}
+
+/// Version 4's metadata: [`BankMeta`] without the kind (linear).
+#[derive(Deserialize)]
+#[cfg_attr(test, derive(Serialize))]
+struct BankMetaV4 {
+    geometry: [f64; 4],
+    shrink_stride: [u32; 2],
+    channels: u32,
+    lambdas: [f32; 3],
+    place: String,
+    fallback_bias: f32,
+    fallback_summary: TrainingSummary,
+    fallback_crc: u32,
+}
+
+impl From<BankMetaV4> for BankMeta {
+    fn from(m: BankMetaV4) -> BankMeta {
+        BankMeta {
+            geometry: m.geometry,
+            shrink_stride: m.shrink_stride,
+            channels: m.channels,
+            lambdas: m.lambdas,
+            place: m.place,
+            fallback_bias: m.fallback_bias,
+            fallback_summary: m.fallback_summary,
+            fallback_crc: m.fallback_crc,
+            kind: BankKind::Linear,
+        }
+    }
 }
 
 impl BankMeta {
@@ -300,6 +380,28 @@ impl BankMeta {
             fallback_bias,
             fallback_summary: TrainingSummary::default(),
             fallback_crc: 0,
+            kind: BankKind::Linear,
+        }
+    }
+
+    /// Metadata for a bank of boosted models like `generic` (its geometry, channels, pad,
+    /// pyramid and NMS options) fitted with `place`.
+    pub fn of_boosted(generic: &AcfDetector, place: &str) -> BankMeta {
+        let m = &generic.model;
+        let pad = m.pad();
+        BankMeta {
+            kind: BankKind::Boosted {
+                pad: [pad[0] as u32, pad[1] as u32],
+                pyramid: StoredPyramid::from(&generic.pyramid),
+                nms_overlap: generic.nms_overlap,
+            },
+            ..BankMeta::new(
+                m.geometry(),
+                m.channels() as u32,
+                generic.pyramid.lambdas.unwrap_or_default(),
+                place,
+                0.0,
+            )
         }
     }
 
@@ -394,7 +496,12 @@ pub fn write_packed_bank_bytes(
             ),
         });
     }
-    let d = fallback.n_weights();
+    if meta.kind != BankKind::Linear {
+        return Err(BankError::Kind {
+            found: meta.kind.model_kind(),
+            wanted: ModelKind::Linear,
+        });
+    }
     let fb = block_bytes(fallback);
     meta.fallback_crc = crc32fast::hash(&fb);
     meta.fallback_bias = fallback.bias();
@@ -417,6 +524,68 @@ pub fn write_packed_bank_bytes(
         entries.push(e);
         blocks.push(b);
     }
+    assemble(meta, &entries, &blocks)
+}
+
+/// Serialises a bank of boosted models: `meta` from [`BankMeta::of_boosted`], the fallback,
+/// then `(entry, model)` per place model. Every model must have the metadata's geometry,
+/// channels and pad; blocks are padded to the largest.
+pub fn write_boosted_bank_bytes(
+    mut meta: BankMeta,
+    fallback: &BoostedModel,
+    places: &[(&PlaceEntry, &BoostedModel)],
+) -> Result<Vec<u8>, BankError> {
+    let g = meta.model_geometry();
+    g.validate().map_err(|why| BankError::Invalid {
+        section: "metadata",
+        why,
+    })?;
+    let BankKind::Boosted { pad, .. } = meta.kind else {
+        return Err(BankError::Kind {
+            found: meta.kind.model_kind(),
+            wanted: ModelKind::Boosted,
+        });
+    };
+    let pad = [pad[0] as usize, pad[1] as usize];
+    let fits = |what: String, m: &BoostedModel| {
+        if *m.geometry() != g || m.channels() != meta.channels as usize || m.pad() != pad {
+            return Err(BankError::Invalid {
+                section: "index",
+                why: format!("{what} has another geometry, channel count or pad than the bank"),
+            });
+        }
+        Ok(m.trees_block())
+    };
+    let mut blocks = vec![fits("the fallback".into(), fallback)?];
+    for (i, (_, m)) in places.iter().enumerate() {
+        blocks.push(fits(format!("place model {i}"), m)?);
+    }
+    let size = padded(blocks.iter().map(Vec::len).max().unwrap_or(0));
+    for b in &mut blocks {
+        b.resize(size, 0);
+    }
+    meta.fallback_crc = crc32fast::hash(&blocks[0]);
+    meta.fallback_bias = 0.0;
+    let entries: Vec<PlaceEntry> = places
+        .iter()
+        .zip(&blocks[1..])
+        .map(|((e, _), b)| PlaceEntry {
+            crc: crc32fast::hash(b),
+            bias: 0.0,
+            ..(*e).clone()
+        })
+        .collect();
+    assemble(meta, &entries, &blocks)
+}
+
+/// The file from its metadata, index and equally sized blocks.
+fn assemble(
+    meta: BankMeta,
+    entries: &[PlaceEntry],
+    blocks: &[Vec<u8>],
+) -> Result<Vec<u8>, BankError> {
+    let size = blocks[0].len();
+    debug_assert!(size.is_multiple_of(ALIGN) && blocks.iter().all(|b| b.len() == size));
     let m = postcard::to_stdvec(&meta).map_err(|e| BankError::Invalid {
         section: "metadata",
         why: e.to_string(),
@@ -430,8 +599,8 @@ pub fn write_packed_bank_bytes(
     out.extend_from_slice(&VERSION.to_le_bytes());
     out.extend_from_slice(&(m.len() as u32).to_le_bytes());
     out.extend_from_slice(&(idx.len() as u32).to_le_bytes());
-    out.extend_from_slice(&(places.len() as u32).to_le_bytes());
-    out.extend_from_slice(&(d as u32).to_le_bytes());
+    out.extend_from_slice(&(entries.len() as u32).to_le_bytes());
+    out.extend_from_slice(&(size as u32).to_le_bytes());
     let mut h = crc32fast::Hasher::new();
     h.update(&out);
     h.update(&m);
@@ -440,9 +609,8 @@ pub fn write_packed_bank_bytes(
     out.extend_from_slice(&m);
     out.extend_from_slice(&idx);
     out.resize(padded(out.len()), 0);
-    out.reserve(blocks.len() * padded(d * 4));
-    for b in &blocks {
-        debug_assert_eq!(b.len(), padded(d * 4));
+    out.reserve(blocks.len() * size);
+    for b in blocks {
         out.extend_from_slice(b);
     }
     Ok(out)
@@ -468,8 +636,13 @@ pub struct Bank<D: AsRef<[u8]>> {
     data: D,
     meta: BankMeta,
     entries: Vec<PlaceEntry>,
+    /// Weights per linear model (0 in a boosted bank).
     d: usize,
+    /// Bytes per block.
+    block: usize,
     blocks_at: usize,
+    /// A boosted bank's pyramid options, checked at open.
+    boosted: Option<(placed_detector::params::PyramidParams, [usize; 2], f32)>,
 }
 
 fn u32_at(b: &[u8], at: usize) -> u32 {
@@ -478,7 +651,7 @@ fn u32_at(b: &[u8], at: usize) -> u32 {
 
 impl<D: AsRef<[u8]>> Bank<D> {
     /// Opens a bank: checks magic, version, every section length against the size, the header
-    /// CRC, and decodes metadata and index. Weight blocks are checked when used.
+    /// CRC, and decodes metadata and index. Model blocks are checked when used.
     pub fn new(data: D) -> Result<Bank<D>, BankError> {
         let b = data.as_ref();
         let have = b.len() as u64;
@@ -499,37 +672,48 @@ impl<D: AsRef<[u8]>> Bank<D> {
             });
         }
         let version = u32_at(b, 8);
-        if version != VERSION {
+        if !(OLDEST_READ..=VERSION).contains(&version) {
             return Err(BankError::Version {
                 expected: VERSION,
                 got: version,
             });
         }
-        let (m, i, n, d) = (
+        let (m, i, n, sixth) = (
             u32_at(b, 12) as usize,
             u32_at(b, 16) as usize,
             u32_at(b, 20) as usize,
             u32_at(b, 24) as usize,
         );
-        if m > MAX_SECTION || i > MAX_SECTION || d == 0 || d > (1 << 24) || n > (1 << 24) {
+        // Version 4 stores the weights per model; the block is those weights padded.
+        let block = if version == 4 {
+            padded(sixth.saturating_mul(4))
+        } else {
+            sixth
+        };
+        if m > MAX_SECTION
+            || i > MAX_SECTION
+            || block == 0
+            || block > (1 << 28)
+            || !block.is_multiple_of(ALIGN)
+            || n > (1 << 24)
+        {
             return Err(BankError::Invalid {
                 section: "header",
                 why: format!(
-                    "implausible sizes: metadata {m}, index {i}, {n} models of {d} weights"
+                    "implausible sizes: metadata {m}, index {i}, {n} models of {block} bytes"
                 ),
             });
         }
         let sections = PREAMBLE + m + i;
         let blocks_at = padded(sections);
-        let block = padded(d * 4) as u64;
-        let need = blocks_at as u64 + (n as u64 + 1) * block;
+        let need = blocks_at as u64 + (n as u64 + 1) * block as u64;
         if have < need {
             return Err(BankError::Truncated { need, have });
         }
         if have > need {
             return Err(BankError::Invalid {
                 section: "file",
-                why: format!("{} bytes after the last weight block", have - need),
+                why: format!("{} bytes after the last model block", have - need),
             });
         }
         let mut h = crc32fast::Hasher::new();
@@ -542,14 +726,21 @@ impl<D: AsRef<[u8]>> Bank<D> {
         if b[sections..blocks_at].iter().any(|&v| v != 0) {
             return Err(BankError::Invalid {
                 section: "header",
-                why: "the padding before the weight blocks is not zero".into(),
+                why: "the padding before the model blocks is not zero".into(),
             });
         }
-        let meta: BankMeta =
-            postcard::from_bytes(&b[PREAMBLE..PREAMBLE + m]).map_err(|e| BankError::Invalid {
-                section: "metadata",
-                why: e.to_string(),
-            })?;
+        let meta_bytes = &b[PREAMBLE..PREAMBLE + m];
+        let invalid_meta = |e: postcard::Error| BankError::Invalid {
+            section: "metadata",
+            why: e.to_string(),
+        };
+        let meta: BankMeta = if version == 4 {
+            postcard::from_bytes::<BankMetaV4>(meta_bytes)
+                .map_err(invalid_meta)?
+                .into()
+        } else {
+            postcard::from_bytes(meta_bytes).map_err(invalid_meta)?
+        };
         let entries: Vec<PlaceEntry> =
             postcard::from_bytes(&b[PREAMBLE + m..sections]).map_err(|e| BankError::Invalid {
                 section: "index",
@@ -566,18 +757,52 @@ impl<D: AsRef<[u8]>> Bank<D> {
             section: "metadata",
             why,
         })?;
-        if g.cells_w() * g.cells_h() * meta.channels as usize != d {
-            return Err(BankError::Invalid {
-                section: "metadata",
-                why: format!("{d} weights per model do not fit the geometry"),
-            });
-        }
+        let cells = g.cells_w() * g.cells_h() * meta.channels as usize;
+        let invalid = |why: String| BankError::Invalid {
+            section: "metadata",
+            why,
+        };
+        let (d, boosted) = match &meta.kind {
+            BankKind::Linear => {
+                if padded(cells * 4) != block || meta.channels == 0 {
+                    return Err(invalid(format!(
+                        "blocks of {block} bytes do not fit the geometry's {cells} weights"
+                    )));
+                }
+                (cells, None)
+            }
+            BankKind::Boosted {
+                pad,
+                pyramid,
+                nms_overlap,
+            } => {
+                let p = pyramid.to_params().map_err(invalid)?;
+                let pad = [pad[0] as usize, pad[1] as usize];
+                if p.pad != pad
+                    || p.chns.shrink != g.shrink
+                    || p.chns.n_channels() != meta.channels as usize
+                {
+                    return Err(invalid(
+                        "the pyramid options do not fit the models' pad, shrink or channels".into(),
+                    ));
+                }
+                if !(nms_overlap.is_finite() && *nms_overlap > 0.0 && *nms_overlap <= 1.0) {
+                    return Err(invalid(format!("NMS overlap {nms_overlap}")));
+                }
+                if block < 32 {
+                    return Err(invalid(format!("boosted blocks of {block} bytes")));
+                }
+                (0, Some((p, pad, *nms_overlap)))
+            }
+        };
         Ok(Bank {
             data,
             meta,
             entries,
             d,
+            block,
             blocks_at,
+            boosted,
         })
     }
 
@@ -586,14 +811,35 @@ impl<D: AsRef<[u8]>> Bank<D> {
         &self.meta
     }
 
+    /// The kind of every model in the bank.
+    pub fn kind(&self) -> ModelKind {
+        self.meta.kind.model_kind()
+    }
+
     /// The place index.
     pub fn entries(&self) -> &[PlaceEntry] {
         &self.entries
     }
 
-    /// Weights per model.
+    /// Weights per linear model (0 in a boosted bank).
     pub fn weights_per_model(&self) -> usize {
         self.d
+    }
+
+    /// Bytes per model block.
+    pub fn block_bytes(&self) -> usize {
+        self.block
+    }
+
+    /// The most node rows a boosted model of this bank can hold (what a model reserves with
+    /// `BoostedModel::reserve_nodes` so that loading any of them allocates nothing); 0 in a
+    /// linear bank.
+    pub fn max_node_rows(&self) -> usize {
+        if self.boosted.is_some() {
+            (self.block - 16) / 16
+        } else {
+            0
+        }
     }
 
     /// The model shape `(cells_w, cells_h, channels)` of every block.
@@ -602,18 +848,25 @@ impl<D: AsRef<[u8]>> Bank<D> {
         (g.cells_w(), g.cells_h(), self.meta.channels as usize)
     }
 
-    /// Block `k` (0 = the fallback) after its checks: the CRC over the whole padded block and
-    /// zero padding. Returns the `d * 4` weight bytes and the bias; the weights themselves are
-    /// checked (finite) by the copy into a [`PackedModel`].
-    fn checked(&self, k: usize) -> Result<(&[u8], f32), BankError> {
-        let size = padded(self.d * 4);
-        let at = self.blocks_at + k * size;
-        // In bounds: `new` checked that the file holds `blocks_at + (n + 1) * size` bytes.
-        let b = &self.data.as_ref()[at..at + size];
-        let (stored, bias) = if k == 0 {
-            (self.meta.fallback_crc, self.meta.fallback_bias)
+    fn need(&self, wanted: ModelKind) -> Result<(), BankError> {
+        if self.kind() != wanted {
+            return Err(BankError::Kind {
+                found: self.kind(),
+                wanted,
+            });
+        }
+        Ok(())
+    }
+
+    /// Block `k` (0 = the fallback) after its CRC check (over the whole padded block).
+    fn checked_block(&self, k: usize) -> Result<&[u8], BankError> {
+        let at = self.blocks_at + k * self.block;
+        // In bounds: `new` checked that the file holds `blocks_at + (n + 1) * block` bytes.
+        let b = &self.data.as_ref()[at..at + self.block];
+        let stored = if k == 0 {
+            self.meta.fallback_crc
         } else {
-            (self.entries[k - 1].crc, self.entries[k - 1].bias)
+            self.entries[k - 1].crc
         };
         let computed = crc32fast::hash(b);
         if stored != computed {
@@ -623,6 +876,20 @@ impl<D: AsRef<[u8]>> Bank<D> {
                 computed,
             });
         }
+        Ok(b)
+    }
+
+    /// Linear block `k` after its checks: the CRC and zero padding. Returns the `d * 4`
+    /// weight bytes and the bias; the weights themselves are checked (finite) by the copy
+    /// into a [`PackedModel`].
+    fn checked(&self, k: usize) -> Result<(&[u8], f32), BankError> {
+        self.need(ModelKind::Linear)?;
+        let b = self.checked_block(k)?;
+        let bias = if k == 0 {
+            self.meta.fallback_bias
+        } else {
+            self.entries[k - 1].bias
+        };
         let (w, pad) = b.split_at(self.d * 4);
         if pad.iter().any(|&v| v != 0) {
             return Err(BankError::Invalid {
@@ -633,7 +900,7 @@ impl<D: AsRef<[u8]>> Bank<D> {
         Ok((w, bias))
     }
 
-    fn invalid_block(k: usize, e: placed_detector::score::ScoreError) -> BankError {
+    fn invalid_block(k: usize, e: impl std::fmt::Display) -> BankError {
         BankError::Invalid {
             section: "weights",
             why: format!("block {k}: {e}"),
@@ -654,6 +921,37 @@ impl<D: AsRef<[u8]>> Bank<D> {
             .map_err(|e| Self::invalid_block(k, e))
     }
 
+    fn boosted_block(&self, k: usize) -> Result<AcfDetector, BankError> {
+        self.need(ModelKind::Boosted)?;
+        let (p, pad, nms_overlap) = self.boosted.as_ref().expect("a boosted bank");
+        let b = self.checked_block(k)?;
+        let g = self.meta.model_geometry();
+        let mut model = BoostedModel::from_trees_block(g, self.meta.channels as usize, *pad, b)
+            .map_err(|e| Self::invalid_block(k, e))?;
+        model.reserve_nodes(self.max_node_rows());
+        Ok(AcfDetector {
+            model,
+            pyramid: p.clone(),
+            nms_overlap: *nms_overlap,
+        })
+    }
+
+    fn boosted_block_into(&self, k: usize, dst: &mut BoostedModel) -> Result<(), BankError> {
+        self.need(ModelKind::Boosted)?;
+        let (_, pad, _) = self.boosted.as_ref().expect("a boosted bank");
+        let (cw, ch, nc) = self.shape();
+        let g = dst.geometry();
+        if (g.cells_w(), g.cells_h(), dst.channels()) != (cw, ch, nc) || dst.pad() != *pad {
+            return Err(BankError::Invalid {
+                section: "weights",
+                why: "the destination model has another window, channel count or pad".into(),
+            });
+        }
+        let b = self.checked_block(k)?;
+        dst.assign_trees_block(b)
+            .map_err(|e| Self::invalid_block(k, e))
+    }
+
     fn check_index(&self, index: usize) -> Result<usize, BankError> {
         if index >= self.entries.len() {
             return Err(BankError::NoSuchModel {
@@ -664,8 +962,8 @@ impl<D: AsRef<[u8]>> Bank<D> {
         Ok(index + 1)
     }
 
-    /// Place model `index`, ready for the scorer: its block checked (CRC, finite weights, zero
-    /// padding) and copied as it is, no repacking.
+    /// Place model `index` of a linear bank, ready for the scorer: its block checked (CRC,
+    /// finite weights, zero padding) and copied as it is, no repacking.
     pub fn packed(&self, index: usize) -> Result<PackedModel, BankError> {
         self.packed_block(self.check_index(index)?)
     }
@@ -677,7 +975,8 @@ impl<D: AsRef<[u8]>> Bank<D> {
         self.packed_block_into(self.check_index(index)?, dst)
     }
 
-    /// The fallback (generic) model, ready for the scorer (checked as [`Bank::packed`]).
+    /// The fallback (generic) model of a linear bank, ready for the scorer (checked as
+    /// [`Bank::packed`]).
     pub fn fallback_packed(&self) -> Result<PackedModel, BankError> {
         self.packed_block(0)
     }
@@ -702,11 +1001,66 @@ impl<D: AsRef<[u8]>> Bank<D> {
         Ok((p.weights(), p.bias()))
     }
 
-    /// Checks every weight block: its checksum and its content (finite weights, zero padding).
+    /// Place model `index` of a boosted bank with the bank's pyramid and NMS options (its
+    /// block checked: CRC, every tree validated, zero padding), with room reserved for any
+    /// model of the bank ([`Bank::max_node_rows`]).
+    pub fn boosted(&self, index: usize) -> Result<AcfDetector, BankError> {
+        self.boosted_block(self.check_index(index)?)
+    }
+
+    /// The fallback of a boosted bank (as [`Bank::boosted`]).
+    pub fn fallback_boosted(&self) -> Result<AcfDetector, BankError> {
+        self.boosted_block(0)
+    }
+
+    /// Place model `index` of a boosted bank copied into `dst` (a model of this bank's window,
+    /// channels and pad): checked as [`Bank::boosted`], no allocation when `dst` has room for
+    /// [`Bank::max_node_rows`], `dst` unchanged on an error.
+    pub fn boosted_into(&self, index: usize, dst: &mut BoostedModel) -> Result<(), BankError> {
+        self.boosted_block_into(self.check_index(index)?, dst)
+    }
+
+    /// Block `block` (0 = the fallback, `i + 1` = place model `i`) as the engine's model,
+    /// whatever the bank's kind.
+    pub fn any_model(&self, block: usize) -> Result<AnyModel, BankError> {
+        if block > self.entries.len() {
+            return Err(BankError::NoSuchModel {
+                index: block.wrapping_sub(1),
+                n: self.entries.len(),
+            });
+        }
+        Ok(match self.kind() {
+            ModelKind::Linear => AnyModel::Linear(Model {
+                geometry: self.meta.model_geometry(),
+                lambdas: self.meta.lambdas,
+                packed: self.packed_block(block)?,
+                cascade: None,
+            }),
+            ModelKind::Boosted => AnyModel::Boosted(self.boosted_block(block)?),
+        })
+    }
+
+    /// Block `block` (as [`Bank::any_model`]) copied into `dst`, a model taken from this bank
+    /// before (e.g. an LRU slot): no allocation, `dst` unchanged on an error.
+    pub fn any_model_into(&self, block: usize, dst: &mut AnyModel) -> Result<(), BankError> {
+        if block > self.entries.len() {
+            return Err(BankError::NoSuchModel {
+                index: block.wrapping_sub(1),
+                n: self.entries.len(),
+            });
+        }
+        match dst {
+            AnyModel::Linear(m) => self.packed_block_into(block, &mut m.packed),
+            AnyModel::Boosted(d) => self.boosted_block_into(block, &mut d.model),
+        }
+    }
+
+    /// Checks every model block: its checksum and its content (finite weights and zero
+    /// padding; or valid trees).
     pub fn verify(&self) -> Result<(), BankError> {
-        let mut scratch = self.fallback_packed()?;
+        let mut scratch = self.any_model(0)?;
         for k in 1..=self.entries.len() {
-            self.packed_block_into(k, &mut scratch)?;
+            self.any_model_into(k, &mut scratch)?;
         }
         Ok(())
     }
@@ -757,6 +1111,7 @@ mod tests {
                 false_positives: None,
             },
             fallback_crc: 0,
+            kind: BankKind::Linear,
         };
         let fallback: Vec<f32> = (0..d).map(|i| (i as f32 * 0.01).sin()).collect();
         let places: Vec<(PlaceEntry, Vec<f32>)> = (0..n)
@@ -957,6 +1312,182 @@ mod tests {
         ));
     }
 
+    /// `sample(n)` as version 4 wrote it: the metadata without the kind, the weight count
+    /// in the preamble.
+    fn v4_bytes(n: usize) -> Vec<u8> {
+        let b = sample(n);
+        let bank = Bank::new(b.as_slice()).unwrap();
+        let m = bank.meta().clone();
+        let v4 = BankMetaV4 {
+            geometry: m.geometry,
+            shrink_stride: m.shrink_stride,
+            channels: m.channels,
+            lambdas: m.lambdas,
+            place: m.place.clone(),
+            fallback_bias: m.fallback_bias,
+            fallback_summary: m.fallback_summary.clone(),
+            fallback_crc: m.fallback_crc,
+        };
+        let mb = postcard::to_stdvec(&v4).unwrap();
+        let idx = postcard::to_stdvec(bank.entries()).unwrap();
+        let mut out = MAGIC.to_vec();
+        for v in [4, mb.len(), idx.len(), n, bank.weights_per_model()] {
+            out.extend_from_slice(&(v as u32).to_le_bytes());
+        }
+        let mut h = crc32fast::Hasher::new();
+        h.update(&out);
+        h.update(&mb);
+        h.update(&idx);
+        out.extend_from_slice(&h.finalize().to_le_bytes());
+        out.extend_from_slice(&mb);
+        out.extend_from_slice(&idx);
+        out.resize(padded(out.len()), 0);
+        out.extend_from_slice(&b[bank.blocks_at..]);
+        out
+    }
+
+    #[test]
+    fn version_4_banks_still_open_as_linear() {
+        let v5 = sample(3);
+        let new = Bank::new(v5.as_slice()).unwrap();
+        let b = v4_bytes(3);
+        let old = Bank::new(b.as_slice()).unwrap();
+        assert_eq!(old.kind(), ModelKind::Linear);
+        assert_eq!(old.meta(), new.meta());
+        assert_eq!(old.entries(), new.entries());
+        for i in 0..3 {
+            assert_eq!(old.packed(i).unwrap(), new.packed(i).unwrap());
+        }
+        old.verify().unwrap();
+        assert!(matches!(
+            old.boosted(0),
+            Err(BankError::Kind {
+                found: ModelKind::Linear,
+                wanted: ModelKind::Boosted
+            })
+        ));
+    }
+
+    /// A boosted bank over `odd_geometry`: `n` place models of different tree counts.
+    fn boosted_sample(n: usize) -> (Vec<u8>, Vec<BoostedModel>) {
+        use placed_detector::boosted::TreeArrays;
+        use placed_detector::params::PyramidParams;
+        let g = odd_geometry();
+        let nf = (g.cells_w() * g.cells_h() * 10) as u32;
+        let model = |trees: u32, salt: u32| {
+            let mut t = TreeArrays {
+                nodes: 7,
+                tree_depth: 2,
+                ..TreeArrays::default()
+            };
+            for i in 0..trees {
+                for k in 0..7u32 {
+                    let internal = k < 3;
+                    t.fids.push(if internal {
+                        (i * 13 + k * 5 + salt) % nf
+                    } else {
+                        0
+                    });
+                    t.thrs.push(if internal {
+                        0.01 * (k + salt) as f32
+                    } else {
+                        0.0
+                    });
+                    t.child.push(if internal { 2 * k + 2 } else { 0 });
+                    t.hs.push(if internal {
+                        0.0
+                    } else {
+                        (k + salt) as f32 * 0.1 - 0.5
+                    });
+                }
+            }
+            BoostedModel::new(g.clone(), 10, -1.0, [4, 4], t).unwrap()
+        };
+        let mut pyramid = PyramidParams::for_model(&g);
+        pyramid.pad = [4, 4];
+        let fallback = AcfDetector {
+            model: model(6, 0),
+            pyramid,
+            nms_overlap: 0.65,
+        };
+        let places: Vec<BoostedModel> = (0..n)
+            .map(|k| model(6 + 3 * k as u32, k as u32 + 1))
+            .collect();
+        let entries: Vec<PlaceEntry> = (0..n)
+            .map(|k| PlaceEntry {
+                frame: 10 + k as u32,
+                lap: 1,
+                t: k as f64,
+                pose: None,
+                appearance: vec![],
+                bias: 0.0,
+                summary: TrainingSummary::default(),
+                crc: 0,
+            })
+            .collect();
+        let pairs: Vec<(&PlaceEntry, &BoostedModel)> = entries.iter().zip(&places).collect();
+        let meta = BankMeta::of_boosted(&fallback, "time-n5");
+        let b = write_boosted_bank_bytes(meta, &fallback.model, &pairs).unwrap();
+        let mut all = vec![fallback.model];
+        all.extend(places);
+        (b, all)
+    }
+
+    #[test]
+    fn boosted_banks_round_trip_and_refuse_linear_reads() {
+        let (b, models) = boosted_sample(3);
+        let bank = Bank::new(b.as_slice()).unwrap();
+        assert_eq!(bank.kind(), ModelKind::Boosted);
+        assert_eq!(bank.block_bytes() % 64, 0);
+        assert!(bank.max_node_rows() >= models.iter().map(|m| m.n_nodes()).max().unwrap());
+        bank.verify().unwrap();
+        let fb = bank.fallback_boosted().unwrap();
+        assert_eq!(fb.model.trees(), models[0].trees());
+        assert_eq!(fb.pyramid.pad, [4, 4]);
+        let mut slot = bank.any_model(0).unwrap();
+        for i in 0..3 {
+            assert_eq!(
+                bank.boosted(i).unwrap().model.trees(),
+                models[i + 1].trees()
+            );
+            bank.any_model_into(i + 1, &mut slot).unwrap();
+            let AnyModel::Boosted(d) = &slot else {
+                panic!("boosted")
+            };
+            assert_eq!(d.model.trees(), models[i + 1].trees());
+        }
+        assert!(matches!(
+            bank.packed(0),
+            Err(BankError::Kind {
+                found: ModelKind::Boosted,
+                ..
+            })
+        ));
+        assert!(matches!(
+            bank.any_model(4),
+            Err(BankError::NoSuchModel { .. })
+        ));
+        // A flipped byte in a block is caught by its CRC; a forged CRC by the tree checks.
+        let at = bank.blocks_at + 2 * bank.block_bytes() + 20;
+        let mut c = b.clone();
+        c[at] ^= 0x40;
+        let damaged = Bank::new(c.as_slice()).unwrap();
+        assert!(matches!(
+            damaged.boosted(1),
+            Err(BankError::BlockChecksum { block: 2, .. })
+        ));
+        assert!(damaged.verify().is_err());
+        let before = slot.clone();
+        assert!(damaged.any_model_into(2, &mut slot).is_err());
+        let (AnyModel::Boosted(x), AnyModel::Boosted(y)) = (&slot, &before) else {
+            panic!("boosted")
+        };
+        assert_eq!(x.model.trees(), y.model.trees(), "unchanged on an error");
+        for len in (0..b.len()).step_by(if cfg!(miri) { 211 } else { 13 }) {
+            assert!(Bank::new(&b[..len]).is_err(), "cut at {len}");
+        }
+    }
+
     #[test]
     fn older_versions_are_unsupported() {
         for old in [1u32, 2, 3] {
@@ -964,7 +1495,7 @@ mod tests {
             b[8..12].copy_from_slice(&old.to_le_bytes());
             let e = Bank::new(b.as_slice()).unwrap_err();
             assert!(
-                matches!(e, BankError::Version { got, expected: 4 } if got == old),
+                matches!(e, BankError::Version { got, expected: VERSION } if got == old),
                 "{e}"
             );
             assert!(
@@ -1003,7 +1534,9 @@ mod tests {
                 meta: good.meta.clone(),
                 entries: pad.1,
                 d,
+                block: good.block,
                 blocks_at: good.blocks_at,
+                boosted: None,
             };
             let e = bank.packed(1).unwrap_err();
             assert!(e.to_string().contains("padding"), "{e}");
@@ -1015,7 +1548,9 @@ mod tests {
                 meta: good.meta.clone(),
                 entries,
                 d,
+                block: good.block,
                 blocks_at: good.blocks_at,
+                boosted: None,
             };
             let e = bank.packed(1).unwrap_err();
             assert!(e.to_string().contains("not finite"), "{e}");
@@ -1040,6 +1575,7 @@ mod tests {
             fallback_bias: 0.0,
             fallback_summary: TrainingSummary::default(),
             fallback_crc: 0,
+            kind: BankKind::Linear,
         };
         assert!(write_bank_bytes(meta.clone(), &[0.0; 3], &[]).is_err());
         let d = g.cells_w() * g.cells_h() * 10;

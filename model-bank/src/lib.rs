@@ -14,6 +14,7 @@
 pub mod atomic;
 pub mod bank;
 pub mod model_file;
+pub mod stored;
 
-pub use bank::{Bank, BankError, BankMeta, PlaceEntry};
-pub use model_file::{ModelFile, ModelFileError};
+pub use bank::{Bank, BankError, BankKind, BankMeta, PlaceEntry};
+pub use model_file::{AnyModelFile, BoostedFile, ModelFile, ModelFileError};

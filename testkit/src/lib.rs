@@ -23,6 +23,8 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod alloc;
+
 use std::collections::{BTreeMap, BTreeSet};
 use std::ffi::OsStr;
 use std::io::{self, Write};

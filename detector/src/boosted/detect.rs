@@ -177,7 +177,14 @@ impl BoostedDetector {
             let slot = &mut self.layouts[li];
             let layout = match slot {
                 Some((k, l)) if *k == key => l,
-                _ => &mut slot.insert((key, model.layout(view.stride, view.plane)?)).1,
+                // Another model (an LRU swap) or level layout: re-resolved into the same
+                // tables, which allocates nothing once they have room.
+                Some((k, l)) => {
+                    model.layout_into(view.stride, view.plane, l)?;
+                    *k = key;
+                    l
+                }
+                None => &mut slot.insert((key, model.layout(view.stride, view.plane)?)).1,
             };
             let grid = model.grid(view.height, view.width);
             t.positions += grid.rows * grid.cols;
