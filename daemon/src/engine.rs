@@ -19,10 +19,10 @@ use placed_client::{
     WIRE_VERSION, flags, loc_state, status,
 };
 use placed_detector::CpuLevel;
-use placed_detector::detect::{Detector, DetectorConfig, Model};
+use placed_detector::detect::DetectorConfig;
 use placed_detector::image::RgbView;
+use placed_detector::model::{AnyDetector, AnyModel};
 use placed_detector::nms::Detection;
-use placed_detector::score::PackedModel;
 use placed_model_bank::{Bank, BankError};
 use std::collections::{HashMap, VecDeque};
 use std::time::Instant;
@@ -84,10 +84,14 @@ impl AsRef<[u8]> for BankBytes {
 /// after warm-up.
 pub struct Engine {
     bank: Bank<BankBytes>,
-    fallback: Model,
+    fallback: AnyModel,
+    /// Bytes one model takes in the LRU (for the stats).
+    model_bytes: u64,
+    /// A boosted bank's block with the most trees (warm-up sizes the layouts for it).
+    largest_block: u32,
     lru: ModelLru,
     bad: Vec<bool>,
-    detector: Detector,
+    detector: AnyDetector,
     dcfg: DetectorConfig,
     dets: Vec<Detection>,
     rgb: Vec<u8>,
@@ -121,14 +125,11 @@ impl std::fmt::Debug for Engine {
     }
 }
 
-/// Loads bank block `block` (0 = fallback) into `model`'s packed weights: a checked copy of
-/// the block as stored (the bank holds the scorer's layout), no allocation.
-fn load_block(bank: &Bank<BankBytes>, block: u32, model: &mut Model) -> Result<(), BankError> {
-    if block == 0 {
-        bank.fallback_packed_into(&mut model.packed)
-    } else {
-        bank.packed_into(block as usize - 1, &mut model.packed)
-    }
+/// Loads bank block `block` (0 = fallback) into `model`: a checked copy of the block as stored
+/// (the bank holds the scorer's layout for linear models, validated trees for boosted ones),
+/// no allocation.
+fn load_block(bank: &Bank<BankBytes>, block: u32, model: &mut AnyModel) -> Result<(), BankError> {
+    bank.any_model_into(block as usize, model)
 }
 
 fn histogram() -> Histogram<u64> {
@@ -164,24 +165,21 @@ impl Engine {
         if cfg.bank.verify_on_start {
             bank.verify().map_err(|e| bank_err(e.to_string()))?;
         }
-        let meta = bank.meta();
-        let g = meta.model_geometry();
-        let channels = meta.channels as usize;
-        let zero = vec![0.0f32; g.cells_w() * g.cells_h() * channels];
-        let template = Model {
-            packed: PackedModel::pack(g.cells_w(), g.cells_h(), channels, &zero, 0.0)
-                .map_err(|e| bank_err(e.to_string()))?,
-            geometry: g,
-            lambdas: meta.lambdas,
-            cascade: None,
-        };
-        let mut fallback = template.clone();
-        load_block(&bank, 0, &mut fallback).map_err(|e| bank_err(format!("fallback: {e}")))?;
-        let model_bytes = template.packed.bytes().max(1) as u64;
+        // The fallback is also every LRU slot's template: a linear model of the bank's shape,
+        // or a boosted one with room for the bank's largest model.
+        let fallback = bank
+            .any_model(0)
+            .map_err(|e| bank_err(format!("fallback: {e}")))?;
+        let model_bytes = match &fallback {
+            AnyModel::Linear(m) => m.packed.bytes(),
+            AnyModel::Boosted(_) => bank.block_bytes(),
+        }
+        .max(1) as u64;
         let by_bytes = (cfg.models.lru_bytes / model_bytes).max(1) as usize;
         let n_places = bank.entries().len();
         let cap = cfg.models.lru_models.min(by_bytes).min(n_places.max(1));
-        let lru = ModelLru::new(cap, &template);
+        let lru = ModelLru::new(cap, &fallback);
+        let largest_block = bank.largest_block() as u32;
         let mut by_frame = HashMap::with_capacity(n_places);
         let mut frame_of_block = vec![NO_ID; n_places + 1];
         for (i, e) in bank.entries().iter().enumerate() {
@@ -220,8 +218,10 @@ impl Engine {
             bad: vec![false; n_places + 1],
             bank,
             fallback,
+            model_bytes,
+            largest_block,
             lru,
-            detector: Detector::new(),
+            detector: AnyDetector::new(),
             dcfg,
             dets: Vec::new(),
             rgb: vec![0; mw as usize * mh as usize * 3],
@@ -258,6 +258,25 @@ impl Engine {
                 &mut self.dets,
             )
             .map_err(|e| EngineError::Config(format!("warm-up at the largest frame size: {e}")))?;
+        if self.largest_block != 0 {
+            // Boosted: the per-level tables grow to the largest model's trees once, here, so
+            // that no later swap allocates.
+            let largest = self
+                .bank
+                .any_model(self.largest_block as usize)
+                .map_err(|e| EngineError::Config(format!("warm-up with the largest model: {e}")))?;
+            self.detector
+                .warm_up(
+                    self.max_w as usize,
+                    self.max_h as usize,
+                    &largest,
+                    &self.dcfg,
+                    &mut self.dets,
+                )
+                .map_err(|e| {
+                    EngineError::Config(format!("warm-up at the largest frame size: {e}"))
+                })?;
+        }
         Ok(())
     }
 
@@ -609,6 +628,6 @@ impl Engine {
         s.e2e_p99_ns = q(&self.e2e_ns, 0.99);
         s.e2e_max_ns = self.e2e_ns.max();
         s.lru_models = self.lru.len() as u32;
-        s.lru_bytes = (self.lru.len() * self.fallback.packed.bytes()) as u64;
+        s.lru_bytes = self.lru.len() as u64 * self.model_bytes;
     }
 }

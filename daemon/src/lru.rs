@@ -1,16 +1,17 @@
-//! The hot place models: a fixed number of slots, each a ready-to-score [`Model`], evicted
+//! The hot place models: a fixed number of slots, each a ready-to-score [`AnyModel`] (packed
+//! linear weights, or a validated tree ensemble), evicted
 //! least-recently-used. Slots are allocated once at start; a lookup is a scan of at most
 //! `capacity` small entries (no hashing, no allocation), which at the capacities a robot uses
 //! (tens to a few hundred models) costs well under a microsecond.
 
-use placed_detector::detect::Model;
+use placed_detector::model::AnyModel;
 
 /// One slot: which bank block it holds and when it was last used.
 #[derive(Debug)]
 struct Slot {
     block: u32,
     last_used: u64,
-    model: Model,
+    model: AnyModel,
 }
 
 /// Fixed-capacity LRU of models keyed by bank block index.
@@ -25,7 +26,7 @@ const EMPTY: u32 = u32::MAX;
 
 impl ModelLru {
     /// `capacity` slots, each initialised with a copy of `template` (so every buffer exists).
-    pub fn new(capacity: usize, template: &Model) -> ModelLru {
+    pub fn new(capacity: usize, template: &AnyModel) -> ModelLru {
         let slots = (0..capacity.max(1))
             .map(|_| Slot {
                 block: EMPTY,
@@ -70,7 +71,7 @@ impl ModelLru {
         &mut self,
         block: u32,
         keep: Option<usize>,
-        load: impl FnOnce(&mut Model) -> Result<(), E>,
+        load: impl FnOnce(&mut AnyModel) -> Result<(), E>,
     ) -> Result<usize, E> {
         let victim = self
             .slots
@@ -90,7 +91,7 @@ impl ModelLru {
     }
 
     /// The model in slot `i`.
-    pub fn model(&self, i: usize) -> &Model {
+    pub fn model(&self, i: usize) -> &AnyModel {
         &self.slots[i].model
     }
 
@@ -104,12 +105,13 @@ impl ModelLru {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use placed_detector::detect::Model;
     use placed_detector::params::ModelGeometry;
     use placed_detector::score::PackedModel;
 
-    fn template() -> Model {
+    fn template() -> AnyModel {
         let g = ModelGeometry::inria();
-        Model {
+        AnyModel::Linear(Model {
             packed: PackedModel::pack(
                 g.cells_w(),
                 g.cells_h(),
@@ -121,13 +123,13 @@ mod tests {
             geometry: g,
             lambdas: [0.0, 0.1, 0.1],
             cascade: None,
-        }
+        })
     }
 
     #[test]
     fn evicts_least_recently_used_but_never_the_kept_slot() {
         let mut lru = ModelLru::new(3, &template());
-        let ok = |_: &mut Model| Ok::<(), ()>(());
+        let ok = |_: &mut AnyModel| Ok::<(), ()>(());
         let a = lru.insert_with(10, None, ok).unwrap();
         let b = lru.insert_with(11, None, ok).unwrap();
         let c = lru.insert_with(12, None, ok).unwrap();

@@ -85,12 +85,18 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static A: Counting = Counting;
 
+const CONFIG: &str = "[models]\nlru_models = 4\nprefetch_ahead = 2\n[stats]\ninterval_ms = 1\n";
+
+/// With a linear bank, then with a boosted one (place models with more trees than the
+/// fallback: swaps re-resolve each level's tables into buffers warm-up sized for the largest
+/// model). One test, one after the other: the counts are process-wide.
 #[test]
 fn the_hot_path_never_reaches_the_system_allocator_after_warm_up() {
-    let mut rig = rig(
-        "alloc",
-        "[models]\nlru_models = 4\nprefetch_ahead = 2\n[stats]\ninterval_ms = 1\n",
-    );
+    hot_path_allocations(rig("alloc", CONFIG));
+    hot_path_allocations(rig_of(make_boosted_bank, "allocb", CONFIG, |_| {}));
+}
+
+fn hot_path_allocations(mut rig: Rig) {
     let frames: Vec<Vec<u8>> = (0..4).map(|s| noise_frame(s + 20)).collect();
     let mut seq = 0u64;
     let mut run = |rig: &mut Rig, n: usize, count: bool| -> (u64, u64, u64, u64) {

@@ -5,10 +5,14 @@
 
 use placed_client::{FrameHeader, PixelFormat, ServiceNames, Transport};
 use placed_daemon::{Config, Daemon};
-use placed_detector::detect::{Detector, DetectorConfig, Model};
+use placed_detector::boosted::{AcfDetector, BoostedModel, TreeArrays};
+use placed_detector::detect::DetectorConfig;
 use placed_detector::image::RgbView;
-use placed_detector::params::ModelGeometry;
-use placed_model_bank::bank::{BankMeta, PlaceEntry, Pose, TrainingSummary, write_bank};
+use placed_detector::model::AnyDetector;
+use placed_detector::params::{ModelGeometry, PyramidParams};
+use placed_model_bank::bank::{
+    BankMeta, PlaceEntry, Pose, TrainingSummary, write_bank, write_boosted_bank_bytes,
+};
 use std::path::{Path, PathBuf};
 
 pub const W: u32 = 160;
@@ -67,6 +71,74 @@ pub fn make_bank(dir: &Path) -> PathBuf {
     path
 }
 
+/// The bank's place entries: map frames 100.. at poses x = 0, 2, 4, ... metres.
+fn entries() -> Vec<PlaceEntry> {
+    (0..PLACES)
+        .map(|k| PlaceEntry {
+            frame: map_frame(k) as u32,
+            lap: 1,
+            t: k as f64,
+            pose: Some(Pose {
+                x: 2.0 * k as f64,
+                y: 0.0,
+                yaw: 0.0,
+            }),
+            appearance: vec![],
+            bias: 0.0,
+            summary: TrainingSummary::default(),
+            crc: 0,
+        })
+        .collect()
+}
+
+/// A bank of boosted models (random full depth-2 trees over the Caltech window, leaves
+/// around zero so that many windows pass the cascade), place model `k` with `24 + 4k` trees:
+/// more than the fallback's 20, as adapted place models have.
+pub fn make_boosted_bank(dir: &Path) -> PathBuf {
+    let g = ModelGeometry::caltech();
+    let nf = (g.cells_w() * g.cells_h() * 10) as u64;
+    let mut r = Rng(11);
+    let model = |trees: usize, r: &mut Rng| {
+        let mut t = TreeArrays {
+            nodes: 7,
+            tree_depth: 2,
+            ..TreeArrays::default()
+        };
+        for _ in 0..trees {
+            for k in 0..7u32 {
+                let internal = k < 3;
+                t.fids.push(if internal {
+                    (r.next_u64() % nf) as u32
+                } else {
+                    0
+                });
+                t.thrs.push(if internal { r.f32() * 0.2 } else { 0.0 });
+                t.child.push(if internal { 2 * k + 2 } else { 0 });
+                t.hs.push(if internal { 0.0 } else { r.f32() * 0.2 - 0.1 });
+            }
+        }
+        let pad = PyramidParams::for_model(&g).pad;
+        BoostedModel::new(g.clone(), 10, -1.0, pad, t).unwrap()
+    };
+    let mut pyramid = PyramidParams::for_model(&g);
+    pyramid.lambdas = Some([0.0, 0.11, 0.11]);
+    let fallback = AcfDetector {
+        model: model(20, &mut r),
+        pyramid,
+        nms_overlap: 0.65,
+    };
+    let places: Vec<BoostedModel> = (0..PLACES as usize)
+        .map(|k| model(24 + 4 * k, &mut r))
+        .collect();
+    let entries = entries();
+    let pairs: Vec<_> = entries.iter().zip(&places).collect();
+    let meta = BankMeta::of_boosted(&fallback, "time-n10");
+    let b = write_boosted_bank_bytes(meta, &fallback.model, &pairs).unwrap();
+    let path = dir.join("boosted.bank");
+    std::fs::write(&path, b).unwrap();
+    path
+}
+
 pub fn config(bank: &Path, ns: &str, extra: &str) -> Config {
     let text = format!(
         "[service]\nnamespace = \"{ns}\"\ncamera = \"cam0\"\n[bank]\npath = \"{}\"\n[detector]\nmax_width = {W}\nmax_height = {H}\nmin_height = 50\n{extra}",
@@ -96,8 +168,18 @@ pub fn rig(tag: &str, extra: &str) -> Rig {
 }
 
 pub fn rig_with(tag: &str, extra: &str, edit: impl FnOnce(&mut Config)) -> Rig {
+    rig_of(make_bank, tag, extra, edit)
+}
+
+/// A rig serving the bank `make` writes.
+pub fn rig_of(
+    make: fn(&Path) -> PathBuf,
+    tag: &str,
+    extra: &str,
+    edit: impl FnOnce(&mut Config),
+) -> Rig {
     let dir = tempfile::tempdir().unwrap();
-    let bank = make_bank(dir.path());
+    let bank = make(dir.path());
     let ns = format!("placed-dtest-{}-{tag}", std::process::id());
     let mut cfg = config(&bank, &ns, extra);
     edit(&mut cfg);
@@ -143,22 +225,12 @@ impl Rig {
 /// --bank` computes.
 pub fn offline(bank: &Path, block: u32, pixels: &[u8]) -> Vec<(f32, f32, f32, f32, f32)> {
     let b = placed_model_bank::Bank::read(bank).unwrap();
-    let packed = if block == 0 {
-        b.fallback_packed().unwrap()
-    } else {
-        b.packed(block as usize - 1).unwrap()
-    };
-    let model = Model {
-        geometry: b.meta().model_geometry(),
-        lambdas: b.meta().lambdas,
-        packed,
-        cascade: None,
-    };
+    let model = b.any_model(block as usize).unwrap();
     let cfg = DetectorConfig {
         min_height: 50.0,
         ..DetectorConfig::default()
     };
-    let mut det = Detector::new();
+    let mut det = AnyDetector::new();
     let mut out = vec![];
     let v = RgbView::new(pixels, W as usize, H as usize, W as usize * 3).unwrap();
     det.detect(&v, &model, &cfg, &mut out).unwrap();

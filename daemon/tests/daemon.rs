@@ -8,7 +8,30 @@ use placed_client::{FrameHeader, Localisation, NO_ID, PixelFormat, flags, monoto
 
 #[test]
 fn every_result_names_one_model_and_matches_it_under_a_storm_of_swaps() {
-    let mut rig = rig("swap", "[models]\nlru_models = 4\nprefetch_ahead = 2\n");
+    swap_storm(rig(
+        "swap",
+        "[models]\nlru_models = 4\nprefetch_ahead = 2\n",
+    ));
+}
+
+/// The same with a bank of boosted models whose place models have more trees than the
+/// fallback: each frame's boxes equal `placectl detect --bank --place` offline.
+#[test]
+fn a_boosted_bank_swaps_per_event_as_a_linear_one() {
+    let rig = rig_of(
+        make_boosted_bank,
+        "swapb",
+        "[models]\nlru_models = 4\nprefetch_ahead = 2\n",
+        |_| {},
+    );
+    assert_eq!(
+        placed_model_bank::Bank::read(&rig.bank).unwrap().kind(),
+        placed_detector::model::ModelKind::Boosted
+    );
+    swap_storm(rig);
+}
+
+fn swap_storm(mut rig: Rig) {
     let frames: Vec<Vec<u8>> = (0..3).map(noise_frame).collect();
     // Offline results per (frame, block).
     let want: Vec<Vec<_>> = (0..3)
@@ -61,6 +84,10 @@ fn every_result_names_one_model_and_matches_it_under_a_storm_of_swaps() {
             }
         }
         // ... and its boxes are exactly that model's, offline.
+        assert!(
+            block == 0 || !want[f][block as usize].is_empty(),
+            "the test's models find windows in its frames"
+        );
         assert_eq!(
             boxes(&d),
             want[f][block as usize],

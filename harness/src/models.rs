@@ -4,9 +4,10 @@
 use anyhow::{Context, Result};
 use placed_detector::CpuLevel;
 use placed_detector::detect::Model;
+use placed_detector::model::AnyModel;
 use placed_detector::params::ModelGeometry;
 use placed_detector::score::PackedModel;
-use placed_model_bank::ModelFile;
+use placed_model_bank::{AnyModelFile, ModelFile};
 use std::path::Path;
 
 /// Parses `--cpu`, refusing levels this CPU lacks; `None` is the CPU's best.
@@ -28,31 +29,49 @@ pub fn load_model(path: &Path) -> Result<Model> {
     Ok(m.to_model()?)
 }
 
-/// The model of map frame `place` (or the fallback, `place = "fallback"`) in a bank, as the
-/// daemon loads it.
+/// Loads a model file of either kind into the engine's form.
+pub fn load_any_model(path: &Path) -> Result<AnyModel> {
+    let m =
+        AnyModelFile::read(path).with_context(|| format!("reading model {}", path.display()))?;
+    Ok(m.to_model()?)
+}
+
+/// The bank block of map frame `place` (`fallback`: block 0), with the bank's error for an
+/// unknown frame.
+fn bank_block(b: &placed_model_bank::Bank<Vec<u8>>, place: &str) -> Result<usize> {
+    if place == "fallback" {
+        return Ok(0);
+    }
+    let f: u32 = place
+        .parse()
+        .with_context(|| format!("--place {place:?}: a map frame number or `fallback`"))?;
+    let i = b
+        .entries()
+        .iter()
+        .position(|e| e.frame == f)
+        .with_context(|| format!("the bank has no place model for map frame {f}"))?;
+    Ok(i + 1)
+}
+
+/// The linear model of map frame `place` (or the fallback, `place = "fallback"`) in a bank,
+/// as the daemon loads it.
 pub fn load_bank_model(bank: &Path, place: &str) -> Result<Model> {
+    match load_bank_any_model(bank, place)? {
+        AnyModel::Linear(m) => Ok(m),
+        AnyModel::Boosted(_) => anyhow::bail!(
+            "bank {} holds boosted models; this needs a linear one",
+            bank.display()
+        ),
+    }
+}
+
+/// The model of map frame `place` (or the fallback) in a bank of either kind, as the daemon
+/// loads it.
+pub fn load_bank_any_model(bank: &Path, place: &str) -> Result<AnyModel> {
     let b = placed_model_bank::Bank::read(bank)
         .with_context(|| format!("reading bank {}", bank.display()))?;
-    let meta = b.meta();
-    let packed = if place == "fallback" {
-        b.fallback_packed()?
-    } else {
-        let f: u32 = place
-            .parse()
-            .with_context(|| format!("--place {place:?}: a map frame number or `fallback`"))?;
-        let i = b
-            .entries()
-            .iter()
-            .position(|e| e.frame == f)
-            .with_context(|| format!("the bank has no place model for map frame {f}"))?;
-        b.packed(i)?
-    };
-    Ok(Model {
-        geometry: meta.model_geometry(),
-        lambdas: meta.lambdas,
-        packed,
-        cascade: None,
-    })
+    let block = bank_block(&b, place)?;
+    Ok(b.any_model(block)?)
 }
 
 /// A fixed pseudo-random model of the toolbox's INRIA geometry (for timing only).

@@ -842,6 +842,22 @@ impl<D: AsRef<[u8]>> Bank<D> {
         }
     }
 
+    /// In a boosted bank, the block (0 = the fallback) whose model has the most node rows, read
+    /// from the blocks' headers without their checks (a hint for sizing buffers; loading the
+    /// block checks it); 0 in a linear bank.
+    pub fn largest_block(&self) -> usize {
+        if self.boosted.is_none() {
+            return 0;
+        }
+        let b = self.data.as_ref();
+        (0..=self.entries.len())
+            .max_by_key(|&k| {
+                let at = self.blocks_at + k * self.block;
+                (u32_at(b, at) as u64) * (u32_at(b, at + 4) as u64)
+            })
+            .unwrap_or(0)
+    }
+
     /// The model shape `(cells_w, cells_h, channels)` of every block.
     fn shape(&self) -> (usize, usize, usize) {
         let g = self.meta.model_geometry();

@@ -545,7 +545,7 @@ pub enum AnyModelFile {
     /// A linear model.
     Linear(ModelFile),
     /// A boosted model.
-    Boosted(BoostedFile),
+    Boosted(Box<BoostedFile>),
 }
 
 impl AnyModelFile {
@@ -554,9 +554,9 @@ impl AnyModelFile {
         match unframe(b)? {
             Framed::V2 {
                 kind: KIND_BOOSTED, ..
-            } => Ok(AnyModelFile::Boosted(BoostedFile::from_bytes(b)?)),
+            } => Ok(AnyModelFile::Boosted(Box::new(BoostedFile::from_bytes(b)?))),
             Framed::V2 { kind, .. } if kind != KIND_LINEAR => {
-                Err(kind_of(kind).err().expect("an unknown kind"))
+                Err(kind_of(kind).expect_err("an unknown kind"))
             }
             _ => Ok(AnyModelFile::Linear(ModelFile::from_bytes(b)?)),
         }

@@ -22,7 +22,7 @@ enum Command {
     Eval(placed_eval::cli::EvalArgs),
     /// Inspect and verify a model bank.
     Bank(cmd::bank::BankArgs),
-    /// Inspect a model file.
+    /// Inspect a model file; import a detector trained with Dollar's toolbox.
     Model(cmd::model::ModelArgs),
     /// The whole pipeline on built-in synthetic data: train, detect, evaluate, serve.
     Demo(cmd::demo::DemoArgs),

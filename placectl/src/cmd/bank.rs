@@ -24,7 +24,8 @@ enum BankWhat {
         /// The bank file.
         bank: PathBuf,
     },
-    /// Check every weight block's checksum (opening already checks the header and index).
+    /// Check every model block's checksum and content (opening already checks the header and
+    /// index).
     Verify {
         /// The bank file.
         bank: PathBuf,
@@ -48,8 +49,10 @@ pub fn run(a: &BankArgs) -> Result<()> {
             };
             let v = serde_json::json!({
                 "bank": bank,
+                "kind": b.kind().name(),
                 "models": b.entries().len(),
                 "weights_per_model": b.weights_per_model(),
+                "block_bytes": b.block_bytes(),
                 "geometry": { "window": [m.geometry[0], m.geometry[1]], "object": [m.geometry[2], m.geometry[3]], "shrink": m.shrink_stride[0], "stride": m.shrink_stride[1] },
                 "channels": m.channels,
                 "lambdas": m.lambdas,
@@ -73,7 +76,7 @@ pub fn run(a: &BankArgs) -> Result<()> {
             b.verify()
                 .with_context(|| format!("verifying {}", bank.display()))?;
             println!(
-                "{}: ok ({} place models + fallback, every block's checksum verified)",
+                "{}: ok ({} place models + fallback, every block's checksum and content verified)",
                 bank.display(),
                 b.entries().len()
             );

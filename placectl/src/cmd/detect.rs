@@ -3,8 +3,9 @@
 use anyhow::{Context, Result};
 use clap::Args;
 use placed_dataset::frames::{FrameRanges, list_frames};
-use placed_detector::detect::{Detector, DetectorConfig};
+use placed_detector::detect::DetectorConfig;
 use placed_detector::image::RgbImage;
+use placed_detector::model::{AnyDetector, AnyModel};
 use placed_detector::nms::Detection;
 use rayon::prelude::*;
 use std::io::Write;
@@ -13,7 +14,7 @@ use std::path::{Path, PathBuf};
 /// Arguments of `placectl detect`.
 #[derive(Args, Debug)]
 pub struct DetectArgs {
-    /// Model file (`.model`).
+    /// Model file (`.model`, linear or boosted).
     #[arg(long, required_unless_present = "bank", conflicts_with = "bank")]
     pub model: Option<PathBuf>,
     /// Take the model from a bank instead (with `--place`), as the daemon does.
@@ -34,7 +35,7 @@ pub struct DetectArgs {
     /// Smallest person height to find, pixels (upsamples as needed).
     #[arg(long, default_value_t = 50.0)]
     pub min_height: f64,
-    /// Keep windows scoring above this before NMS.
+    /// Keep windows scoring above this before NMS (linear models).
     #[arg(long, default_value_t = -1.0, allow_hyphen_values = true)]
     pub threshold: f32,
     /// NMS overlap threshold (intersection over the smaller box).
@@ -43,7 +44,8 @@ pub struct DetectArgs {
     /// Scorer instruction set: scalar, avx2 or neon (default: the CPU's best).
     #[arg(long)]
     pub cpu: Option<String>,
-    /// Use the model's early-rejection cascade (faster; see `train cascade`).
+    /// Use a linear model's early-rejection cascade (faster; see `train cascade`). A boosted
+    /// model always runs its soft cascade.
     #[arg(long)]
     pub cascade: bool,
     /// 8-bit screen: rescore exactly within this margin (default: no screen).
@@ -54,7 +56,7 @@ pub struct DetectArgs {
     pub threads: Option<usize>,
 }
 
-pub use placed_harness::models::{cpu_level, load_bank_model, load_model};
+use placed_harness::models::{cpu_level, load_any_model, load_bank_any_model};
 
 /// Writes detections as CSV.
 pub fn write_dets(path: &Path, rows: &[(u64, Vec<Detection>)]) -> Result<()> {
@@ -64,8 +66,8 @@ pub fn write_dets(path: &Path, rows: &[(u64, Vec<Detection>)]) -> Result<()> {
 /// Runs the command.
 pub fn run(a: &DetectArgs) -> Result<()> {
     let model = match (&a.model, &a.bank, &a.place) {
-        (Some(m), _, _) => load_model(m)?,
-        (None, Some(b), Some(p)) => load_bank_model(b, p)?,
+        (Some(m), _, _) => load_any_model(m)?,
+        (None, Some(b), Some(p)) => load_bank_any_model(b, p)?,
         _ => anyhow::bail!("give --model, or --bank with --place"),
     };
     let cfg = DetectorConfig {
@@ -81,10 +83,17 @@ pub fn run(a: &DetectArgs) -> Result<()> {
         a.quant_margin.is_none_or(|m| m.is_finite()),
         "--quant-margin must be finite"
     );
-    anyhow::ensure!(
-        !a.cascade || model.cascade.is_some(),
-        "--cascade: the model has no cascade (calibrate one with `placectl train cascade`)"
-    );
+    match &model {
+        AnyModel::Linear(m) => anyhow::ensure!(
+            !a.cascade || m.cascade.is_some(),
+            "--cascade: the model has no cascade (calibrate one with `placectl train cascade`)"
+        ),
+        AnyModel::Boosted(_) => anyhow::ensure!(
+            !a.cascade && a.quant_margin.is_none() && a.threshold == -1.0,
+            "--cascade, --quant-margin and --threshold are for linear models: a boosted model \
+             keeps every window its soft cascade passes (its threshold is in the model)"
+        ),
+    }
     anyhow::ensure!(
         a.min_height.is_finite() && a.min_height > 0.0,
         "--min-height must be positive"
@@ -104,7 +113,7 @@ pub fn run(a: &DetectArgs) -> Result<()> {
     let results: Vec<Result<(u64, Vec<Detection>)>> = pool.install(|| {
         frames
             .par_iter()
-            .map_init(Detector::new, |det, f| {
+            .map_init(AnyDetector::new, |det, f| {
                 let img = RgbImage::open(&f.path)?;
                 let mut out = Vec::new();
                 det.detect(&img.view(), &model, &cfg, &mut out)
