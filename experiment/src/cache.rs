@@ -245,6 +245,7 @@ mod tests {
                 map_positives: true,
                 ..d()
             }),
+            with(PlaceTraining { adapt: true, ..d() }),
             ExperimentPlan {
                 avoid_iou: 0.3,
                 ..plan()

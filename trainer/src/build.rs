@@ -138,6 +138,9 @@ pub struct PlaceTraining {
     pub max_negatives: usize,
     /// Take a window again while it scores above 0 (default: once).
     pub remine_false_positives: bool,
+    /// Adapt the generic model (biased regularisation toward its weights) instead of
+    /// re-solving from scratch with it as a warm start.
+    pub adapt: bool,
 }
 
 impl Default for PlaceTraining {
@@ -156,6 +159,7 @@ impl Default for PlaceTraining {
             frame_step: 1,
             max_negatives: 30_000,
             remine_false_positives: false,
+            adapt: false,
         }
     }
 }
@@ -442,6 +446,9 @@ pub fn build(
         })
         .collect::<Result<_>>()?;
     let warm = (!a.cold).then_some((generic.weights.as_slice(), generic.bias));
+    let prior = t
+        .adapt
+        .then_some((generic.weights.as_slice(), generic.bias));
     anyhow::ensure!(t.frame_step >= 1, "--frame-step must be at least 1");
     let places: Vec<Vec<usize>> = todo
         .iter()
@@ -489,7 +496,8 @@ pub fn build(
     let train = |negatives: Negatives<'_>| {
         let inputs = HnmInputs::new(&pos, negatives, &g, generic.lambdas)
             .seed_negatives(&seed_negs)
-            .warm(warm);
+            .warm(warm)
+            .prior(prior);
         train_hnm(&inputs, &params, &|_| {})
     };
     // Each frame's mining pyramid is computed once and shared by every place model that mines

@@ -36,7 +36,7 @@
 //! before it to make room for its own; HNM still cannot converge when the hard negatives
 //! themselves outnumber the pool.
 
-use crate::primal::{PrimalParams, train_primal};
+use crate::primal::{PrimalParams, train_primal, train_primal_biased};
 use crate::rng::SplitMix64 as Rng;
 use crate::svm::{Loss, Problem, SvmError, SvmParams, WarmStart, train};
 use placed_detector::CpuLevel;
@@ -707,6 +707,10 @@ pub struct HnmInputs<'a> {
     /// Start the solver from another model's weights and bias (e.g. the generic model, or a
     /// neighbouring place's).
     pub warm: Option<(&'a [f32], f32)>,
+    /// Adapt this source model's weights and bias instead of training from scratch: every
+    /// round solves `0.5 |w - w_s|^2 + C sum loss` (biased regularisation,
+    /// [`crate::primal::train_primal_biased`]; squared hinge only).
+    pub prior: Option<(&'a [f32], f32)>,
 }
 
 impl<'a> HnmInputs<'a> {
@@ -725,6 +729,7 @@ impl<'a> HnmInputs<'a> {
             geometry,
             lambdas,
             warm: None,
+            prior: None,
         }
     }
 
@@ -739,6 +744,11 @@ impl<'a> HnmInputs<'a> {
     /// Warm-started from `warm` (weights, bias) when given ([`HnmInputs::warm`]).
     pub fn warm(self, warm: Option<(&'a [f32], f32)>) -> HnmInputs<'a> {
         HnmInputs { warm, ..self }
+    }
+
+    /// Adapting `prior` (weights, bias) when given ([`HnmInputs::prior`]).
+    pub fn prior(self, prior: Option<(&'a [f32], f32)>) -> HnmInputs<'a> {
+        HnmInputs { prior, ..self }
     }
 
     /// Features per window: the geometry's cells times 10 channels.
@@ -914,7 +924,13 @@ fn mine(
     }
     let mut rounds = Vec::new();
     let first_added = pool.negatives();
-    let (mut w, mut bias, mut round_log) = retrain(&mut pool, p, warm, 0, first_added, t0)?;
+    let prior = inputs.prior;
+    if prior.is_some() && p.loss != Loss::SquaredHinge {
+        return Err(HnmError::Input(
+            "adapting a source model needs the squared hinge loss (the primal solver)".into(),
+        ));
+    }
+    let (mut w, mut bias, mut round_log) = retrain(&mut pool, p, warm, prior, 0, first_added, t0)?;
     log(&round_log);
     rounds.push(round_log);
     let mut converged = false;
@@ -953,7 +969,7 @@ fn mine(
         // Train on the old and the new together, then shrink the pool back to the cap by
         // dropping what the *retrained* model finds easiest (as DPM's cache does): a round
         // never throws away the hard negatives of the rounds before it.
-        let r = retrain(&mut pool, p, Some((&w, bias)), round, added, t0)?;
+        let r = retrain(&mut pool, p, Some((&w, bias)), prior, round, added, t0)?;
         w = r.0;
         bias = r.1;
         round_log = r.2;
@@ -1020,6 +1036,7 @@ fn retrain(
     pool: &mut Pool,
     p: &HnmParams,
     warm_w: Option<(&[f32], f32)>,
+    prior: Option<(&[f32], f32)>,
     round: usize,
     added: usize,
     t0: Instant,
@@ -1041,7 +1058,10 @@ fn retrain(
             eps: p.eps,
             ..PrimalParams::default()
         };
-        train_primal(&problem, &params, &pp, warm_w)?
+        match prior {
+            Some(source) => train_primal_biased(&problem, &params, &pp, source, warm_w)?,
+            None => train_primal(&problem, &params, &pp, warm_w)?,
+        }
     } else {
         let warm = match warm_w {
             Some((w, b)) if round == 0 => WarmStart::Weights { w, bias: b },

@@ -14,6 +14,12 @@
 //! get stricter, and a warm-started solve would cost more passes than a cold one), and starts
 //! from any given weights: the warm start place models need from their neighbour.
 //!
+//! [`train_primal_biased`] adapts a source model instead: it minimises `0.5 |w - w_s|^2 + sum_i
+//! C_i max(0, 1 - y_i w.x_i)^2` (the biased regulariser of adaptive SVMs, Yang et al. 2007),
+//! which is the same problem in `v = w - w_s` with every margin offset by the source model's
+//! score `w_s.x_i`: the solver runs unchanged on `v` with those offsets. At small C the result
+//! stays near the source model; at large C the data decide.
+//!
 //! Dense `f32` features, `f64` weights; memory `O(n + d)` beyond the data.
 
 use crate::kernels::Kernels;
@@ -86,6 +92,31 @@ pub fn train_primal(
     pp: &PrimalParams,
     warm: Option<(&[f32], f32)>,
 ) -> Result<SvmModel, SvmError> {
+    solve(problem, params, pp, warm, None)
+}
+
+/// Adapts the source model `prior` (weights, bias as in [`SvmModel::bias`]): minimises `0.5 |w -
+/// w_s|^2 + sum_i C_i max(0, 1 - y_i (w.x_i + b))^2` (the bias coordinate regularised toward the
+/// source's too). `warm` optionally gives starting weights and bias (default: the source model
+/// itself). The returned model is `w` itself (not the difference); its `primal_objective` and
+/// `dual_objective` are the biased problem's.
+pub fn train_primal_biased(
+    problem: &Problem,
+    params: &SvmParams,
+    pp: &PrimalParams,
+    prior: (&[f32], f32),
+    warm: Option<(&[f32], f32)>,
+) -> Result<SvmModel, SvmError> {
+    solve(problem, params, pp, warm, Some(prior))
+}
+
+fn solve(
+    problem: &Problem,
+    params: &SvmParams,
+    pp: &PrimalParams,
+    warm: Option<(&[f32], f32)>,
+    prior: Option<(&[f32], f32)>,
+) -> Result<SvmModel, SvmError> {
     let (np, nn) = problem.validate()?;
     params.validate()?;
     if params.loss != Loss::SquaredHinge {
@@ -101,6 +132,39 @@ pub fn train_primal(
         c: [params.c_neg(), params.c_pos()],
         b: problem.bias.map_or(0.0, f64::from),
     };
+    // The solver's variable is `w` itself, or with a prior the difference `v = w - w_s`.
+    let (prior_w, prior_b) = match prior {
+        Some((pw, pb)) => {
+            if pw.len() != d {
+                return Err(SvmError::Length {
+                    what: "source model weights",
+                    expected: d,
+                    got: pw.len(),
+                });
+            }
+            if let Some(index) = pw.iter().position(|v| !v.is_finite()) {
+                return Err(SvmError::NonFinite {
+                    what: "source model weights",
+                    index,
+                    value: pw[index],
+                });
+            }
+            if !pb.is_finite() {
+                return Err(SvmError::NonFinite {
+                    what: "source model bias",
+                    index: 0,
+                    value: pb,
+                });
+            }
+            let wb = if ctx.b != 0.0 {
+                f64::from(pb) / ctx.b
+            } else {
+                0.0
+            };
+            (pw.iter().map(|&v| f64::from(v)).collect::<Vec<f64>>(), wb)
+        }
+        None => (vec![0f64; d], 0.0),
+    };
     let mut w = vec![0f64; d];
     let mut wb = 0f64;
     if let Some((w0, b0)) = warm {
@@ -111,17 +175,26 @@ pub fn train_primal(
                 got: w0.len(),
             });
         }
-        for (a, &v) in w.iter_mut().zip(w0) {
-            *a = f64::from(v);
+        for ((a, &v), s) in w.iter_mut().zip(w0).zip(&prior_w) {
+            *a = f64::from(v) - s;
         }
         if ctx.b != 0.0 {
-            wb = f64::from(b0) / ctx.b;
+            wb = f64::from(b0) / ctx.b - prior_b;
         }
     }
     let mut w32 = vec![0f32; d];
+    // The source model's score of every sample: the margins' offsets (none without a prior).
+    let offset: Vec<f64> = if prior.is_some() {
+        to32(&prior_w, &mut w32);
+        (0..n).map(|i| ctx.dot(i, &w32, prior_b)).collect()
+    } else {
+        Vec::new()
+    };
     to32(&w, &mut w32);
-    // margins f_i = w.x_i + wb*B
-    let mut f: Vec<f64> = (0..n).map(|i| ctx.dot(i, &w32, wb)).collect();
+    // margins f_i = w.x_i + wb*B (+ the source's score)
+    let mut f: Vec<f64> = (0..n)
+        .map(|i| ctx.dot(i, &w32, wb) + offset.get(i).copied().unwrap_or(0.0))
+        .collect();
     if let Some(row) = f.iter().position(|v| !v.is_finite()) {
         return Err(SvmError::FeatureOverflow { row });
     }
@@ -258,13 +331,21 @@ pub fn train_primal(
             *fi += t * ui;
         }
     }
+    // Back from the difference to the weights (no-op without a prior).
+    let v_sq = w.iter().map(|v| v * v).sum::<f64>() + wb * wb;
+    for (a, s) in w.iter_mut().zip(&prior_w) {
+        *a += s;
+    }
+    wb += prior_b;
     to32(&w, &mut w32);
     // Exact margins for the reported objective and accuracy.
     let f: Vec<f64> = (0..n)
         .map(|i| crate::kernels::dot_f64(problem.row(i), &w) + wb * ctx.b)
         .collect();
     passes += 1;
-    let objective = ctx.objective(&w, wb, &f);
+    let objective = ctx.objective(&w, wb, &f)
+        - 0.5 * (w.iter().map(|v| v * v).sum::<f64>() + wb * wb)
+        + 0.5 * v_sq;
     let correct = (0..n)
         .filter(|&i| (f[i] > 0.0) == (problem.y[i] > 0))
         .count();
@@ -275,7 +356,15 @@ pub fn train_primal(
     let quad: f64 = (0..n)
         .map(|i| f64::from(alpha[i]).powi(2) / (4.0 * ctx.cost(problem.y[i])))
         .sum();
-    let dual = sum_a - 0.5 * (w.iter().map(|v| v * v).sum::<f64>() + wb * wb) - quad;
+    // With a prior the dual is sum_i a_i (1 - y_i o_i) - |v|^2 / 2 - quad (o_i the source's
+    // score): the source's margins are what the data need not supply.
+    let offset_term: f64 = offset
+        .iter()
+        .zip(&alpha)
+        .zip(problem.y)
+        .map(|((o, a), &yi)| f64::from(*a) * y(yi) * o)
+        .sum();
+    let dual = sum_a - offset_term - 0.5 * v_sq - quad;
     Ok(SvmModel {
         w: w32,
         bias: (wb * ctx.b) as f32,

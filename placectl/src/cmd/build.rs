@@ -139,6 +139,10 @@ pub struct PlaceTrainingArgs {
     /// Take a window again while it scores above 0 (default: once).
     #[arg(long)]
     pub remine_false_positives: bool,
+    /// Adapt the generic model (regularise toward its weights: `0.5 |w - w_g|^2 + C sum
+    /// loss`) instead of re-solving from scratch.
+    #[arg(long)]
+    pub adapt: bool,
 }
 
 impl From<&PlaceTrainingArgs> for PlaceTraining {
@@ -157,6 +161,7 @@ impl From<&PlaceTrainingArgs> for PlaceTraining {
             frame_step: a.frame_step,
             max_negatives: a.max_negatives,
             remine_false_positives: a.remine_false_positives,
+            adapt: a.adapt,
         }
     }
 }
@@ -275,13 +280,14 @@ mod tests {
         let mut want = BuildPlan::new("d".into(), "g".into(), "o".into());
         want.cache_bytes = cache_bytes();
         assert_eq!(w.b.base.plan(), want);
-        let args = "--max-negatives 100000 --remine-false-positives --c 0.5 --n lap --place mi";
+        let args =
+            "--max-negatives 100000 --remine-false-positives --adapt --c 0.5 --n lap --place mi";
         let w = parse(&[args.split(' ').collect::<Vec<_>>(), vec!["--shard", "1/4"]].concat());
         let w = w.unwrap();
         let t = PlaceTraining::from(&w.b.training);
         assert_eq!(
-            (t.max_negatives, t.remine_false_positives, t.c),
-            (100_000, true, 0.5)
+            (t.max_negatives, t.remine_false_positives, t.adapt, t.c),
+            (100_000, true, true, 0.5)
         );
         let b = &w.b.base;
         assert_eq!((b.n, b.place), (PlaceSize::Lap, PlaceKind::Mi));
