@@ -6,25 +6,22 @@
 //!
 //! - `reference_detections_score_as_the_reference_says`: the reference's detections
 //!   (`dets/inria_up1.csv`) through this evaluator give the reference's three numbers.
-//! - `jpeg_decoding_against_the_reference`: our JPEG decoder (the `image` crate's) against the
-//!   pixels the reference decoded (Octave's `imread`, libjpeg-turbo underneath): about 12% of
-//!   the samples differ, by up to 4.
+//! - `jpeg_decoding_against_the_reference`: our JPEG decoder (`libjpeg-turbo-rs`, a port of
+//!   libjpeg-turbo) against the pixels the reference decoded (Octave's `imread`, libjpeg-turbo
+//!   underneath): every sample equal.
 //! - `boosted_inria_model_on_pets` (ignored: 398 frames, about 20 s in release): our
 //!   detections, written as `placectl detect` writes them and read back, against the
 //!   reference's numbers; prints the time per frame of the pyramid (by phase), the cascade and
 //!   NMS (one thread). Set `PLACED_EVAL_OUT=DIR` to keep `dets.csv`.
 //!
-//!   Measured (2026-12-21): from our decoder's pixels AP 0.8831 / LAMR 0.2842 / max F1 0.9334;
-//!   from libjpeg-turbo's (the reference's pixels) 0.8845 / 0.2767 / 0.9333. So the engine
-//!   reproduces the reference's run to 0.0006 on each number, and the decoder's differences
-//!   alone move LAMR by 0.008 (LAMR's low-FPPI end rests on the few highest-scoring false
-//!   positives: 0.01 FPPI is 4 boxes over 398 frames). The test asserts 0.005 on each number
-//!   from libjpeg-turbo's pixels and, from ours, 0.005 on AP and F1 and 0.012 on LAMR. For the
-//!   former, decode the frames with libjpeg-turbo's `djpeg` (Debian `libjpeg-turbo-progs`;
-//!   its defaults are `imread`'s) and point `PLACED_PETS_PPM` at the folder:
-//!   `for f in $(seq -f %06g 398 795); do djpeg -outfile DIR/$f.ppm
-//!   ../shared/data/pets09-s2l1/frames/$f.jpg; done`. The test then checks that frames 398,
-//!   500 and 700 are the reference's `rgb.u8` byte for byte.
+//!   Measured (2026-12-21): AP 0.8845 / LAMR 0.2767 / max F1 0.9333, the reference's run to
+//!   0.0006 on each number. (With the `image` crate's JPEG decoder, which differs from
+//!   libjpeg-turbo in about 12% of the samples by up to 4, LAMR was 0.2842: its low-FPPI end
+//!   rests on the few highest-scoring false positives, 0.01 FPPI being 4 boxes over 398
+//!   frames.) The test asserts 0.005 on each number. `PLACED_PETS_PPM=DIR` reads the frames
+//!   from PPM files instead (e.g. decoded by libjpeg-turbo's `djpeg`: `for f in $(seq -f %06g
+//!   398 795); do djpeg -outfile DIR/$f.ppm ../shared/data/pets09-s2l1/frames/$f.jpg; done`),
+//!   after checking that frames 398, 500 and 700 are the reference's `rgb.u8` byte for byte.
 //!
 //! All skip, saying so, when `../shared` is absent (fail under CI).
 
@@ -267,11 +264,9 @@ fn boosted_inria_model_on_pets() {
     if std::env::var_os("PLACED_EVAL_OUT").is_some() {
         println!("detections in {}", path.display());
     }
-    // From our decoder's pixels LAMR is allowed the decoder's share (see the module doc).
-    let lamr_tol = if ppm.is_some() { 0.005 } else { 0.012 };
     for (got, want, tol, what) in [
         (s.ap, ap, 0.005, "AP"),
-        (s.lamr, lamr, lamr_tol, "LAMR"),
+        (s.lamr, lamr, 0.005, "LAMR"),
         (s.max_f1, f1, 0.005, "max F1"),
     ] {
         assert!(
@@ -282,8 +277,8 @@ fn boosted_inria_model_on_pets() {
     }
 }
 
-/// Our JPEG decoding (`RgbImage::open`, the `image` crate) against the reference's (Octave's
-/// `imread`) on the three frames whose decoded pixels the golden data holds.
+/// Our JPEG decoding (`RgbImage::open`) against the reference's (Octave's `imread`) on the
+/// three frames whose decoded pixels the golden data holds: every sample equal.
 #[test]
 fn jpeg_decoding_against_the_reference() {
     let Some((golden, data)) = dirs() else { return };
@@ -304,7 +299,6 @@ fn jpeg_decoding_against_the_reference() {
              worst {worst}",
             sum as f64 / n as f64
         );
-        // What the `image` crate's decoder gives today; a change of decoder shows here first.
-        assert!(pct > 80.0 && worst <= 8, "frame {f}");
+        assert_eq!(worst, 0, "frame {f}: {pct:.2}% of the samples equal");
     }
 }

@@ -24,14 +24,25 @@ pub type Check = fn(&[u8]);
 
 /// Every target: its name (the directory under `fuzz/seeds/` and `fuzz/regressions/`, and the
 /// libFuzzer binary) and its check.
-pub const TARGETS: [(&str, Check); 6] = [
+pub const TARGETS: [(&str, Check); 7] = [
     ("bank", bank),
     ("frame", frame),
     ("localisation", localisation),
     ("config", config),
     ("csv", csv),
     ("route", route),
+    ("image", image),
 ];
+
+/// An image file's bytes (frames on disk, training crops: anything a user points the tools
+/// at): decoding either fails with an error or yields an image whose size describes its pixels.
+pub fn image(data: &[u8]) {
+    if let Ok(img) = placed_detector::image::RgbImage::decode(data) {
+        assert!(img.width > 0 && img.height > 0);
+        assert_eq!(img.data.len(), img.width * img.height * 3);
+        assert_eq!(img.view().width, img.width);
+    }
+}
 
 /// A model bank's bytes (a file anyone may have truncated, flipped or replaced): opening it
 /// either fails with an error or yields models that passed their checks (finite weights).

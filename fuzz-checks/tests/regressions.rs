@@ -108,6 +108,11 @@ fn route_regressions() {
     replay_target("route", &[]);
 }
 
+#[test]
+fn image_regressions() {
+    replay_target("image", &[]);
+}
+
 /// Every target has a seed or regression directory under its name, and every such directory
 /// names a target: a misspelt directory would otherwise be silently never replayed.
 #[test]
