@@ -46,6 +46,7 @@
 #define PLACED_FLAG_MISS 16u
 #define PLACED_FLAG_TRUNCATED 32u
 #define PLACED_FLAG_MODEL_ERROR 64u
+#define PLACED_FLAG_GENERIC_CHOSEN 128u
 
 typedef struct placed_FrameHeader {
     uint32_t version;

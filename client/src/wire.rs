@@ -288,6 +288,9 @@ pub mod flags {
     pub const MISS: u32 = 16;
     /// More boxes than [`MAX_BOXES`](super::MAX_BOXES): only the strongest were kept.
     pub const TRUNCATED: u32 = 32;
+    /// ... because the bank chose the generic model for this place: its own model did no
+    /// better on held-out mapping frames (`bank build --hold-out`).
+    pub const GENERIC_CHOSEN: u32 = 128;
 }
 
 /// The boxes of one frame and how they were made.

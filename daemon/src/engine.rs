@@ -91,6 +91,8 @@ pub struct Engine {
     largest_block: u32,
     lru: ModelLru,
     bad: Vec<bool>,
+    /// Per block: its place chose the generic model (held-out measure in the bank).
+    generic_chosen: Vec<bool>,
     detector: AnyDetector,
     dcfg: DetectorConfig,
     dets: Vec<Detection>,
@@ -216,6 +218,9 @@ impl Engine {
         let (mw, mh) = (cfg.detector.max_width, cfg.detector.max_height);
         Ok(Engine {
             bad: vec![false; n_places + 1],
+            generic_chosen: std::iter::once(false)
+                .chain(bank.entries().iter().map(|e| !e.summary.uses_place_model()))
+                .collect(),
             bank,
             fallback,
             model_bytes,
@@ -290,6 +295,11 @@ impl Engine {
         self.lru.capacity()
     }
 
+    /// Whether bank block `block` is loaded in the LRU.
+    pub fn lru_holds(&self, block: u32) -> bool {
+        self.lru.peek(block).is_some()
+    }
+
     /// The counters so far.
     pub fn counters(&self) -> &Counters {
         &self.counters
@@ -327,11 +337,19 @@ impl Engine {
         self.queue.push_back(*ev);
     }
 
+    /// The bank block of the event's place (`None`: unknown). A place whose bank entry chose
+    /// the generic model resolves to block 0.
     fn resolve(&self, ev: &Localisation) -> Option<u32> {
-        if ev.map_frame != NO_ID {
-            return self.by_frame.get(&ev.map_frame).copied();
-        }
-        self.poses.nearest(ev.x, ev.y).map(|(b, _)| b)
+        let block = if ev.map_frame != NO_ID {
+            self.by_frame.get(&ev.map_frame).copied()
+        } else {
+            self.poses.nearest(ev.x, ev.y).map(|(b, _)| b)
+        }?;
+        Some(if self.generic_chosen[block as usize] {
+            0
+        } else {
+            block
+        })
     }
 
     fn apply(&mut self, ev: &Localisation) {
@@ -344,6 +362,11 @@ impl Engine {
             }
         } else {
             match self.resolve(ev) {
+                Some(0) => Target {
+                    block: 0,
+                    flags: flags::FALLBACK | flags::GENERIC_CHOSEN,
+                    loc_seq: ev.sequence,
+                },
                 Some(block) => Target {
                     block,
                     flags: 0,
@@ -588,7 +611,11 @@ impl Engine {
     }
 
     fn try_prefetch(&mut self, b: u32) -> bool {
-        if self.bad[b as usize] || self.lru.peek(b).is_some() {
+        if b == 0
+            || self.bad[b as usize]
+            || self.generic_chosen[b as usize]
+            || self.lru.peek(b).is_some()
+        {
             return false;
         }
         let bank = &self.bank;

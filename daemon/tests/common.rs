@@ -11,7 +11,7 @@ use placed_detector::image::RgbView;
 use placed_detector::model::AnyDetector;
 use placed_detector::params::{ModelGeometry, PyramidParams};
 use placed_model_bank::bank::{
-    BankMeta, PlaceEntry, Pose, TrainingSummary, write_bank, write_boosted_bank_bytes,
+    BankMeta, HeldOut, PlaceEntry, Pose, TrainingSummary, write_bank, write_boosted_bank_bytes,
 };
 use std::path::{Path, PathBuf};
 
@@ -39,6 +39,20 @@ pub fn map_frame(i: u32) -> u64 {
 }
 
 pub fn make_bank(dir: &Path) -> PathBuf {
+    make_bank_choosing(dir, &[])
+}
+
+/// Place models whose held-out measure lost to the generic model: the places of
+/// [`make_bank_with_choices`].
+pub const GENERIC_CHOSEN: [u32; 2] = [3, 7];
+
+/// [`make_bank`] with the places [`GENERIC_CHOSEN`] recorded as no better than the generic
+/// model on held-out frames, and every other place as better.
+pub fn make_bank_with_choices(dir: &Path) -> PathBuf {
+    make_bank_choosing(dir, &GENERIC_CHOSEN)
+}
+
+fn make_bank_choosing(dir: &Path, generic_for: &[u32]) -> PathBuf {
     let g = ModelGeometry::caltech();
     let n = g.cells_w() * g.cells_h() * 10;
     let meta = BankMeta::new(&g, 10, [0.0, 0.11, 0.11], "time-n10", -0.5);
@@ -58,7 +72,15 @@ pub fn make_bank(dir: &Path) -> PathBuf {
                     }),
                     appearance: vec![],
                     bias: 0.1 * k as f32,
-                    summary: TrainingSummary::default(),
+                    summary: TrainingSummary {
+                        held_out: (!generic_for.is_empty()).then_some(HeldOut {
+                            frames: 5,
+                            people: 9,
+                            place_ap: if generic_for.contains(&k) { 0.5 } else { 0.9 },
+                            generic_ap: 0.7,
+                        }),
+                        ..TrainingSummary::default()
+                    },
                     crc: 0,
                 },
                 weights(&mut r),

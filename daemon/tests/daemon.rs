@@ -31,6 +31,48 @@ fn a_boosted_bank_swaps_per_event_as_a_linear_one() {
     swap_storm(rig);
 }
 
+/// A place whose bank entry chose the generic model is scored with the fallback, flagged so,
+/// and never loaded; the other places use their own models.
+#[test]
+fn places_that_chose_the_generic_model_are_scored_with_it() {
+    let mut rig = rig_of(make_bank_with_choices, "choice", "", |_| {});
+    let frame = noise_frame(5);
+    let fallback = offline(&rig.bank, 0, &frame);
+    for (seq, k) in [0u32, 3, 4, 7, 3, 11].into_iter().enumerate() {
+        rig.loc
+            .send(&Localisation::at_frame(
+                map_frame(k),
+                seq as u64,
+                monotonic_ns(),
+            ))
+            .unwrap();
+        rig.send_frame(seq as u64, &frame);
+        let d = rig.result();
+        if GENERIC_CHOSEN.contains(&k) {
+            assert_eq!(d.model_index, 0, "place {k}");
+            assert_eq!(
+                d.flags & (flags::FALLBACK | flags::GENERIC_CHOSEN),
+                flags::FALLBACK | flags::GENERIC_CHOSEN
+            );
+            assert_eq!(boxes(&d), fallback);
+        } else {
+            assert_eq!(d.model_index, k + 1, "place {k}");
+            assert_eq!(d.flags & flags::GENERIC_CHOSEN, 0);
+            assert_eq!(boxes(&d), offline(&rig.bank, k + 1, &frame));
+        }
+    }
+    // Prefetching (idle polls) never loads a place that uses the generic model.
+    for _ in 0..100 {
+        rig.daemon.poll_once().unwrap();
+    }
+    for k in GENERIC_CHOSEN {
+        assert!(
+            !rig.daemon.engine().lru_holds(k + 1),
+            "place {k} was loaded"
+        );
+    }
+}
+
 fn swap_storm(mut rig: Rig) {
     let frames: Vec<Vec<u8>> = (0..3).map(noise_frame).collect();
     // Offline results per (frame, block).

@@ -246,6 +246,10 @@ mod tests {
                 ..d()
             }),
             with(PlaceTraining { adapt: true, ..d() }),
+            with(PlaceTraining {
+                hold_out: true,
+                ..d()
+            }),
             ExperimentPlan {
                 avoid_iou: 0.3,
                 ..plan()

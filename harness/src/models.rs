@@ -37,7 +37,8 @@ pub fn load_any_model(path: &Path) -> Result<AnyModel> {
 }
 
 /// The bank block of map frame `place` (`fallback`: block 0), with the bank's error for an
-/// unknown frame.
+/// unknown frame. A place whose entry chose the generic model (held-out measure) gives block
+/// 0, as the daemon does.
 fn bank_block(b: &placed_model_bank::Bank<Vec<u8>>, place: &str) -> Result<usize> {
     if place == "fallback" {
         return Ok(0);
@@ -50,6 +51,17 @@ fn bank_block(b: &placed_model_bank::Bank<Vec<u8>>, place: &str) -> Result<usize
         .iter()
         .position(|e| e.frame == f)
         .with_context(|| format!("the bank has no place model for map frame {f}"))?;
+    let s = &b.entries()[i].summary;
+    if !s.uses_place_model() {
+        if let Some(h) = s.held_out {
+            eprintln!(
+                "map frame {f}: the bank chose the generic model for this place (held-out AP \
+                 {:.3} against the generic model's {:.3}, {} people on {} frames)",
+                h.place_ap, h.generic_ap, h.people, h.frames
+            );
+        }
+        return Ok(0);
+    }
     Ok(i + 1)
 }
 

@@ -162,6 +162,104 @@ pub struct TrainingSummary {
     /// boxes after NMS scored above 0, overlapping no box to avoid, taken already or not);
     /// `None` when not recorded.
     pub false_positives: Option<u32>,
+    /// The place model against the generic model on mapping frames it did not train on, when
+    /// the builder held some out (`bank build --hold-out`); `None`: not measured, the place
+    /// model is used.
+    pub held_out: Option<HeldOut>,
+}
+
+/// A place model measured against the generic model on held-out mapping frames.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct HeldOut {
+    /// Frames held out.
+    pub frames: u32,
+    /// People (ground-truth boxes not marked ignore) on them.
+    pub people: u32,
+    /// The place model's average precision there.
+    pub place_ap: f32,
+    /// The generic model's.
+    pub generic_ap: f32,
+}
+
+impl HeldOut {
+    /// Whether the place model is used: it must find people the generic model's way or
+    /// better, strictly (no people held out, or a tie: the generic model is kept).
+    pub fn place_wins(&self) -> bool {
+        self.people > 0 && self.place_ap > self.generic_ap
+    }
+
+    /// The metadata value [`TrainingSummary::from_meta`] reads back: `frames,people,place
+    /// AP,generic AP`.
+    pub fn to_meta(&self) -> String {
+        format!(
+            "{},{},{},{}",
+            self.frames, self.people, self.place_ap, self.generic_ap
+        )
+    }
+
+    fn from_meta(v: &str) -> Option<HeldOut> {
+        let mut it = v.split(',').map(str::trim);
+        let h = HeldOut {
+            frames: it.next()?.parse().ok()?,
+            people: it.next()?.parse().ok()?,
+            place_ap: it.next()?.parse().ok()?,
+            generic_ap: it.next()?.parse().ok()?,
+        };
+        (it.next().is_none() && h.place_ap.is_finite() && h.generic_ap.is_finite()).then_some(h)
+    }
+}
+
+/// Version 4's [`TrainingSummary`] (no held-out measure).
+#[derive(Deserialize)]
+#[cfg_attr(test, derive(Serialize))]
+struct TrainingSummaryV4 {
+    rounds: u32,
+    converged: bool,
+    negatives: u32,
+    train_errors: Option<[u32; 2]>,
+    false_positives: Option<u32>,
+}
+
+impl From<TrainingSummaryV4> for TrainingSummary {
+    fn from(s: TrainingSummaryV4) -> TrainingSummary {
+        TrainingSummary {
+            rounds: s.rounds,
+            converged: s.converged,
+            negatives: s.negatives,
+            train_errors: s.train_errors,
+            false_positives: s.false_positives,
+            held_out: None,
+        }
+    }
+}
+
+/// Version 4's [`PlaceEntry`].
+#[derive(Deserialize)]
+#[cfg_attr(test, derive(Serialize))]
+struct PlaceEntryV4 {
+    frame: u32,
+    lap: u32,
+    t: f64,
+    pose: Option<Pose>,
+    appearance: Vec<f32>,
+    bias: f32,
+    summary: TrainingSummaryV4,
+    crc: u32,
+}
+
+impl From<PlaceEntryV4> for PlaceEntry {
+    fn from(e: PlaceEntryV4) -> PlaceEntry {
+        PlaceEntry {
+            frame: e.frame,
+            lap: e.lap,
+            t: e.t,
+            pose: e.pose,
+            appearance: e.appearance,
+            bias: e.bias,
+            summary: e.summary.into(),
+            crc: e.crc,
+        }
+    }
 }
 
 impl TrainingSummary {
@@ -181,7 +279,14 @@ impl TrainingSummary {
             negatives: get("negatives").unwrap_or(0),
             train_errors,
             false_positives: get("false_positives"),
+            held_out: meta.get("held_out").and_then(|v| HeldOut::from_meta(v)),
         }
+    }
+
+    /// Whether the daemon and `placectl detect --bank` use this place model (or the generic
+    /// model instead): yes unless a held-out measure says the generic model is at least as good.
+    pub fn uses_place_model(&self) -> bool {
+        self.held_out.is_none_or(|h| h.place_wins())
     }
 
     /// Whether the model separates its training data with no error (`None`: not recorded).
@@ -326,7 +431,7 @@ struct BankMetaV4 {
     lambdas: [f32; 3],
     place: String,
     fallback_bias: f32,
-    fallback_summary: TrainingSummary,
+    fallback_summary: TrainingSummaryV4,
     fallback_crc: u32,
 }
 
@@ -339,7 +444,7 @@ impl From<BankMetaV4> for BankMeta {
             lambdas: m.lambdas,
             place: m.place,
             fallback_bias: m.fallback_bias,
-            fallback_summary: m.fallback_summary,
+            fallback_summary: m.fallback_summary.into(),
             fallback_crc: m.fallback_crc,
             kind: BankKind::Linear,
         }
@@ -741,11 +846,20 @@ impl<D: AsRef<[u8]>> Bank<D> {
         } else {
             postcard::from_bytes(meta_bytes).map_err(invalid_meta)?
         };
-        let entries: Vec<PlaceEntry> =
-            postcard::from_bytes(&b[PREAMBLE + m..sections]).map_err(|e| BankError::Invalid {
-                section: "index",
-                why: e.to_string(),
-            })?;
+        let index_bytes = &b[PREAMBLE + m..sections];
+        let invalid_index = |e: postcard::Error| BankError::Invalid {
+            section: "index",
+            why: e.to_string(),
+        };
+        let entries: Vec<PlaceEntry> = if version == 4 {
+            postcard::from_bytes::<Vec<PlaceEntryV4>>(index_bytes)
+                .map_err(invalid_index)?
+                .into_iter()
+                .map(PlaceEntry::from)
+                .collect()
+        } else {
+            postcard::from_bytes(index_bytes).map_err(invalid_index)?
+        };
         if entries.len() != n {
             return Err(BankError::Invalid {
                 section: "index",
@@ -1125,6 +1239,7 @@ mod tests {
                 negatives: 5000,
                 train_errors: None,
                 false_positives: None,
+                held_out: None,
             },
             fallback_crc: 0,
             kind: BankKind::Linear,
@@ -1149,6 +1264,7 @@ mod tests {
                         negatives: 100,
                         train_errors: Some([k as u32, 2]),
                         false_positives: Some(k as u32),
+                        held_out: None,
                     },
                     crc: 0,
                 };
@@ -1159,6 +1275,39 @@ mod tests {
     }
 
     #[test]
+    fn a_held_out_measure_decides_which_model_a_place_uses() {
+        let meta = |v: &str| [("held_out".to_string(), v.to_string())].into();
+        let s = TrainingSummary::from_meta(&meta("6,14,0.8,0.7"));
+        assert_eq!(
+            s.held_out,
+            Some(HeldOut {
+                frames: 6,
+                people: 14,
+                place_ap: 0.8,
+                generic_ap: 0.7
+            })
+        );
+        assert!(s.uses_place_model());
+        assert_eq!(
+            TrainingSummary::from_meta(&meta(&s.held_out.unwrap().to_meta())),
+            s
+        );
+        // A tie, a loss, or no people held out: the generic model.
+        for v in ["6,14,0.7,0.7", "6,14,0.6,0.7", "6,0,0,0"] {
+            assert!(
+                !TrainingSummary::from_meta(&meta(v)).uses_place_model(),
+                "{v}"
+            );
+        }
+        // Not measured (or unreadable): the place model, as before selection existed.
+        for v in ["", "6,14,0.8", "6,14,x,0.7", "6,14,NaN,0.1", "1,2,3,4,5"] {
+            let s = TrainingSummary::from_meta(&meta(v));
+            assert_eq!(s.held_out, None, "{v}");
+            assert!(s.uses_place_model());
+        }
+    }
+
+    #[test]
     fn mining_ends_the_papers_way() {
         let s = |converged, false_positives| TrainingSummary {
             rounds: 5,
@@ -1166,6 +1315,7 @@ mod tests {
             negatives: 10,
             train_errors: Some([0, 3]),
             false_positives,
+            held_out: None,
         };
         assert_eq!(s(false, None).mining_end(), Some(MiningEnd::HitCap));
         assert_eq!(s(false, Some(4)).mining_end(), Some(MiningEnd::HitCap));
@@ -1201,6 +1351,7 @@ mod tests {
                 negatives: 1200,
                 train_errors: Some([0, 3]),
                 false_positives: Some(2),
+                held_out: None,
             }
         );
         assert_eq!(s.mining_end(), Some(MiningEnd::Stalled));
@@ -1328,6 +1479,16 @@ mod tests {
         ));
     }
 
+    fn v4_summary(s: &TrainingSummary) -> TrainingSummaryV4 {
+        TrainingSummaryV4 {
+            rounds: s.rounds,
+            converged: s.converged,
+            negatives: s.negatives,
+            train_errors: s.train_errors,
+            false_positives: s.false_positives,
+        }
+    }
+
     /// `sample(n)` as version 4 wrote it: the metadata without the kind, the weight count
     /// in the preamble.
     fn v4_bytes(n: usize) -> Vec<u8> {
@@ -1341,11 +1502,25 @@ mod tests {
             lambdas: m.lambdas,
             place: m.place.clone(),
             fallback_bias: m.fallback_bias,
-            fallback_summary: m.fallback_summary.clone(),
+            fallback_summary: v4_summary(&m.fallback_summary),
             fallback_crc: m.fallback_crc,
         };
         let mb = postcard::to_stdvec(&v4).unwrap();
-        let idx = postcard::to_stdvec(bank.entries()).unwrap();
+        let entries: Vec<PlaceEntryV4> = bank
+            .entries()
+            .iter()
+            .map(|e| PlaceEntryV4 {
+                frame: e.frame,
+                lap: e.lap,
+                t: e.t,
+                pose: e.pose,
+                appearance: e.appearance.clone(),
+                bias: e.bias,
+                summary: v4_summary(&e.summary),
+                crc: e.crc,
+            })
+            .collect();
+        let idx = postcard::to_stdvec(&entries).unwrap();
         let mut out = MAGIC.to_vec();
         for v in [4, mb.len(), idx.len(), n, bank.weights_per_model()] {
             out.extend_from_slice(&(v as u32).to_le_bytes());

@@ -333,6 +333,7 @@ fn bank_info_and_verify_catch_corruption() {
                     negatives: 50,
                     train_errors: (k > 0).then_some([0, k - 1]),
                     false_positives: (k == 2).then_some(3),
+                    held_out: None,
                 },
                 crc: 0,
             };

@@ -141,6 +141,9 @@ pub struct PlaceTraining {
     /// Adapt the generic model (biased regularisation toward its weights) instead of
     /// re-solving from scratch with it as a warm start.
     pub adapt: bool,
+    /// Hold out every other frame of each place, measure the place model against the generic
+    /// model there, and record which one the place uses (`HeldOut` in the bank).
+    pub hold_out: bool,
 }
 
 impl Default for PlaceTraining {
@@ -160,6 +163,7 @@ impl Default for PlaceTraining {
             max_negatives: 30_000,
             remine_false_positives: false,
             adapt: false,
+            hold_out: false,
         }
     }
 }
@@ -450,10 +454,35 @@ pub fn build(
         .adapt
         .then_some((generic.weights.as_slice(), generic.bias));
     anyhow::ensure!(t.frame_step >= 1, "--frame-step must be at least 1");
-    let places: Vec<Vec<usize>> = todo
+    let (places, held): (Vec<Vec<usize>>, Vec<Vec<usize>>) = todo
         .iter()
-        .map(|&i| training_frames(kind, &map, i, n, t.frame_step))
-        .collect::<Result<_>>()?;
+        .map(|&i| {
+            if t.hold_out {
+                held_out::split(kind, &map, i, n, t.frame_step)
+            } else {
+                Ok((training_frames(kind, &map, i, n, t.frame_step)?, Vec::new()))
+            }
+        })
+        .collect::<Result<Vec<_>>>()?
+        .into_iter()
+        .unzip();
+    let judge = if t.hold_out {
+        let union: BTreeSet<usize> = held.iter().flatten().copied().collect();
+        let cfg = placed_detector::detect::DetectorConfig {
+            min_height: mine_min_height,
+            ..Default::default()
+        };
+        Some(held_out::Judge::new(
+            &all,
+            &lap,
+            &route,
+            &generic.to_model()?,
+            cfg,
+            &union,
+        )?)
+    } else {
+        None
+    };
     // A round can mine up to `per_image` negatives per mined image but takes at most half a
     // pool of them (the hardest); past that, HNM needs more rounds to take in a place's hard
     // negatives and may hit the round cap (docs/results/2026-12-synthetic-long-laps.md). Say
@@ -472,11 +501,27 @@ pub fn build(
         )));
     }
     let progress = Mutex::new(progress);
-    let write_model = |i: usize, res: HnmResult| -> Result<()> {
-        let meta = std::iter::once(("frame", lap[i].frame.to_string()))
-            .chain(res.meta())
-            .map(|(k, v)| (k.to_string(), v))
-            .collect();
+    let write_model = |c: usize, res: HnmResult| -> Result<()> {
+        let i = todo[c];
+        let mut meta: std::collections::BTreeMap<String, String> =
+            std::iter::once(("frame", lap[i].frame.to_string()))
+                .chain(res.meta())
+                .map(|(k, v)| (k.to_string(), v))
+                .collect();
+        if let Some(judge) = &judge {
+            let model = ModelFile {
+                geometry: g.clone(),
+                channels: generic.channels,
+                lambdas: generic.lambdas,
+                weights: res.w.clone(),
+                bias: res.bias,
+                cascade: Vec::new(),
+                meta: Default::default(),
+            }
+            .to_model()?;
+            let h = judge.measure(&model, &held[c])?;
+            meta.insert("held_out".into(), h.to_meta());
+        }
         let m = ModelFile {
             geometry: g.clone(),
             channels: generic.channels,
@@ -537,7 +582,7 @@ pub fn build(
                 .map(|&j| all[j].clone())
                 .chain(extra_imgs.iter().cloned())
                 .collect();
-            write_model(todo[k], train(Negatives::Images(&negs))?)?;
+            write_model(k, train(Negatives::Images(&negs))?)?;
             k = end;
             continue;
         }
@@ -563,7 +608,7 @@ pub fn build(
                 .map(|j| &cache[j])
                 .chain(extra_frames.iter())
                 .collect();
-            write_model(todo[c], train(Negatives::Frames(&frames))?)
+            write_model(c, train(Negatives::Frames(&frames))?)
         })?;
         k = end;
     }
@@ -698,5 +743,6 @@ pub fn merge(plan: &MergePlan) -> Result<usize> {
     }
 }
 
+mod held_out;
 #[cfg(test)]
 mod tests;

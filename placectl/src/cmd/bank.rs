@@ -67,6 +67,9 @@ pub fn run(a: &BankArgs) -> Result<()> {
                 "separable_models": separable(Some(true)),
                 "not_separable_models": separable(Some(false)),
                 "training_errors_unrecorded": separable(None),
+                "held_out_measured": b.entries().iter().filter(|e| e.summary.held_out.is_some()).count(),
+                "places_using_own_model": b.entries().iter().filter(|e| e.summary.uses_place_model()).count(),
+                "places_using_generic_model": b.entries().iter().filter(|e| !e.summary.uses_place_model()).count(),
                 "frames": b.entries().iter().map(|e| e.frame).collect::<Vec<_>>(),
             });
             println!("{}", serde_json::to_string_pretty(&v)?);

@@ -143,6 +143,10 @@ pub struct PlaceTrainingArgs {
     /// loss`) instead of re-solving from scratch.
     #[arg(long)]
     pub adapt: bool,
+    /// Hold out every other frame of each place; use the place model only where it beats the
+    /// generic model there (recorded in the bank: the daemon and `detect --bank` agree).
+    #[arg(long)]
+    pub hold_out: bool,
 }
 
 impl From<&PlaceTrainingArgs> for PlaceTraining {
@@ -162,6 +166,7 @@ impl From<&PlaceTrainingArgs> for PlaceTraining {
             max_negatives: a.max_negatives,
             remine_false_positives: a.remine_false_positives,
             adapt: a.adapt,
+            hold_out: a.hold_out,
         }
     }
 }
@@ -280,14 +285,19 @@ mod tests {
         let mut want = BuildPlan::new("d".into(), "g".into(), "o".into());
         want.cache_bytes = cache_bytes();
         assert_eq!(w.b.base.plan(), want);
-        let args =
-            "--max-negatives 100000 --remine-false-positives --adapt --c 0.5 --n lap --place mi";
+        let args = "--max-negatives 100000 --remine-false-positives --adapt --hold-out --c 0.5 --n lap --place mi";
         let w = parse(&[args.split(' ').collect::<Vec<_>>(), vec!["--shard", "1/4"]].concat());
         let w = w.unwrap();
         let t = PlaceTraining::from(&w.b.training);
         assert_eq!(
-            (t.max_negatives, t.remine_false_positives, t.adapt, t.c),
-            (100_000, true, true, 0.5)
+            (
+                t.max_negatives,
+                t.remine_false_positives,
+                t.adapt,
+                t.hold_out,
+                t.c
+            ),
+            (100_000, true, true, true, 0.5)
         );
         let b = &w.b.base;
         assert_eq!((b.n, b.place), (PlaceSize::Lap, PlaceKind::Mi));

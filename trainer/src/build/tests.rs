@@ -263,3 +263,72 @@ fn plans_round_trip_through_json() {
     let text = serde_json::to_string(&t).unwrap();
     assert_eq!(serde_json::from_str::<PlaceTraining>(&text).unwrap(), t);
 }
+
+/// With `hold_out`, every place model is measured against the generic model on frames it did
+/// not train on, and the bank records it: places of 2 frames train on both and are measured on
+/// the 4 next-nearest; places of 6 frames train on 3 and are measured on the other 3.
+#[test]
+fn held_out_frames_are_measured_and_recorded_in_the_bank() {
+    let fx = Fixture::new();
+    for (n, held) in [(2, 4), (6, 3)] {
+        let plan = BuildPlan {
+            size: PlaceSize::N(n),
+            ..fx.plan(&format!("held-{n}.bank"))
+        };
+        let t = PlaceTraining {
+            hold_out: true,
+            ..training()
+        };
+        build(&plan, &t, Shard::ALL, &mut |_| {}).unwrap();
+        let bank = placed_model_bank::Bank::read(&plan.out).unwrap();
+        assert_eq!(bank.entries().len(), fx.lap_frames().len());
+        let mut with_people = 0;
+        for e in bank.entries() {
+            let h = e.summary.held_out.expect("every place measured");
+            assert_eq!(h.frames, held, "place {}", e.frame);
+            assert!((0.0..=1.0).contains(&h.place_ap) && (0.0..=1.0).contains(&h.generic_ap));
+            assert_eq!(e.summary.uses_place_model(), h.place_wins());
+            if h.people > 0 {
+                with_people += 1;
+            } else {
+                assert!(
+                    !e.summary.uses_place_model(),
+                    "no evidence: the generic model"
+                );
+            }
+        }
+        assert!(with_people > 0, "the route has people on held-out frames");
+        // The same measure for the same model: the generic model's AP on a place's held-out
+        // frames is the evaluator's, recomputed here for the first place.
+        let e = &bank.entries()[0];
+        let route = Route::open(&fx.route, None).unwrap();
+        let lap = route.frames_of_lap(1);
+        let times: Vec<f64> = lap.iter().map(|f| f.t).collect();
+        let paths: Vec<PathBuf> = lap.iter().map(|f| f.path.clone()).collect();
+        let map = map_frames_from_paths(&times, &paths, &descriptors_for(&[plan.place])).unwrap();
+        let (_, held_frames) = held_out::split(plan.place, &map, 0, plan.size, 1).unwrap();
+        assert_eq!(held_frames.len(), held as usize);
+        assert!(!held_frames.contains(&0));
+        let generic = ModelFile::read(&fx.generic).unwrap().to_model().unwrap();
+        let cfg = placed_detector::detect::DetectorConfig {
+            min_height: ModelGeometry::caltech().object_h,
+            ..Default::default()
+        };
+        let mut det = placed_detector::detect::Detector::new();
+        let (mut gt, mut dets) = (Vec::new(), Vec::new());
+        for &j in &held_frames {
+            let img = RgbImage::open(&lap[j].path).unwrap();
+            let mut out = Vec::new();
+            det.detect(&img.view(), &generic, &cfg, &mut out).unwrap();
+            dets.extend(
+                out.iter()
+                    .map(|d| placed_eval::ScoredBox::from((lap[j].frame as u64, d))),
+            );
+            gt.extend(route.boxes(lap[j].frame).iter().copied());
+        }
+        let want = placed_eval::evaluate(&gt, &dets, &placed_eval::EvalOptions::default())
+            .unwrap()
+            .ap as f32;
+        assert_eq!(e.summary.held_out.unwrap().generic_ap, want);
+    }
+}
