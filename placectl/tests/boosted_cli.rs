@@ -282,3 +282,49 @@ fn detect_runs_boosted_models_and_banks() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("for linear models"));
 }
+
+/// `train generic --kind boosted` runs the `acfTrain` protocol and writes a boosted model
+/// that `placectl model` describes and `placectl detect` runs.
+#[test]
+fn train_generic_kind_boosted_writes_a_boosted_model() {
+    let Some(pos) = placed_testkit::shared("data/inria-person/train-pos-96x160") else {
+        return;
+    };
+    let Some(neg) = placed_testkit::shared("data/negatives") else {
+        return;
+    };
+    let dir = tmpdir("boosted-train");
+    let m = dir.join("b.model");
+    placectl_ok(&[
+        "train",
+        "generic",
+        "--kind",
+        "boosted",
+        "--max-positives",
+        "200",
+        "--positives",
+        pos.to_str().unwrap(),
+        "--negatives",
+        neg.to_str().unwrap(),
+        "--out",
+        m.to_str().unwrap(),
+    ]);
+    let v: serde_json::Value =
+        serde_json::from_str(&placectl_ok(&["model", m.to_str().unwrap()])).unwrap();
+    assert_eq!(v["kind"], "boosted");
+    assert_eq!(v["trees"], 2048);
+    assert_eq!(v["depth"], 2);
+    assert_eq!(v["meta"]["stages"], "[32, 128, 512, 2048]");
+    let o = placectl(&[
+        "train",
+        "generic",
+        "--kind",
+        "boosted",
+        "--geometry",
+        "caltech",
+        "--out",
+        dir.join("x.model").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("INRIA window"));
+}

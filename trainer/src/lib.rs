@@ -32,6 +32,7 @@
 //! what a feature means.
 #![deny(missing_docs)]
 
+pub mod acf_train;
 pub mod adaboost;
 pub mod build;
 pub mod cascade;
@@ -46,6 +47,7 @@ pub mod synth;
 pub mod trainset;
 pub mod tree;
 
+pub use acf_train::{AcfTrainError, AcfTrainEvent, AcfTrainParams, AcfTrained, acf_train};
 pub use kernels::Kernels;
 pub use svm::{
     Loss, Problem, SvmError, SvmModel, SvmParams, WarmStart, accuracy, balanced_class_weights,

@@ -1,4 +1,5 @@
-//! `placectl train generic`: the paper's generic "SVM+ACF" model by hard negative mining.
+//! `placectl train generic`: the paper's generic "SVM+ACF" model by hard negative mining, or
+//! (`--kind boosted`) the toolbox's boosted detector by its `acfTrain` protocol.
 
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
@@ -121,6 +122,11 @@ pub struct GenericArgs {
     /// Cascade: fraction of positives kept per stage (0 = no cascade).
     #[arg(long, value_name = "F", default_value_t = 0.995)]
     cascade_keep: f64,
+    /// Model kind: `linear` (an SVM by hard negative mining, the options above) or `boosted`
+    /// (depth-2 trees by the toolbox's `acfTrain` protocol: stages of 32, 128, 512 and 2,048
+    /// trees with hard negatives mined between them; `--seed` applies, the SVM options do not).
+    #[arg(long, default_value = "linear")]
+    kind: placed_detector::model::ModelKind,
 }
 
 /// Runs the command.
@@ -137,6 +143,9 @@ fn shared_default(rel: &str) -> Option<PathBuf> {
 }
 
 fn generic(a: &GenericArgs) -> Result<()> {
+    if a.kind == placed_detector::model::ModelKind::Boosted {
+        return boosted(a);
+    }
     let pos_dir = a
         .positives
         .clone()
@@ -282,5 +291,91 @@ fn generic(a: &GenericArgs) -> Result<()> {
         res.rounds.last().map_or(0, |r| r.negatives),
         a.out.display()
     );
+    Ok(())
+}
+
+/// `train generic --kind boosted`: `acfTrain`'s INRIA protocol on the positive crops (the
+/// INRIA folder holds each person and its mirror image, so no flips are added) and the
+/// people-free images.
+fn boosted(a: &GenericArgs) -> Result<()> {
+    use placed_trainer::acf_train::{
+        AcfTrainEvent, AcfTrainParams, acf_train, read_images, read_negatives,
+    };
+    anyhow::ensure!(
+        a.geometry == "inria",
+        "--kind boosted trains the INRIA window (64x128); --geometry {} is for linear models",
+        a.geometry
+    );
+    let pos_dir = a
+        .positives
+        .clone()
+        .or_else(|| shared_default("inria-person/train-pos-96x160"))
+        .context(
+            "no --positives given and ../shared/data/inria-person/train-pos-96x160 not found",
+        )?;
+    let neg_dir = a
+        .negatives
+        .clone()
+        .or_else(|| shared_default("negatives"))
+        .context("no --negatives given and ../shared/data/negatives not found")?;
+    let mut pos_paths = images_in(&pos_dir)?;
+    if a.max_positives > 0 && a.max_positives < pos_paths.len() {
+        let n = pos_paths.len();
+        let k = a.max_positives;
+        pos_paths = (0..k)
+            .map(|i| pos_paths[(i * n / k + a.seed as usize) % n].clone())
+            .collect();
+    }
+    let neg_paths = images_in(&neg_dir)?;
+    let positives = read_images(&pos_paths)?;
+    let negatives = read_negatives(&neg_paths)?;
+    let params = AcfTrainParams {
+        seed: a.seed,
+        flip: false,
+        ..AcfTrainParams::inria()
+    };
+    eprintln!(
+        "train generic --kind boosted: {} positives from {}, {} negative images from {}, stages {:?}",
+        positives.len(),
+        pos_dir.display(),
+        negatives.len(),
+        neg_dir.display(),
+        params.n_weak
+    );
+    let mut progress = |e: AcfTrainEvent| {
+        if let AcfTrainEvent::StageStarted { stage, trees } = e {
+            eprintln!("stage {stage}: {trees} trees");
+        }
+    };
+    let trained = acf_train(&positives, &negatives, &params, &mut progress)?;
+    for s in &trained.stages {
+        eprintln!("{s:?}");
+    }
+    let meta = [
+        ("kind", "generic".to_string()),
+        ("trainer", "acfTrain protocol (INRIA options)".to_string()),
+        (
+            "positives",
+            format!("{} ({})", positives.len(), pos_dir.display()),
+        ),
+        (
+            "negative_images",
+            format!("{} ({})", negatives.len(), neg_dir.display()),
+        ),
+        ("stages", format!("{:?}", params.n_weak)),
+        ("seed", a.seed.to_string()),
+        ("seconds", format!("{:.1}", trained.seconds)),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    let n = trained.detector.model.n_trees();
+    placed_model_bank::BoostedFile {
+        detector: trained.detector,
+        meta,
+    }
+    .write(&a.out)
+    .with_context(|| format!("writing {}", a.out.display()))?;
+    eprintln!("{n} trees -> {}", a.out.display());
     Ok(())
 }
