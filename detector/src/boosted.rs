@@ -44,6 +44,7 @@ use crate::params::ModelGeometry;
 pub mod acf_json;
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+pub mod count;
 pub mod detect;
 
 pub use acf_json::{AcfDetector, acf_detector_from_json, from_acf_json};

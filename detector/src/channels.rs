@@ -24,11 +24,15 @@
 //!   version ([`compute_channels_planes`]) is kept as the reference and gives the same bits.
 //! - Hand-written AVX2 kernels (`avx2`, picked at run time) where the compiler cannot
 //!   vectorise: RGB to LUV (interleaved bytes, table lookup), gradient magnitude and
-//!   orientation (table lookup), 4x4-cell histograms (sums kept in registers), and the
-//!   resampler's horizontal pass (in-register permutes instead of gathers). Each has a
-//!   portable twin doing the same operations in the same order, so every level gives the same
-//!   bits (`tests/simd_twins.rs`); on aarch64 the portable code is what runs (vectorised by the
-//!   compiler for NEON).
+//!   orientation (table lookup), 4x4-cell histograms (one instance per orientation count, so
+//!   the bins' sums stay in registers), and the resampler's horizontal pass (in-register
+//!   permutes instead of gathers, from one table entry per block and tap; one permute per tap
+//!   when every block's taps lie within 8 sources, as when upsampling; one instance per tap
+//!   count). Each has a portable twin doing the same operations in the same order, so every
+//!   level gives the same bits (`tests/simd_twins.rs`, `tests/simd_twins_kernels.rs`); on
+//!   aarch64 the portable code is what runs (vectorised by the compiler for NEON).
+//! - An approximated pyramid plane is resampled, smoothed and padded in one pass over its rows
+//!   (`approx`), the resampled rows in a ring of three.
 //! - The normalisation's radius-5 triangle is two box sums per direction (the triangle is a box
 //!   convolved with itself), and is fused with the division by the smoothed energy.
 
@@ -38,9 +42,11 @@ use crate::image::RgbView;
 use crate::params::ChnsParams;
 use std::sync::OnceLock;
 
+mod approx;
 #[cfg(target_arch = "x86_64")]
 mod avx2;
 mod stream;
+pub(crate) use approx::{ApproxBufs, resample_smooth_pad};
 pub(crate) use stream::LuvSource;
 
 /// Errors from channel computation.
@@ -1153,12 +1159,19 @@ struct AxisCoef {
     fixed_src: Vec<u32>,
     fixed_wt: Vec<f32>,
     /// For the AVX2 horizontal pass, per block of 8 outputs: the first source index of the
-    /// block when all its taps lie within 16 sources of it (`u32::MAX` when not), and
-    /// `perm_idx[t * nb + i] = fixed_src[t * nb + i] - base` (in `0..16`).
+    /// block when all its taps lie within 16 sources of it (`u32::MAX` when not).
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     perm_base: Vec<u32>,
+    /// Per block and tap (`(blk * n_taps + t) * 16`), 8 permute indices then the 8 weights'
+    /// bits: index `i = fixed_src - base` (in `0..16`) stored as `(i & 7) | (i >> 3) << 31`,
+    /// so that `vpermps` takes its low bits and `vblendvps` its sign bit. Zero for blocks
+    /// without a base.
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-    perm_idx: Vec<i32>,
+    perm: Vec<u32>,
+    /// Whether every block has a base and all its taps within 8 sources of it (one permute
+    /// per tap instead of two and a blend).
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    narrow: bool,
 }
 
 impl AxisCoef {
@@ -1232,25 +1245,34 @@ impl AxisCoef {
             }
         }
         let nblk = nb / 8;
+        let nt = c.n_taps;
         let mut pb = vec![u32::MAX; nblk];
-        let mut pi = vec![0i32; c.n_taps * nb];
+        let mut perm = vec![0u32; nblk * nt * 16];
+        let mut narrow = nt > 0;
         for (blk, base) in pb.iter_mut().enumerate() {
             let x0 = 8 * blk;
-            let srcs = (0..c.n_taps).flat_map(|t| fs[t * nb + x0..t * nb + x0 + 8].iter());
+            let srcs = (0..nt).flat_map(|t| fs[t * nb + x0..t * nb + x0 + 8].iter());
             let (lo, hi) = srcs.fold((u32::MAX, 0), |(lo, hi), &v| (lo.min(v), hi.max(v)));
-            if c.n_taps > 0 && hi - lo < 16 {
+            if nt > 0 && hi - lo < 16 {
                 *base = lo;
-                for t in 0..c.n_taps {
-                    for i in x0..x0 + 8 {
-                        pi[t * nb + i] = (fs[t * nb + i] - lo) as i32;
+                narrow &= hi - lo < 8;
+                for t in 0..nt {
+                    let o = (blk * nt + t) * 16;
+                    for k in 0..8 {
+                        let i = fs[t * nb + x0 + k] - lo;
+                        perm[o + k] = (i & 7) | ((i >> 3) << 31);
+                        perm[o + 8 + k] = fw[t * nb + x0 + k].to_bits();
                     }
                 }
+            } else {
+                narrow = false;
             }
         }
         c.fixed_src = fs;
         c.fixed_wt = fw;
         c.perm_base = pb;
-        c.perm_idx = pi;
+        c.perm = perm;
+        c.narrow = narrow;
         c
     }
 
@@ -1438,38 +1460,87 @@ impl Resampler {
 
     /// The AVX2 horizontal pass: `out[..wb]` from `row[..wa]` (`row` may be longer).
     ///
+    /// Blocks of 8 outputs whose taps lie within 16 sources of the block's first (all but
+    /// extreme shrink factors) load those sources into registers and pick each tap's value by
+    /// a permute (`vpermps`; with a blend of two when the taps reach past 8 sources); other
+    /// blocks use gathers, and outputs past the last whole block the portable loop. Each
+    /// output is `((0 + v0 w0) + v1 w1) + ...` in tap order, as in the portable pass:
+    /// bit-identical.
+    ///
     /// # Safety
     /// The CPU must support AVX2 and FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn horiz_avx2(&self, row: &[f32], out: &mut [f32]) {
+        let x = &self.x;
+        let nt = x.n_taps;
+        // SAFETY (for the calls below): AVX2 and FMA by this function's contract.
+        unsafe {
+            match (x.narrow, nt) {
+                (true, 1) => self.horiz_blocks::<true, 1>(row, out),
+                (true, 2) => self.horiz_blocks::<true, 2>(row, out),
+                (true, 3) => self.horiz_blocks::<true, 3>(row, out),
+                (false, 2) => self.horiz_blocks::<false, 2>(row, out),
+                (false, 3) => self.horiz_blocks::<false, 3>(row, out),
+                (false, 4) => self.horiz_blocks::<false, 4>(row, out),
+                (false, 5) => self.horiz_blocks::<false, 5>(row, out),
+                _ => self.horiz_blocks::<false, 0>(row, out),
+            }
+        }
+    }
+
+    /// [`Resampler::horiz_avx2`] for `NT` taps per output (`NT == 0`: any count, read at run
+    /// time), every block narrow (`NARROW`: one permute per tap) or not.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    unsafe fn horiz_blocks<const NARROW: bool, const NT: usize>(
+        &self,
+        row: &[f32],
+        out: &mut [f32],
+    ) {
         use std::arch::x86_64::*;
         let (wa, wb) = (self.wa, self.wb);
         assert!(row.len() >= wa && out.len() >= wb);
-        let nt = self.x.n_taps;
-        let (fs, fw, pidx) = (&self.x.fixed_src, &self.x.fixed_wt, &self.x.perm_idx);
-        assert!(fs.len() == nt * wb && fw.len() == nt * wb && pidx.len() == nt * wb);
+        let x = &self.x;
+        let nt = if NT == 0 { x.n_taps } else { NT };
+        assert!(nt == x.n_taps);
+        let (fs, fw, perm) = (&x.fixed_src, &x.fixed_wt, &x.perm);
+        let nblk = x.perm_base.len();
+        assert!(fs.len() == nt * wb && fw.len() == nt * wb && nblk * 8 <= wb);
+        assert!(perm.len() == nblk * nt * 16);
         let rlen = row.len();
-        let mut x0 = 0;
-        for &base in &self.x.perm_base {
+        for (blk, &base) in x.perm_base.iter().enumerate() {
+            let x0 = 8 * blk;
             let base = base as usize;
-            if base != u32::MAX as usize && base + 16 <= rlen {
-                // SAFETY: row[base..base + 16] is in bounds (just checked); taps t < nt
-                // and outputs x0..x0 + 8 <= wb index the nt * wb tables (asserted).
+            if base != u32::MAX as usize && base + if NARROW { 8 } else { 16 } <= rlen {
+                // SAFETY: row[base..base + 8 (16)] is in bounds (just checked); the block's
+                // table entries (blk * nt + t) * 16 + 16 <= perm.len() (asserted), and outputs
+                // x0..x0 + 8 <= wb <= out.len().
                 unsafe {
                     let a = _mm256_loadu_ps(row.as_ptr().add(base));
-                    let b = _mm256_loadu_ps(row.as_ptr().add(base + 8));
+                    let b = if NARROW {
+                        a
+                    } else {
+                        _mm256_loadu_ps(row.as_ptr().add(base + 8))
+                    };
+                    let p = perm.as_ptr().add(blk * nt * 16);
                     let mut acc = _mm256_setzero_ps();
                     for t in 0..nt {
-                        let o = t * wb + x0;
-                        let idx = _mm256_loadu_si256(pidx.as_ptr().add(o) as *const __m256i);
-                        let hi = _mm256_castsi256_ps(_mm256_slli_epi32::<28>(idx));
-                        let v = _mm256_blendv_ps(
-                            _mm256_permutevar8x32_ps(a, idx),
-                            _mm256_permutevar8x32_ps(b, idx),
-                            hi,
-                        );
-                        let wv = _mm256_loadu_ps(fw.as_ptr().add(o));
+                        let idx = _mm256_loadu_si256(p.add(16 * t) as *const __m256i);
+                        let wv = _mm256_loadu_ps(p.add(16 * t + 8) as *const f32);
+                        let v = if NARROW {
+                            _mm256_permutevar8x32_ps(a, idx)
+                        } else {
+                            _mm256_blendv_ps(
+                                _mm256_permutevar8x32_ps(a, idx),
+                                _mm256_permutevar8x32_ps(b, idx),
+                                _mm256_castsi256_ps(idx),
+                            )
+                        };
                         acc = _mm256_add_ps(acc, _mm256_mul_ps(v, wv));
                     }
                     _mm256_storeu_ps(out.as_mut_ptr().add(x0), acc);
@@ -1489,9 +1560,8 @@ impl Resampler {
                     _mm256_storeu_ps(out.as_mut_ptr().add(x0), acc);
                 }
             }
-            x0 += 8;
         }
-        for (i, o) in out[..wb].iter_mut().enumerate().skip(x0) {
+        for (i, o) in out[..wb].iter_mut().enumerate().skip(nblk * 8) {
             let mut v = 0f32;
             for t in 0..nt {
                 v += row[..wa][fs[t * wb + i] as usize] * fw[t * wb + i];

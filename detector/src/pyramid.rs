@@ -10,10 +10,23 @@
 //!
 //! A [`Pyramid`] keeps every buffer between frames: once it has seen a resolution it computes
 //! further frames of that resolution without allocating.
+//!
+//! [`Pyramid::compute`] is the toolbox's pyramid. [`Pyramid::compute_with`] takes
+//! [`PyramidOptions`] on top: [`UpsampledScales::Approximated`] computes no real scale above
+//! 1 (every upsampled scale is resampled up from the real scale 1, which removes the
+//! channels of the 2x-upsampled image, most of the cost of an upsampled pyramid), and
+//! `level_max: false` skips the maxima only the linear model's 8-bit screen reads.
+//! [`Pyramid::compute_each`] hands each level to a closure as soon as it is done, largest
+//! first, so a scorer reads it while it is still in cache (on PETS with the boosted INRIA
+//! model that halves the soft cascade's time against scoring the finished pyramid).
+//!
+//! Levels are made in order: a real scale is smoothed and padded, an approximated one is
+//! resampled, smoothed and padded one row at a time (`channels::approx`), each plane in one
+//! pass.
 
 use crate::channels::{
-    ChnsError, ChnsWorkspace, LuvSource, Resampler, compute_channels, compute_channels_from,
-    conv_tri_strided, rgb_to_luv,
+    ApproxBufs, ChnsError, ChnsWorkspace, LuvSource, Resampler, compute_channels,
+    compute_channels_from, conv_tri_strided, resample_smooth_pad, rgb_to_luv,
 };
 use crate::features::FeatureMap;
 use crate::image::RgbView;
@@ -128,9 +141,52 @@ pub struct Level {
     raw: FeatureMap,
 }
 
+/// How the scales above the image's own resolution (`n_oct_up > 0`) get their channels.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum UpsampledScales {
+    /// As `chnsPyramid`: one real scale per octave up, computed on the upsampled image (LUV
+    /// resampled to 2x, 4x, ...), the others approximated from it. Exact.
+    #[default]
+    Real,
+    /// No real scale above 1: every upsampled scale is approximated from the real scale at the
+    /// image's own resolution (resampled up with the power-law gain), as `chnsPyramid`
+    /// already does for the upper half of the octave below the first real scale.
+    Approximated,
+}
+
+/// Options of [`Pyramid::compute_with`] beyond the toolbox's parameters ([`PyramidParams`]).
+/// The default computes exactly what [`Pyramid::compute`] computes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PyramidOptions {
+    /// How scales above 1 are computed.
+    pub upsampled: UpsampledScales,
+    /// Track each level's largest value ([`Level::max`], for the linear model's 8-bit
+    /// screen). Without it `max` is `f32::INFINITY` (an unknown bound) and each level is read
+    /// once less.
+    pub level_max: bool,
+}
+
+impl Default for PyramidOptions {
+    fn default() -> Self {
+        PyramidOptions {
+            upsampled: UpsampledScales::Real,
+            level_max: true,
+        }
+    }
+}
+
 /// What a scale plan depends on: image height and width, scales per octave, octaves up,
-/// minimum size, approximated scales, shrink.
-type PlanKey = (usize, usize, usize, usize, [usize; 2], usize, usize);
+/// minimum size, approximated scales, shrink, how upsampled scales are computed.
+type PlanKey = (
+    usize,
+    usize,
+    usize,
+    usize,
+    [usize; 2],
+    usize,
+    usize,
+    UpsampledScales,
+);
 
 /// The scale plan for one image size, cached between frames.
 #[derive(Clone, Debug, Default)]
@@ -162,6 +218,7 @@ pub struct Pyramid {
     tmp: Vec<f32>,
     scratch: Vec<f32>,
     row: Vec<f32>,
+    approx: ApproxBufs,
     times: PyramidTimes,
 }
 
@@ -214,6 +271,7 @@ impl Pyramid {
             + self.luv_scaled.capacity_bytes()
             + self.ws.capacity_bytes()
             + f * (self.tmp.capacity() + self.scratch.capacity() + self.row.capacity())
+            + f * self.approx.capacity_floats()
     }
 
     fn make_plan(
@@ -221,6 +279,7 @@ impl Pyramid {
         height: usize,
         width: usize,
         p: &PyramidParams,
+        upsampled: UpsampledScales,
     ) -> Result<(), PyramidError> {
         let shrink = p.chns.shrink;
         let key = (
@@ -231,6 +290,7 @@ impl Pyramid {
             p.min_ds,
             p.n_approx,
             shrink,
+            upsampled,
         );
         if self.plan.key == Some(key) {
             return Ok(());
@@ -245,7 +305,20 @@ impl Pyramid {
             });
         }
         let n = scales.len();
-        let real: Vec<usize> = (0..n).step_by(p.n_approx + 1).collect();
+        let mut real: Vec<usize> = (0..n).step_by(p.n_approx + 1).collect();
+        if upsampled == UpsampledScales::Approximated {
+            // Keep the real scales at or below the image's own resolution (a scale within
+            // half a cell of 1 counts as 1), if any.
+            let tol = 0.5 * shrink as f64 / height.max(width) as f64;
+            let below: Vec<usize> = real
+                .iter()
+                .copied()
+                .filter(|&i| scales[i] <= 1.0 + tol)
+                .collect();
+            if !below.is_empty() {
+                real = below;
+            }
+        }
         // nearest real scale for each approximated one (`isN` in chnsPyramid.m)
         let mut source = vec![0usize; n];
         let mut bounds = vec![0usize];
@@ -323,6 +396,86 @@ impl Pyramid {
 
     /// Computes the pyramid of an RGB image.
     pub fn compute(&mut self, img: &RgbView, p: &PyramidParams) -> Result<(), PyramidError> {
+        self.compute_with(img, p, &PyramidOptions::default())
+    }
+
+    /// [`Pyramid::compute`] with [`PyramidOptions`] (the default options compute the same).
+    pub fn compute_with(
+        &mut self,
+        img: &RgbView,
+        p: &PyramidParams,
+        opts: &PyramidOptions,
+    ) -> Result<(), PyramidError> {
+        self.compute_each(img, p, opts, |_, _| Ok(()))
+    }
+
+    /// [`Pyramid::compute_with`], handing each level to `each` (its index and the level) as
+    /// soon as it is complete, largest scale first, so that a scorer reads it while it is
+    /// still in cache. The levels are the same as [`Pyramid::compute_with`]'s. An error from
+    /// `each` stops the computation there ([`Pyramid::levels`] then ends with that level) and
+    /// is returned. The phase times ([`Pyramid::times`]) do not include `each`.
+    pub fn compute_each<E: From<PyramidError>>(
+        &mut self,
+        img: &RgbView,
+        p: &PyramidParams,
+        opts: &PyramidOptions,
+        mut each: impl FnMut(usize, &Level) -> Result<(), E>,
+    ) -> Result<(), E> {
+        let mut times = self.real_scales(img, p, opts)?;
+        let shrink = p.chns.shrink;
+        let n = self.n_levels;
+        // Every level in order, each handed to `each` as soon as it is done (while its data is
+        // still in cache).
+        let (pt, pl) = (p.pad[0] / shrink, p.pad[1] / shrink);
+        for i in 0..n {
+            let lvl = &mut self.levels[i];
+            lvl.scale = self.plan.scales[i];
+            lvl.scale_hw = self.plan.hw[i];
+            lvl.real = self.plan.real.contains(&i);
+            lvl.source = self.plan.source[i];
+            let t = Instant::now();
+            if lvl.real {
+                // Smooth and pad a real scale.
+                smooth_and_pad(
+                    &lvl.raw,
+                    p.smooth,
+                    pt,
+                    pl,
+                    3,
+                    &mut lvl.data,
+                    &mut self.tmp,
+                    &mut self.scratch,
+                );
+                lvl.max = if opts.level_max {
+                    (0..lvl.data.channels())
+                        .map(|c| crate::score::quant::max_of(lvl.data.channel(c)))
+                        .fold(0.0, f32::max)
+                } else {
+                    f32::INFINITY
+                };
+                times.smooth_pad += t.elapsed();
+            } else {
+                self.approximate_level(i, p, opts);
+                times.approx += t.elapsed();
+            }
+            if let Err(e) = each(i, &self.levels[i]) {
+                self.n_levels = i + 1;
+                self.times = times;
+                return Err(e);
+            }
+        }
+        self.times = times;
+        Ok(())
+    }
+
+    /// Everything before the levels: checks, the scale plan, LUV, the real scales' channels
+    /// and the lambdas. Returns the phase times so far.
+    fn real_scales(
+        &mut self,
+        img: &RgbView,
+        p: &PyramidParams,
+        opts: &PyramidOptions,
+    ) -> Result<PyramidTimes, PyramidError> {
         let shrink = p.chns.shrink;
         if shrink == 0 || p.n_per_oct == 0 {
             return Err(PyramidError::BadParams(
@@ -338,7 +491,7 @@ impl Pyramid {
             return Err(PyramidError::BadParams("lambdas must be finite"));
         }
         let (width, height) = (img.width, img.height);
-        self.make_plan(height, width, p)?;
+        self.make_plan(height, width, p, opts.upsampled)?;
         let n = self.plan.scales.len();
         if self.levels.len() < n {
             self.levels.resize_with(n, Level::default);
@@ -447,90 +600,86 @@ impl Pyramid {
                 }
             }
         };
-        // Approximated scales: each channel is resampled into a small scratch plane that stays
-        // in cache and smoothed from there straight into the padded level (the same operations
-        // as `approximate` then `smooth_and_pad`, without a full-size intermediate).
-        let t = Instant::now();
+        Ok(times)
+    }
+
+    /// Approximates level `i` from its real scale: each channel is resampled (with the power
+    /// law's gain) into a small scratch plane that stays in cache and smoothed from there
+    /// straight into the padded level (the same operations as [`approximate`] then
+    /// [`smooth_and_pad`], without a full-size intermediate).
+    fn approximate_level(&mut self, i: usize, p: &PyramidParams, opts: &PyramidOptions) {
+        let shrink = p.chns.shrink;
         let (pt, pl) = (p.pad[0] / shrink, p.pad[1] / shrink);
         let level = crate::cpu::CpuLevel::detect();
         let types = channel_types(p.chns.n_orients);
-        for i in 0..n {
-            let Some(rs) = &self.plan.approx_rs[i] else {
-                continue;
-            };
-            let r = self.plan.source[i];
-            let (lo, hi) = if r < i {
-                self.levels.split_at_mut(i)
-            } else {
-                self.levels.split_at_mut(r)
-            };
-            let (src, dst) = if r < i {
-                (&lo[r].raw, &mut hi[0].data)
-            } else {
-                (&hi[0].raw, &mut lo[i].data)
-            };
-            let (wo, ho) = rs.out_size();
-            let nc = src.channels();
-            dst.reshape(wo + 2 * pl, ho + 2 * pt, nc);
-            let mut max = 0.0f32;
-            if self.tmp.len() < wo * ho {
-                self.tmp.resize(wo * ho, 0.0);
-            }
-            if self.row.len() < src.width() + 16 {
-                self.row.resize(src.width() + 16, 0.0);
-            }
-            for (ty, &(c0, k)) in types.iter().enumerate() {
-                let ratio = ((self.plan.scales[i] / self.plan.scales[r])
-                    .powf(-(self.lambdas[ty] as f64))) as f32;
-                for c in c0..c0 + k {
-                    let plane = &mut self.tmp[..wo * ho];
-                    rs.plane_at(level, src.channel(c), plane, ratio, &mut self.row);
-                    smooth_pad_plane(
+        let Some(rs) = &self.plan.approx_rs[i] else {
+            return;
+        };
+        let r = self.plan.source[i];
+        let (lo, hi) = if r < i {
+            self.levels.split_at_mut(i)
+        } else {
+            self.levels.split_at_mut(r)
+        };
+        let (src, dst) = if r < i {
+            (&lo[r].raw, &mut hi[0].data)
+        } else {
+            (&hi[0].raw, &mut lo[i].data)
+        };
+        let (wo, ho) = rs.out_size();
+        let nc = src.channels();
+        dst.reshape(wo + 2 * pl, ho + 2 * pt, nc);
+        let mut max = 0.0f32;
+        if self.tmp.len() < wo * ho {
+            self.tmp.resize(wo * ho, 0.0);
+        }
+        if self.row.len() < src.width() + 16 {
+            self.row.resize(src.width() + 16, 0.0);
+        }
+        // The toolbox's smoothing (radius in (0, 1]) in one pass per plane; other radii
+        // through a whole resampled plane.
+        let fused = p.smooth > 0.0 && p.smooth <= 1.0;
+        for (ty, &(c0, k)) in types.iter().enumerate() {
+            let ratio = ((self.plan.scales[i] / self.plan.scales[r])
+                .powf(-(self.lambdas[ty] as f64))) as f32;
+            for c in c0..c0 + k {
+                if fused {
+                    let m = resample_smooth_pad(
                         level,
-                        plane,
-                        wo,
-                        ho,
+                        rs,
+                        src.channel(c),
+                        ratio,
                         p.smooth,
                         pt,
                         pl,
                         c < 3,
+                        opts.level_max,
                         dst.channel_mut(c),
-                        &mut self.scratch,
+                        &mut self.approx,
                     );
+                    max = max.max(m);
+                    continue;
+                }
+                let plane = &mut self.tmp[..wo * ho];
+                rs.plane_at(level, src.channel(c), plane, ratio, &mut self.row);
+                smooth_pad_plane(
+                    level,
+                    plane,
+                    wo,
+                    ho,
+                    p.smooth,
+                    pt,
+                    pl,
+                    c < 3,
+                    dst.channel_mut(c),
+                    &mut self.scratch,
+                );
+                if opts.level_max {
                     max = max.max(crate::score::quant::max_of(dst.channel(c)));
                 }
             }
-            self.levels[i].max = max;
         }
-        times.approx = t.elapsed();
-        // Smooth and pad the real scales.
-        let t = Instant::now();
-        for i in 0..n {
-            let lvl = &mut self.levels[i];
-            lvl.scale = self.plan.scales[i];
-            lvl.scale_hw = self.plan.hw[i];
-            lvl.real = self.plan.real.contains(&i);
-            lvl.source = self.plan.source[i];
-            if !lvl.real {
-                continue;
-            }
-            smooth_and_pad(
-                &lvl.raw,
-                p.smooth,
-                pt,
-                pl,
-                3,
-                &mut lvl.data,
-                &mut self.tmp,
-                &mut self.scratch,
-            );
-            lvl.max = (0..lvl.data.channels())
-                .map(|c| crate::score::quant::max_of(lvl.data.channel(c)))
-                .fold(0.0, f32::max);
-        }
-        times.smooth_pad = t.elapsed();
-        self.times = times;
-        Ok(())
+        self.levels[i].max = if opts.level_max { max } else { f32::INFINITY };
     }
 }
 

@@ -250,20 +250,50 @@ pub(super) unsafe fn hist_row4(
     plane: usize,
     hist: &mut [f32],
 ) {
+    // One instance per orientation count, so that the bins' sums stay in registers.
+    // SAFETY (for every call): AVX2 and FMA by this function's contract.
+    unsafe {
+        match n_orients {
+            1 => hist_row4_n::<1>(mag, ori, w, yb, wb, plane, hist),
+            2 => hist_row4_n::<2>(mag, ori, w, yb, wb, plane, hist),
+            3 => hist_row4_n::<3>(mag, ori, w, yb, wb, plane, hist),
+            4 => hist_row4_n::<4>(mag, ori, w, yb, wb, plane, hist),
+            5 => hist_row4_n::<5>(mag, ori, w, yb, wb, plane, hist),
+            6 => hist_row4_n::<6>(mag, ori, w, yb, wb, plane, hist),
+            7 => hist_row4_n::<7>(mag, ori, w, yb, wb, plane, hist),
+            8 => hist_row4_n::<8>(mag, ori, w, yb, wb, plane, hist),
+            _ => panic!("hist_row4 takes 1 to 8 orientations, not {n_orients}"),
+        }
+    }
+}
+
+/// [`hist_row4`] for `NO` orientations.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn hist_row4_n<const NO: usize>(
+    mag: &[f32],
+    ori: &[f32],
+    w: usize,
+    yb: usize,
+    wb: usize,
+    plane: usize,
+    hist: &mut [f32],
+) {
     const BIN: usize = 4;
-    let no = n_orients;
-    assert!((1..=8).contains(&no) && wb * BIN <= w);
+    assert!((1..=8).contains(&NO) && wb * BIN <= w);
     assert!(mag.len() >= (yb * BIN + BIN) * w && ori.len() >= (yb * BIN + BIN) * w);
-    assert!(hist.len() >= (no - 1) * plane + yb * wb + wb && yb * wb + wb <= plane);
-    let nf = no as f32;
-    let o_mult = _mm256_set1_ps(no as f32 / std::f32::consts::PI);
+    assert!(hist.len() >= (NO - 1) * plane + yb * wb + wb && yb * wb + wb <= plane);
+    let nf = NO as f32;
+    let o_mult = _mm256_set1_ps(NO as f32 / std::f32::consts::PI);
     let norm = _mm256_set1_ps(1.0 / BIN as f32 / BIN as f32);
     let (zero, knf) = (_mm256_setzero_ps(), _mm256_set1_ps(nf));
-    let kbin: [__m256; 8] = std::array::from_fn(|k| _mm256_set1_ps(k as f32));
     let w0 = wb * BIN;
     let mut x = 0;
     while x + 8 <= w0 {
-        let mut acc = [zero; 8];
+        let mut acc = [zero; NO];
         for dy in 0..BIN {
             let o = (yb * BIN + dy) * w + x;
             // SAFETY: row yb*4+dy < h0 and columns x..x+8 <= w0 <= w (asserted above).
@@ -280,15 +310,23 @@ pub(super) unsafe fn hist_row4(
             let m1 = _mm256_mul_ps(od, m);
             let m0 = _mm256_sub_ps(m, m1);
             let b = _mm256_andnot_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(o0, knf), o0);
-            let eq: [__m256; 8] = std::array::from_fn(|k| _mm256_cmp_ps::<_CMP_EQ_OQ>(b, kbin[k]));
-            for k in 0..no {
-                let kp = (k + no - 1) % no;
-                let t = _mm256_add_ps(_mm256_and_ps(eq[k], m0), _mm256_and_ps(eq[kp], m1));
-                acc[k] = _mm256_add_ps(acc[k], t);
+            // Bin k takes m0 where b == k and m1 where b == k - 1 (mod NO): walk the bins
+            // carrying the previous bin's mask.
+            let mut prev = _mm256_cmp_ps::<_CMP_EQ_OQ>(b, _mm256_set1_ps((NO - 1) as f32));
+            for (k, a) in acc.iter_mut().enumerate() {
+                let eq = if k == NO - 1 {
+                    // The last bin's mask was computed first.
+                    _mm256_cmp_ps::<_CMP_EQ_OQ>(b, _mm256_set1_ps((NO - 1) as f32))
+                } else {
+                    _mm256_cmp_ps::<_CMP_EQ_OQ>(b, _mm256_set1_ps(k as f32))
+                };
+                let t = _mm256_add_ps(_mm256_and_ps(eq, m0), _mm256_and_ps(prev, m1));
+                *a = _mm256_add_ps(*a, t);
+                prev = eq;
             }
         }
         let xb = x / BIN;
-        for (k, &a) in acc.iter().enumerate().take(no) {
+        for (k, &a) in acc.iter().enumerate() {
             // Within each 128-bit lane (one cell): ((a0 + a1) + a2) + a3 in element 0.
             let s = _mm256_add_ps(a, _mm256_permute_ps::<0b01>(a));
             let s = _mm256_add_ps(s, _mm256_permute_ps::<0b10>(a));
@@ -300,6 +338,6 @@ pub(super) unsafe fn hist_row4(
         x += 8;
     }
     for xb in x / BIN..wb {
-        super::hist_cell4(mag, ori, w, xb, yb, wb, no, plane, hist);
+        super::hist_cell4(mag, ori, w, xb, yb, wb, NO, plane, hist);
     }
 }

@@ -2,7 +2,12 @@
 //! scoring at every scale, NMS, the whole frame; the scoring kernel's throughput against the
 //! core's FMA peak (a plain FMA loop, measured in the same run), the SIMD scorer against the
 //! scalar one, the 8-bit screen against dense scoring, and, as a peer, OpenCV's HOG people
-//! detector on the same frames.
+//! detector on the same frames. With a boosted tree model ([`DetectBenchConfig::boosted`]) a
+//! second table ([`trees`]): the soft cascade's trees per window and survivors, the stages and
+//! the whole frame against the same HOG run, for the exact pyramid and, with upsampled scales,
+//! the approximated one.
+
+pub mod trees;
 
 use super::hog::{ensure_hog, run_hog};
 use super::{HogMode, HogNotice, Stat, stat, time};
@@ -69,6 +74,9 @@ pub struct DetectBenchConfig {
     pub quant_margin: f32,
     /// Also write the results as JSON here.
     pub json: Option<PathBuf>,
+    /// A boosted tree model (the toolbox's detector exported to JSON, see
+    /// [`trees::load_boosted`]) timed on the same frames, in a table of its own.
+    pub boosted: Option<PathBuf>,
 }
 
 /// The screen's margin when none is given (score units).
@@ -89,6 +97,7 @@ impl Default for DetectBenchConfig {
             cascade: false,
             quant_margin: DEFAULT_QUANT_MARGIN,
             json: None,
+            boosted: None,
         }
     }
 }
@@ -187,6 +196,12 @@ pub struct DetectReport {
     pub threads: usize,
     /// Per frame.
     pub frames: Vec<FrameResult>,
+    /// Per frame and pyramid option, with `--boosted`.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub trees: Vec<trees::TreeResult>,
+    /// The boosted model timed (its path) and its tree count.
+    #[serde(skip)]
+    pub tree_model: Option<(String, usize)>,
     /// The model timed.
     #[serde(skip)]
     pub model: String,
@@ -272,9 +287,15 @@ pub fn run(cfg: &DetectBenchConfig, notice: &mut dyn FnMut(HogNotice)) -> Result
             inputs.push((format!("synthetic {w}x{h}"), img, path));
         }
     }
+    let boosted = cfg
+        .boosted
+        .as_deref()
+        .map(trees::load_boosted)
+        .transpose()?;
     let peak = measure_fma_peak(dcfg.cpu, 0.3);
     let hog = ensure_hog(cfg.hog, notice)?;
     let mut frames = Vec::new();
+    let mut tree_rows = Vec::new();
     for (name, img, path) in &inputs {
         let mut r = bench_frame(name, img, &model, &dcfg, cfg.iters, cfg.quant_margin)?;
         if hog {
@@ -285,6 +306,14 @@ pub fn run(cfg: &DetectBenchConfig, notice: &mut dyn FnMut(HogNotice)) -> Result
             )?;
             r.hog_ms = h.first().map(|x| x.0);
             r.hog_detections = h.first().map(|x| x.1);
+        }
+        if let Some(acf) = &boosted {
+            let mut rows =
+                trees::bench_trees(name, &img.view(), acf, cfg.min_height, cfg.iters, dcfg.cpu)?;
+            for t in &mut rows {
+                t.hog_ms = r.hog_ms;
+            }
+            tree_rows.extend(rows);
         }
         frames.push(r);
     }
@@ -299,6 +328,12 @@ pub fn run(cfg: &DetectBenchConfig, notice: &mut dyn FnMut(HogNotice)) -> Result
         fma_peak_gflops: peak.gflops(),
         threads: 1,
         frames,
+        trees: tree_rows,
+        tree_model: cfg
+            .boosted
+            .as_ref()
+            .zip(boosted.as_ref())
+            .map(|(p, a)| (p.display().to_string(), a.model.n_trees())),
         model: source,
         window: (model.geometry.window_w, model.geometry.window_h),
         threshold,
@@ -649,6 +684,10 @@ impl DetectReport {
             );
         }
         out!();
+        if let Some((model, n_trees)) = &self.tree_model {
+            s.push_str(&trees::tree_table(model, *n_trees, &self.trees));
+            out!();
+        }
         let (load, cores) = (&self.load_average, self.cores);
         out!("load average: {load} ({cores} cores)");
         if load.parse::<f64>().is_ok_and(|l| l > cores as f64 * 0.5) {

@@ -5,7 +5,9 @@
 //! `bench detect` times the engine stage by stage on one thread (channels, pyramid, dense
 //! scoring at every scale, NMS, the whole frame), the scoring kernel's throughput against the
 //! core's FMA peak, the SIMD scorer against the scalar one, the 8-bit screen, and, as a peer,
-//! OpenCV's HOG people detector on the same frames. `bench bank` times bank building.
+//! OpenCV's HOG people detector on the same frames; with `--boosted M.json`, a table for the
+//! boosted tree model too (trees per window, survivors of the soft cascade, the stages, the
+//! ratio against HOG). `bench bank` times bank building.
 
 use anyhow::Result;
 use clap::{Args, Subcommand};
@@ -100,6 +102,10 @@ pub struct DetectBench {
     /// Also write the results as JSON here (default: not written).
     #[arg(long)]
     json: Option<PathBuf>,
+    /// A boosted tree model to time too, in a table of its own (the toolbox's detector
+    /// exported to JSON, e.g. `detector_inria.json`).
+    #[arg(long)]
+    boosted: Option<PathBuf>,
 }
 
 /// Runs a benchmark.
@@ -142,6 +148,7 @@ impl DetectBench {
             cascade: self.cascade,
             quant_margin: self.quant_margin.unwrap_or(DEFAULT_QUANT_MARGIN),
             json: self.json.clone(),
+            boosted: self.boosted.clone(),
         })
     }
 }
