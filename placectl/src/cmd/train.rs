@@ -142,10 +142,9 @@ fn shared_default(rel: &str) -> Option<PathBuf> {
     p.is_dir().then_some(p)
 }
 
-fn generic(a: &GenericArgs) -> Result<()> {
-    if a.kind == placed_detector::model::ModelKind::Boosted {
-        return boosted(a);
-    }
+/// The positive and negative folders (the shared data's by default) and their images, the
+/// positives cut to `--max-positives` (evenly spaced, offset by the seed).
+fn training_images(a: &GenericArgs) -> Result<(PathBuf, PathBuf, Vec<PathBuf>, Vec<PathBuf>)> {
     let pos_dir = a
         .positives
         .clone()
@@ -158,12 +157,8 @@ fn generic(a: &GenericArgs) -> Result<()> {
         .clone()
         .or_else(|| shared_default("negatives"))
         .context("no --negatives given and ../shared/data/negatives not found")?;
-    let g = geometry_named(&a.geometry)?;
-    // Positive crops are INRIA's (a 100 px person); a smaller model sees them downscaled.
-    let pos_scale = inria_scale(&g);
     let mut pos_paths = images_in(&pos_dir)?;
     if a.max_positives > 0 && a.max_positives < pos_paths.len() {
-        // deterministic subset: evenly spaced, offset by the seed
         let n = pos_paths.len();
         let k = a.max_positives;
         pos_paths = (0..k)
@@ -171,6 +166,17 @@ fn generic(a: &GenericArgs) -> Result<()> {
             .collect();
     }
     let neg_paths = images_in(&neg_dir)?;
+    Ok((pos_dir, neg_dir, pos_paths, neg_paths))
+}
+
+fn generic(a: &GenericArgs) -> Result<()> {
+    if a.kind == placed_detector::model::ModelKind::Boosted {
+        return boosted(a);
+    }
+    let (pos_dir, neg_dir, pos_paths, neg_paths) = training_images(a)?;
+    let g = geometry_named(&a.geometry)?;
+    // Positive crops are INRIA's (a 100 px person); a smaller model sees them downscaled.
+    let pos_scale = inria_scale(&g);
     eprintln!(
         "train generic: {} positives from {}, {} negative images from {}",
         pos_paths.len(),
@@ -306,27 +312,7 @@ fn boosted(a: &GenericArgs) -> Result<()> {
         "--kind boosted trains the INRIA window (64x128); --geometry {} is for linear models",
         a.geometry
     );
-    let pos_dir = a
-        .positives
-        .clone()
-        .or_else(|| shared_default("inria-person/train-pos-96x160"))
-        .context(
-            "no --positives given and ../shared/data/inria-person/train-pos-96x160 not found",
-        )?;
-    let neg_dir = a
-        .negatives
-        .clone()
-        .or_else(|| shared_default("negatives"))
-        .context("no --negatives given and ../shared/data/negatives not found")?;
-    let mut pos_paths = images_in(&pos_dir)?;
-    if a.max_positives > 0 && a.max_positives < pos_paths.len() {
-        let n = pos_paths.len();
-        let k = a.max_positives;
-        pos_paths = (0..k)
-            .map(|i| pos_paths[(i * n / k + a.seed as usize) % n].clone())
-            .collect();
-    }
-    let neg_paths = images_in(&neg_dir)?;
+    let (pos_dir, neg_dir, pos_paths, neg_paths) = training_images(a)?;
     let positives = read_images(&pos_paths)?;
     let negatives = read_negatives(&neg_paths)?;
     let params = AcfTrainParams {
